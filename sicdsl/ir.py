@@ -1,0 +1,369 @@
+"""The typed intermediate representation of a spec (pydantic v2 models).
+
+Every node carries the `Span` it came from, so later stages (checker, compilers,
+samplers) can point back at the source. `structure()` drops spans, for
+comparing the IR of two texts (the formatter's round-trip test).
+"""
+
+from __future__ import annotations
+
+from typing import Annotated, Any, Literal as L, Union
+
+from pydantic import BaseModel, ConfigDict, Field
+
+
+class Span(BaseModel):
+    """Where a node sits in its source file (1-based line and column)."""
+
+    model_config = ConfigDict(frozen=True)
+    path: str = "<spec>"
+    line: int = 0
+    col: int = 0
+    end_line: int = 0
+    end_col: int = 0
+
+
+NOSPAN = Span()
+
+
+class Node(BaseModel):
+    model_config = ConfigDict(frozen=True)
+    span: Span = NOSPAN
+
+
+# ---- grounding expressions ---------------------------------------------------
+
+
+class Num(Node):
+    """A numeric literal; `value` is in SI units (m, kg, rad), `unit` as written."""
+
+    kind: L["num"] = "num"
+    value: float
+    unit: str | None = None
+    text: str = ""
+
+
+class Vec(Node):
+    kind: L["vec"] = "vec"
+    items: list["Expr"]
+
+
+class Name(Node):
+    kind: L["name"] = "name"
+    id: str
+
+
+class Attr(Node):
+    kind: L["attr"] = "attr"
+    base: "Expr"
+    attr: str
+
+
+class Call(Node):
+    kind: L["call"] = "call"
+    func: str
+    args: list["Expr"]
+
+
+class BinOp(Node):
+    kind: L["binop"] = "binop"
+    op: L["+", "-", "*", "/"]
+    left: "Expr"
+    right: "Expr"
+
+
+class Neg(Node):
+    kind: L["neg"] = "neg"
+    operand: "Expr"
+
+
+class Compare(Node):
+    kind: L["compare"] = "compare"
+    op: L["<=", ">=", "<", ">", "==", "!="]
+    left: "Expr"
+    right: "Expr"
+
+
+class BoolOp(Node):
+    kind: L["boolop"] = "boolop"
+    op: L["and", "or"]
+    left: "Expr"
+    right: "Expr"
+
+
+class Not(Node):
+    kind: L["not"] = "not"
+    operand: "Expr"
+
+
+Expr = Annotated[
+    Union[Num, Vec, Name, Attr, Call, BinOp, Neg, Compare, BoolOp, Not],
+    Field(discriminator="kind"),
+]
+
+
+# ---- formulas over fluents (the planner's level) ------------------------------
+
+
+class Atom(Node):
+    kind: L["atom"] = "atom"
+    pred: str
+    args: list[str]
+    arg_spans: list[Span] = []
+
+    def __str__(self) -> str:
+        return f"{self.pred}({', '.join(self.args)})"
+
+
+class FNot(Node):
+    kind: L["fnot"] = "fnot"
+    operand: "Formula"
+
+
+class FAnd(Node):
+    kind: L["fand"] = "fand"
+    left: "Formula"
+    right: "Formula"
+
+
+class FOr(Node):
+    kind: L["for"] = "for"
+    left: "Formula"
+    right: "Formula"
+
+
+class FImplies(Node):
+    kind: L["fimplies"] = "fimplies"
+    left: "Formula"
+    right: "Formula"
+
+
+class FQuant(Node):
+    kind: L["fquant"] = "fquant"
+    quant: L["forall", "exists"]
+    var: str
+    type: str
+    body: "Formula"
+    type_span: Span = NOSPAN
+
+
+Formula = Annotated[
+    Union[Atom, FNot, FAnd, FOr, FImplies, FQuant], Field(discriminator="kind")
+]
+
+
+class Literal(Node):
+    """An atom or its negation: what effects (and flat preconditions) are made of."""
+
+    atom: Atom
+    positive: bool = True
+
+    def __str__(self) -> str:
+        return str(self.atom) if self.positive else f"not {self.atom}"
+
+
+# ---- definitions -----------------------------------------------------------
+
+
+Mode = L["define", "replace", "extend"]
+
+
+class Prop(Node):
+    """`name = value`: a physical property, a setting or a config field."""
+
+    name: str
+    value: Union[Expr, str]
+
+
+class TypeDef(Node):
+    name: str
+    props: list[Prop] = []
+    mode: Mode = "define"
+
+
+class Param(Node):
+    name: str
+    type: str
+    type_span: Span = NOSPAN
+
+
+class Predicate(Node):
+    """A fluent. With a grounding it is geometric (evaluated by L); without, symbolic."""
+
+    name: str
+    params: list[Param] = []
+    grounding: Expr | None = None
+    encoding: list[Prop] = []
+    mode: Mode = "define"
+
+    @property
+    def symbolic(self) -> bool:
+        return self.grounding is None
+
+
+class ContextSlot(Node):
+    """Extra observation slots of a skill: `nearest TYPE` or `pred(o, *)` objects, zero-padded."""
+
+    name: str
+    form: L["nearest", "related"]
+    type: str = ""
+    pred: str = ""
+    args: list[str] = []  # '*' marks the slot's object
+    max: int = 1
+
+
+class Operator(Node):
+    name: str
+    params: list[Param] = []
+    pre: list[Formula] = []
+    eff: list[Literal] = []
+    train_on: list[str] = []
+    context: list[ContextSlot] = []
+    config: list[Prop] = []
+    mode: Mode = "define"
+    clause_spans: dict[str, Span] = {}
+
+    def signature(self) -> str:
+        return f"{self.name}({', '.join(f'{p.name}: {p.type}' for p in self.params)})"
+
+
+class Range(Node):
+    center: Expr
+    half: Expr
+
+
+class Box(Node):
+    ranges: list[Range]
+
+
+class PlaceTable(Node):
+    kind: L["place_table"] = "place_table"
+    objects: list[str]
+    box: Box
+    separation: Expr | None = None
+
+
+class PlaceFree(Node):
+    kind: L["place_free"] = "place_free"
+    obj: str
+    box: Box
+    clearance: Expr | None = None
+
+
+InitStmt = Annotated[Union[PlaceTable, PlaceFree], Field(discriminator="kind")]
+
+
+class LayoutTable(Node):
+    kind: L["layout_table"] = "layout_table"
+    obj: str
+    box: Box
+
+
+class LayoutOffset(Node):
+    kind: L["layout_offset"] = "layout_offset"
+    obj: str
+    base: str
+    offset: Vec
+    base_span: Span = NOSPAN
+
+
+class LayoutSeparation(Node):
+    kind: L["layout_separation"] = "layout_separation"
+    value: Expr
+
+
+LayoutStmt = Annotated[
+    Union[LayoutTable, LayoutOffset, LayoutSeparation], Field(discriminator="kind")
+]
+
+
+class ObjectDecl(Node):
+    name: str
+    type: str
+    type_span: Span = NOSPAN
+
+
+class Task(Node):
+    name: str
+    training: bool = False
+    objects: list[ObjectDecl] = []
+    init: list[InitStmt] = []
+    layout: list[LayoutStmt] = []
+    facts: list[Atom] = []
+    goal: list[Formula] = []
+    config: list[Prop] = []
+    mode: Mode = "define"
+    clause_spans: dict[str, Span] = {}
+
+
+class Import(Node):
+    path: str
+
+
+class Drop(Node):
+    what: L["type", "predicate", "operator", "task"]
+    name: str
+
+
+Definition = Union[TypeDef, Predicate, Operator, Task]
+
+
+class Comment(BaseModel):
+    line: int
+    col: int
+    text: str
+
+
+class SpecFile(BaseModel):
+    """One parsed file, items in source order (imports and drops included)."""
+
+    path: str
+    domain: str | None = None
+    domain_span: Span = NOSPAN
+    items: list[Union[Import, Drop, TypeDef, Predicate, Operator, Task, "Settings"]] = []
+    comments: list[Comment] = []
+
+
+class Settings(Node):
+    props: list[Prop] = []
+
+
+class Domain(BaseModel):
+    """A spec after its imports, replacements, extensions and drops are applied."""
+
+    name: str
+    path: str
+    types: dict[str, TypeDef] = {}
+    predicates: dict[str, Predicate] = {}
+    operators: dict[str, Operator] = {}
+    tasks: dict[str, Task] = {}
+    settings: dict[str, Prop] = {}
+    files: list[str] = []
+
+    def training_tasks(self) -> list[str]:
+        return [t.name for t in self.tasks.values() if t.training]
+
+
+BUILTIN_TYPES = ("gripper",)
+
+
+def structure(model: BaseModel) -> Any:
+    """The model as plain data without spans, for comparing two parses."""
+
+    def strip(x: Any) -> Any:
+        if isinstance(x, dict):
+            return {
+                k: strip(v)
+                for k, v in x.items()
+                if k not in ("span", "arg_spans", "type_span", "base_span", "text", "clause_spans")
+            }
+        if isinstance(x, list):
+            return [strip(v) for v in x]
+        return x
+
+    return strip(model.model_dump())
+
+
+for _m in list(globals().values()):
+    if isinstance(_m, type) and issubclass(_m, BaseModel) and _m is not BaseModel:
+        _m.model_rebuild()

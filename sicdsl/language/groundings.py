@@ -1,0 +1,307 @@
+"""What a grounding expression says geometrically, in normal form.
+
+A grounding that is a conjunction of comparisons of a distance, a height or a
+scalar with a constant, and of contacts, becomes a list of `Constraint`s. The
+checker uses them to find groundings that never hold and mutually exclusive
+predicates; the dm-control compiler uses them to realise literals (L⁻¹) and to
+derive goal encodings. Anything else (an `or`, a comparison of two terms) is
+still evaluated by L, but gets no sampler or default goal encoding.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+from sicdsl import ir
+
+INF = math.inf
+
+POINT_ATTRS = ("pos", "goal", "bottom", "top")
+
+
+@dataclass(frozen=True)
+class Point:
+    """A named reference point of an object: `o.pos`, `o.goal`, `o.bottom`, `o.top`."""
+
+    var: str
+    attr: str = "pos"
+
+    def __str__(self) -> str:
+        return f"{self.var}.{self.attr}"
+
+
+@dataclass(frozen=True)
+class Body:
+    """A body for contact tests: an object, or a part of it (`g.left_finger`)."""
+
+    var: str
+    part: str | None = None
+
+    def __str__(self) -> str:
+        return self.var if self.part is None else f"{self.var}.{self.part}"
+
+
+ANY = Body("any")
+TABLE = Body("table")
+
+
+@dataclass(frozen=True)
+class Interval:
+    lo: float = -INF
+    hi: float = INF
+    lo_open: bool = False
+    hi_open: bool = False
+
+    def empty(self) -> bool:
+        return self.lo > self.hi or (self.lo == self.hi and (self.lo_open or self.hi_open))
+
+    def intersect(self, o: "Interval") -> "Interval":
+        lo, lo_open = max((self.lo, self.lo_open), (o.lo, o.lo_open), key=lambda t: (t[0], t[1]))
+        hi, hi_open = min((self.hi, not self.hi_open), (o.hi, not o.hi_open), key=lambda t: (t[0], t[1]))
+        return Interval(lo, hi, lo_open, not hi_open)
+
+    def __str__(self) -> str:
+        if self.lo == -INF:
+            return f"{'<' if self.hi_open else '<='} {self.hi:g} m"
+        if self.hi == INF:
+            return f"{'>' if self.lo_open else '>='} {self.lo:g} m"
+        return f"in [{self.lo:g}, {self.hi:g}] m"
+
+
+@dataclass(frozen=True)
+class Distance:
+    a: Point
+    b: Point
+    range: Interval
+
+    def key(self):
+        return ("distance", frozenset((self.a, self.b)))
+
+    def __str__(self) -> str:
+        return f"distance({self.a}, {self.b}) {self.range}"
+
+
+@dataclass(frozen=True)
+class Height:
+    p: Point
+    range: Interval
+
+    def key(self):
+        return ("height", self.p)
+
+    def __str__(self) -> str:
+        return f"height({self.p}) {self.range}"
+
+
+@dataclass(frozen=True)
+class Scalar:
+    """Any other scalar term compared with a constant (e.g. `g.opening >= 4 cm`)."""
+
+    term: str  # canonical text of the term, with variables substituted
+    expr: object
+    range: Interval
+
+    def key(self):
+        return ("scalar", self.term)
+
+    def __str__(self) -> str:
+        return f"{self.term} {self.range}"
+
+
+@dataclass(frozen=True)
+class Contact:
+    a: Body
+    b: Body  # ANY, TABLE or a body
+    positive: bool = True
+
+    def key(self):
+        return ("contact", frozenset((self.a, self.b)))
+
+    def __str__(self) -> str:
+        s = f"contact({self.a}, {self.b})"
+        return s if self.positive else f"not {s}"
+
+
+Constraint = Distance | Height | Scalar | Contact
+
+# Natural lower bounds of terms: a distance is never negative.
+FLOOR = {"distance": 0.0}
+
+
+def interval_of(op: str, c: float, const_on_right: bool) -> Interval | None:
+    if not const_on_right:
+        op = {"<=": ">=", ">=": "<=", "<": ">", ">": "<", "==": "==", "!=": "!="}[op]
+    return {
+        "<=": Interval(hi=c), "<": Interval(hi=c, hi_open=True),
+        ">=": Interval(lo=c), ">": Interval(lo=c, lo_open=True), "==": Interval(c, c),
+    }.get(op)
+
+
+def const_value(e) -> float | None:
+    """The value of a constant numeric expression, or None."""
+    if isinstance(e, ir.Num):
+        return e.value
+    if isinstance(e, ir.Neg):
+        v = const_value(e.operand)
+        return None if v is None else -v
+    if isinstance(e, ir.BinOp):
+        a, b = const_value(e.left), const_value(e.right)
+        if a is None or b is None:
+            return None
+        if e.op == "/" and b == 0:
+            return None
+        return {"+": a + b, "-": a - b, "*": a * b, "/": a / b if b else 0.0}[e.op]
+    return None
+
+
+def _point(e, sub: dict[str, str]) -> Point | None:
+    if isinstance(e, ir.Name):
+        return Point(sub.get(e.id, e.id), "pos")
+    if isinstance(e, ir.Attr) and isinstance(e.base, ir.Name) and e.attr in POINT_ATTRS:
+        return Point(sub.get(e.base.id, e.base.id), e.attr)
+    return None
+
+
+def _body(e, sub: dict[str, str]) -> Body | None:
+    if isinstance(e, ir.Name):
+        if e.id == "any":
+            return ANY
+        if e.id == "table":
+            return TABLE
+        return Body(sub.get(e.id, e.id))
+    if isinstance(e, ir.Attr) and isinstance(e.base, ir.Name):
+        return Body(sub.get(e.base.id, e.base.id), e.attr)
+    return None
+
+
+def term_text(e, sub: dict[str, str]) -> str:
+    """Canonical text of an expression with variables renamed by `sub`."""
+    from sicdsl.language.formatter import format_expr
+
+    def rename(x):
+        if isinstance(x, ir.Name):
+            return x.model_copy(update={"id": sub.get(x.id, x.id)})
+        upd = {}
+        for f in ("base", "left", "right", "operand"):
+            if hasattr(x, f):
+                upd[f] = rename(getattr(x, f))
+        if hasattr(x, "args") and isinstance(x, ir.Call):
+            upd["args"] = [rename(a) for a in x.args]
+        if isinstance(x, ir.Vec):
+            upd["items"] = [rename(a) for a in x.items]
+        return x.model_copy(update=upd) if upd else x
+
+    return format_expr(rename(e))
+
+
+def constraints(expr, sub: dict[str, str] | None = None) -> list[Constraint] | None:
+    """The conjunction `expr` as constraints, variables renamed by `sub`; None if not of that form."""
+    sub = sub or {}
+    if isinstance(expr, ir.BoolOp) and expr.op == "and":
+        a, b = constraints(expr.left, sub), constraints(expr.right, sub)
+        return None if a is None or b is None else a + b
+    if isinstance(expr, ir.Not):
+        inner = constraints(expr.operand, sub)
+        if inner is not None and len(inner) == 1:
+            n = negate(inner[0])
+            return None if n is None else [n]
+        return None
+    if isinstance(expr, ir.Call) and expr.func == "contact" and len(expr.args) == 2:
+        a, b = _body(expr.args[0], sub), _body(expr.args[1], sub)
+        return None if a is None or b is None else [Contact(a, b, True)]
+    if isinstance(expr, ir.Compare):
+        for term, const, right in ((expr.left, expr.right, True), (expr.right, expr.left, False)):
+            c = const_value(const)
+            if c is None:
+                continue
+            iv = interval_of(expr.op, c, right)
+            if iv is None:
+                return None
+            if isinstance(term, ir.Call) and term.func == "distance" and len(term.args) == 2:
+                p, q = _point(term.args[0], sub), _point(term.args[1], sub)
+                if p and q:
+                    return [Distance(p, q, iv)]
+            if isinstance(term, ir.Call) and term.func == "height" and len(term.args) == 1:
+                p = _point(term.args[0], sub)
+                if p:
+                    return [Height(p, iv)]
+            return [Scalar(term_text(term, sub), term, iv)]
+    return None
+
+
+def negate(c: Constraint) -> Constraint | None:
+    if isinstance(c, Contact):
+        return replace(c, positive=not c.positive)
+    r = c.range
+    if r.lo == -INF and r.hi != INF:
+        return replace(c, range=Interval(lo=r.hi, lo_open=not r.hi_open))
+    if r.hi == INF and r.lo != -INF:
+        return replace(c, range=Interval(hi=r.lo, hi_open=not r.lo_open))
+    return None  # the complement of a bounded interval is two pieces
+
+
+def _covers(general: Body, specific: Body) -> bool:
+    """Does contact with `specific` imply contact with `general`?"""
+    if general == ANY:  # `any` is any object of the scene, not the table
+        return specific != TABLE
+    if general == specific:
+        return True
+    return general.part is None and general.var == specific.var and specific.part is not None
+
+
+def contact_excludes(pos: Contact, neg: Contact) -> bool:
+    """Is `pos` (a contact) incompatible with `neg` (no contact)?"""
+    (pa, pb), (na, nb) = (pos.a, pos.b), (neg.a, neg.b)
+    for x, y in ((pa, pb), (pb, pa)):
+        for u, v in ((na, nb), (nb, na)):
+            if _covers(u, x) and _covers(v, y):
+                return True
+    return False
+
+
+def excludes(c1: Constraint, c2: Constraint) -> bool:
+    """Can c1 and c2 never hold together?"""
+    if isinstance(c1, Contact) and isinstance(c2, Contact):
+        if c1.positive and not c2.positive:
+            return contact_excludes(c1, c2)
+        if c2.positive and not c1.positive:
+            return contact_excludes(c2, c1)
+        return False
+    if isinstance(c1, Contact) or isinstance(c2, Contact):
+        return False
+    if c1.key() != c2.key():
+        return False
+    return c1.range.intersect(c2.range).empty()
+
+
+def mutually_exclusive(a: list[Constraint], b: list[Constraint]) -> tuple[Constraint, Constraint] | None:
+    for x in a:
+        for y in b:
+            if excludes(x, y):
+                return x, y
+    return None
+
+
+def never_holds(cs: list[Constraint]) -> str | None:
+    """Why a conjunction can never hold, or None."""
+    by_key: dict = {}
+    for c in cs:
+        if isinstance(c, Contact):
+            if not c.positive and c.a == c.b:
+                return f"{c} is always false (a body touches itself)"
+            continue
+        floor = FLOOR.get(c.key()[0])
+        r = c.range
+        if floor is not None:
+            r = r.intersect(Interval(lo=floor))
+        prev = by_key.get(c.key())
+        r = r if prev is None else prev.intersect(r)
+        if r.empty():
+            return f"`{c}` cannot hold" + ("" if prev is None else " together with the other conditions on the same term")
+        by_key[c.key()] = r
+    for i, x in enumerate(cs):
+        for y in cs[i + 1:]:
+            if isinstance(x, Contact) and isinstance(y, Contact) and excludes(x, y):
+                return f"`{x}` and `{y}` exclude each other"
+    return None

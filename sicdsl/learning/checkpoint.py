@@ -1,0 +1,129 @@
+"""Atomic checkpoint files for the learning layer.
+
+Every file is written to a temporary file in the destination directory, flushed,
+``fsync``-ed and moved into place with :func:`os.replace`, so a reader (or a run
+resumed after ``kill -9``) sees either the previous complete file or the new
+complete file, never a partial one.  Checkpoints are read back with
+``torch.load(..., weights_only=True)``: they may hold only tensors and primitive
+containers (dict, list, tuple, str, int, float, bool, None).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import pathlib
+import tempfile
+import zipfile
+from typing import Any, Callable, Mapping
+
+import numpy as np
+
+__all__ = [
+    "CheckpointError",
+    "METADATA_KEYS",
+    "atomic_write",
+    "save_torch",
+    "load_torch",
+    "save_arrays",
+    "load_arrays",
+    "check_metadata",
+]
+
+#: Metadata fields that must agree between a checkpoint and the run resuming it.
+METADATA_KEYS = ("spec_hash", "operator", "signature", "obs_dim", "goal_dim")
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint cannot be used: it is corrupt, truncated or from another run."""
+
+
+def _fsync_dir(directory: pathlib.Path) -> None:
+    # Make the rename itself durable.  Not supported everywhere (e.g. Windows).
+    with contextlib.suppress(OSError):
+        fd = os.open(directory, os.O_RDONLY)
+        try:
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+
+
+def atomic_write(path: str | os.PathLike, write: Callable[[Any], None]) -> pathlib.Path:
+    """Call ``write(fileobj)`` on a temp file next to ``path``, then atomically replace ``path``."""
+    path = pathlib.Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
+    try:
+        with os.fdopen(fd, "wb") as f:
+            write(f)
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            os.unlink(tmp)
+        raise
+    _fsync_dir(path.parent)
+    return path
+
+
+def save_torch(obj: Any, path: str | os.PathLike) -> pathlib.Path:
+    """Atomically ``torch.save`` ``obj`` to ``path``."""
+    import torch
+
+    return atomic_write(path, lambda f: torch.save(obj, f))
+
+
+def load_torch(path: str | os.PathLike) -> Any:
+    """``torch.load(path, weights_only=True)``; any failure to read becomes :class:`CheckpointError`."""
+    import torch
+
+    path = pathlib.Path(path)
+    try:
+        return torch.load(path, map_location="cpu", weights_only=True)
+    except FileNotFoundError:
+        raise
+    except Exception as exc:  # unpickling / zip errors of every kind
+        raise CheckpointError(f"checkpoint {path} is corrupt or truncated: {type(exc).__name__}: {exc}") from exc
+
+
+def save_arrays(path: str | os.PathLike, arrays: Mapping[str, np.ndarray]) -> pathlib.Path:
+    """Atomically write ``arrays`` as an uncompressed ``.npz`` (fast for large replay buffers)."""
+    return atomic_write(path, lambda f: np.savez(f, **arrays))
+
+
+def load_arrays(path: str | os.PathLike) -> dict[str, np.ndarray]:
+    """Read every array of an ``.npz`` file; failure to read becomes :class:`CheckpointError`."""
+    path = pathlib.Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as data:
+            return {k: data[k] for k in data.files}
+    except FileNotFoundError:
+        raise
+    except (zipfile.BadZipFile, ValueError, OSError, EOFError, KeyError) as exc:
+        raise CheckpointError(f"checkpoint {path} is corrupt or truncated: {type(exc).__name__}: {exc}") from exc
+
+
+def check_metadata(
+    saved: Mapping[str, Any], current: Mapping[str, Any], path: str | os.PathLike, keys=METADATA_KEYS
+) -> None:
+    """Raise :class:`CheckpointError` naming the first of ``keys`` whose values differ.
+
+    A key absent from one side counts as ``None``, so it differs from any present value.
+    """
+    for key in keys:
+        old, new = saved.get(key), current.get(key)
+        if _normalise(old) != _normalise(new):
+            raise CheckpointError(
+                f"checkpoint {path} does not match this run: field {key!r} is {old!r} in the checkpoint "
+                f"but {new!r} now (delete the checkpoint or run without resume to start fresh)"
+            )
+
+
+def _normalise(value: Any) -> Any:
+    # Tuples and lists compare equal (a tuple saved by torch may come back as a tuple, JSON gives lists).
+    if isinstance(value, (list, tuple)):
+        return [_normalise(v) for v in value]
+    if isinstance(value, dict):
+        return {k: _normalise(v) for k, v in value.items()}
+    return value

@@ -40,6 +40,7 @@ def lark_parser() -> Lark:
         propagate_positions=True,
         maybe_placeholders=True,
         lexer="contextual",
+        cache=True,  # LALR tables cached in the temp dir: grammar compilation is most of a cold check
     )
 
 

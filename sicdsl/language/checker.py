@@ -1,0 +1,544 @@
+"""Static checks of a resolved Domain: names, arity, types, bindings, groundings.
+
+`check_spec(path)` returns a `CheckedSpec` or raises `SpecError` carrying
+every error and warning found in one pass.
+"""
+
+from __future__ import annotations
+
+import hashlib
+from dataclasses import dataclass, field
+from itertools import product
+from pathlib import Path
+
+from sicdsl import ir
+from sicdsl.diagnostics import Diagnostic, SpecError, did_you_mean
+from sicdsl.language import groundings as G
+from sicdsl.language.resolve import resolve
+
+# Attributes an expression may read, by the type of the object (T = body types).
+VEC, NUM, BODY, BOOL, ANYT = "vector", "number", "body", "bool", "any"
+GRIPPER_ATTRS = {"pos": VEC, "vel": VEC, "opening": NUM, "left_finger": BODY, "right_finger": BODY}
+BODY_ATTRS = {"pos": VEC, "vel": VEC, "angvel": VEC, "goal": VEC, "bottom": VEC, "top": VEC,
+              "up": VEC, "tilt": NUM, "half_size": NUM, "mass": NUM}
+VEC_ATTRS = {"x": NUM, "y": NUM, "z": NUM}
+FUNCS = {  # name: (argument kinds, result); 'point' = vector or object
+    "distance": (("point", "point"), NUM), "height": (("point",), NUM), "norm": ((VEC,), NUM),
+    "contact": (("body", "body_or_any"), BOOL), "abs": ((NUM,), NUM), "min": ((NUM, NUM), NUM),
+    "max": ((NUM, NUM), NUM), "dot": ((VEC, VEC), NUM),
+}
+TYPE_PROPS = {"half_size": NUM, "mass": NUM, "friction": NUM, "color": VEC, "shape": "string"}
+SETTINGS = {"episode_steps": NUM, "settle_steps": NUM, "settle_tolerance": NUM, "table_height": NUM,
+            "sampler_attempts": NUM, "control_hz": NUM}
+SHAPES = ("box",)
+
+
+@dataclass
+class CheckedSpec:
+    """A domain that passed the checker, with its warnings and source texts."""
+
+    domain: ir.Domain
+    warnings: list[Diagnostic] = field(default_factory=list)
+    sources: dict[str, str] = field(default_factory=dict)
+
+    @property
+    def path(self) -> str:
+        return self.domain.path
+
+    def spec_hash(self) -> str:
+        """Hash of the resolved domain's structure (spans and comments excluded)."""
+        h = hashlib.sha256(repr(ir.structure(self.domain)).encode())
+        return h.hexdigest()[:16]
+
+    def setting(self, name: str, default: float) -> float:
+        p = self.domain.settings.get(name)
+        return default if p is None else float(G.const_value(p.value))
+
+
+class Checker:
+    def __init__(self, domain: ir.Domain):
+        self.d = domain
+        self.diags: list[Diagnostic] = []
+
+    def err(self, msg: str, span: ir.Span, *notes: str):
+        self.diags.append(Diagnostic("error", msg, span, list(notes)))
+
+    def warn(self, msg: str, span: ir.Span, *notes: str):
+        self.diags.append(Diagnostic("warning", msg, span, list(notes)))
+
+    # ---- names -------------------------------------------------------------
+    def known_types(self) -> list[str]:
+        return list(ir.BUILTIN_TYPES) + list(self.d.types)
+
+    def check_type_name(self, name: str, span: ir.Span) -> bool:
+        if name in ir.BUILTIN_TYPES or name in self.d.types:
+            return True
+        self.err(f"unknown type `{name}`{did_you_mean(name, self.known_types())}", span)
+        return False
+
+    def check_params(self, params: list[ir.Param], what: str) -> dict[str, str]:
+        env: dict[str, str] = {}
+        for p in params:
+            if p.name in env:
+                self.err(f"duplicate parameter `{p.name}` in {what}", p.span)
+            self.check_type_name(p.type, p.type_span)
+            env[p.name] = p.type
+        return env
+
+    # ---- types and settings ---------------------------------------------------
+    def check_types(self):
+        for t in self.d.types.values():
+            if t.name in ir.BUILTIN_TYPES:
+                self.err(f"type `{t.name}` is built in and cannot be redefined", t.span)
+            seen = set()
+            for p in t.props:
+                if p.name in seen:
+                    self.err(f"property `{p.name}` is set twice in type `{t.name}`", p.span)
+                seen.add(p.name)
+                want = TYPE_PROPS.get(p.name)
+                if want is None:
+                    self.err(f"unknown property `{p.name}` of type `{t.name}`{did_you_mean(p.name, TYPE_PROPS)}", p.span,
+                             f"properties: {', '.join(TYPE_PROPS)}")
+                    continue
+                self.check_prop_value(p, want)
+            names = {p.name for p in t.props}
+            if "half_size" not in names:
+                self.err(f"type `{t.name}` needs a `half_size` (its body's half extent, e.g. `half_size = 2.5 cm`)", t.span)
+
+    def check_prop_value(self, p: ir.Prop, want: str):
+        v = p.value
+        if want == "string":
+            if not isinstance(v, str):
+                self.err(f"`{p.name}` must be a string", p.span)
+            elif p.name == "shape" and v not in SHAPES:
+                self.err(f"unknown shape \"{v}\"; supported: {', '.join(SHAPES)}", p.span)
+            return
+        if want == NUM:
+            c = None if isinstance(v, str) else G.const_value(v)
+            if c is None:
+                self.err(f"`{p.name}` must be a number", getattr(v, "span", p.span))
+            elif p.name in ("half_size", "mass") and c <= 0:
+                self.err(f"`{p.name}` must be positive, got {c:g}", v.span)
+            elif p.name == "friction" and c < 0:
+                self.err("`friction` must not be negative", v.span)
+            return
+        if want == VEC:
+            if not isinstance(v, ir.Vec) or any(G.const_value(x) is None for x in v.items):
+                self.err(f"`{p.name}` must be a tuple of numbers, e.g. (0.8, 0.2, 0.2, 1)", getattr(v, "span", p.span))
+            elif p.name == "color" and (len(v.items) not in (3, 4) or not all(0 <= G.const_value(x) <= 1 for x in v.items)):
+                self.err("`color` is (r, g, b) or (r, g, b, a) with each in [0, 1]", v.span)
+
+    def check_settings(self):
+        for p in self.d.settings.values():
+            if p.name not in SETTINGS:
+                self.err(f"unknown setting `{p.name}`{did_you_mean(p.name, SETTINGS)}", p.span, f"settings: {', '.join(SETTINGS)}")
+            elif isinstance(p.value, str) or G.const_value(p.value) is None:
+                self.err(f"setting `{p.name}` must be a number", p.span)
+
+    # ---- grounding expressions ------------------------------------------------
+    def expr_type(self, e, env: dict[str, str]) -> str | None:
+        """The kind of `e` (vector, number, body, bool, any) or None after reporting an error."""
+        if isinstance(e, ir.Num):
+            return NUM
+        if isinstance(e, ir.Vec):
+            for x in e.items:
+                if self.expr_type(x, env) not in (NUM, None):
+                    self.err("a vector holds numbers", x.span)
+            if len(e.items) != 3:
+                self.err(f"a position vector has 3 components, this one has {len(e.items)}", e.span)
+            return VEC
+        if isinstance(e, ir.Name):
+            if e.id in ("any", "table"):
+                return ANYT
+            if e.id not in env:
+                self.err(f"unknown name `{e.id}`{did_you_mean(e.id, list(env))}", e.span,
+                         "a grounding may use its predicate's parameters" + (f": {', '.join(env)}" if env else ""))
+                return None
+            return BODY
+        if isinstance(e, ir.Attr):
+            if isinstance(e.base, ir.Name) and e.base.id in env:
+                attrs = GRIPPER_ATTRS if env[e.base.id] == "gripper" else BODY_ATTRS
+                if e.attr not in attrs:
+                    self.err(f"`{env[e.base.id]}` has no attribute `{e.attr}`{did_you_mean(e.attr, attrs)}", e.span,
+                             f"attributes of {env[e.base.id]}: {', '.join(attrs)}")
+                    return None
+                return attrs[e.attr]
+            bt = self.expr_type(e.base, env)
+            if bt is None:
+                return None
+            if bt == VEC:
+                if e.attr not in VEC_ATTRS:
+                    self.err(f"a vector has no component `{e.attr}`; use x, y or z", e.span)
+                    return None
+                return NUM
+            self.err(f"cannot read `.{e.attr}` of a {bt}", e.span)
+            return None
+        if isinstance(e, ir.Call):
+            if e.func not in FUNCS:
+                self.err(f"unknown function `{e.func}`{did_you_mean(e.func, FUNCS)}", e.span, f"functions: {', '.join(FUNCS)}")
+                for a in e.args:
+                    self.expr_type(a, env)
+                return None
+            kinds, result = FUNCS[e.func]
+            if len(e.args) != len(kinds):
+                self.err(f"`{e.func}` takes {len(kinds)} argument{'s' * (len(kinds) != 1)}, got {len(e.args)}", e.span)
+                return result
+            for a, k in zip(e.args, kinds):
+                t = self.expr_type(a, env)
+                if t is None:
+                    continue
+                ok = {"point": (VEC, BODY), "body": (BODY,), "body_or_any": (BODY, ANYT)}.get(k, (k,))
+                if t not in ok or (t == ANYT and k != "body_or_any"):
+                    self.err(f"argument of `{e.func}` must be {'a position or an object' if k == 'point' else 'a body' if k.startswith('body') else 'a ' + k}, not {'`' + a.id + '`' if t == ANYT else 'a ' + t}", a.span)
+                elif k == "point" and t == BODY and isinstance(a, ir.Attr):
+                    self.err(f"`{G.term_text(a, {})}` is a body part; use a position such as `.pos`", a.span)
+            return result
+        if isinstance(e, (ir.BinOp, ir.Neg)):
+            parts = [e.left, e.right] if isinstance(e, ir.BinOp) else [e.operand]
+            ts = [self.expr_type(x, env) for x in parts]
+            if None in ts:
+                return None
+            if any(t not in (NUM, VEC) for t in ts):
+                self.err("arithmetic needs numbers or vectors", e.span)
+                return None
+            if isinstance(e, ir.BinOp) and e.op in "+-" and ts[0] != ts[1]:
+                self.err(f"cannot {'add' if e.op == '+' else 'subtract'} a {ts[1]} {'to' if e.op == '+' else 'from'} a {ts[0]}", e.span)
+                return None
+            if isinstance(e, ir.BinOp) and e.op == "/" and ts[1] == VEC:
+                self.err("cannot divide by a vector", e.span)
+                return None
+            return VEC if VEC in ts else NUM
+        if isinstance(e, ir.Compare):
+            ts = [self.expr_type(e.left, env), self.expr_type(e.right, env)]
+            for t, x in zip(ts, (e.left, e.right)):
+                if t is not None and t != NUM:
+                    self.err(f"a comparison needs numbers on both sides, this is a {t}", x.span,
+                             "compare a distance, a height or a component: `distance(g.pos, o.pos) <= 5 cm`, `o.pos.z > 0`")
+            for x in (e.left, e.right):
+                if isinstance(x, ir.Num) and x.unit in ("kg",):
+                    self.err(f"`{x.text}` is a mass, but the other side is a length", x.span)
+            return BOOL
+        if isinstance(e, ir.BoolOp):
+            for x in (e.left, e.right):
+                t = self.expr_type(x, env)
+                if t is not None and t != BOOL:
+                    self.err(f"`{e.op}` needs conditions on both sides, this is a {t}", x.span)
+            return BOOL
+        if isinstance(e, ir.Not):
+            t = self.expr_type(e.operand, env)
+            if t is not None and t != BOOL:
+                self.err(f"`not` needs a condition, this is a {t}", e.operand.span)
+            return BOOL
+        raise AssertionError(e)
+
+    def check_predicates(self):
+        for p in self.d.predicates.values():
+            env = self.check_params(p.params, f"predicate `{p.name}`")
+            if p.grounding is None:
+                if p.encoding:
+                    self.err(f"symbolic predicate `{p.name}` has no grounding, so it has no goal encoding", p.encoding[0].span)
+                continue
+            before = len(self.errors())
+            t = self.expr_type(p.grounding, env)
+            if t is not None and t != BOOL:
+                self.err(f"the grounding of `{p.name}` must be a condition, not a {t}", p.grounding.span)
+            used = _names_in(p.grounding)
+            for prm in p.params:
+                if prm.name not in used:
+                    self.warn(f"parameter `{prm.name}` of `{p.name}` is not used by its grounding", prm.span)
+            if len(self.errors()) == before:
+                cs = G.constraints(p.grounding)
+                if cs is not None:
+                    why = G.never_holds(cs)
+                    if why:
+                        self.err(f"the grounding of `{p.name}` can never hold: {why}", p.grounding.span)
+            for e in p.encoding:
+                if e.name not in ("tol", "frame", "span"):
+                    self.err(f"unknown goal-encoding field `{e.name}`{did_you_mean(e.name, ('tol', 'frame', 'span'))}", e.span,
+                             "fields: tol (tolerance), frame (relative | absolute), span (range above a height threshold)")
+                elif e.name == "frame" and e.value not in ("relative", "absolute"):
+                    self.err("`frame` is \"relative\" or \"absolute\"", e.span)
+                elif e.name in ("tol", "span") and (isinstance(e.value, str) or (G.const_value(e.value) or 0) <= 0):
+                    self.err(f"`{e.name}` must be a positive length", e.span)
+
+    # ---- formulas -----------------------------------------------------------
+    def check_atom(self, a: ir.Atom, env: dict[str, str], where: str) -> bool:
+        pred = self.d.predicates.get(a.pred)
+        if pred is None:
+            self.err(f"unknown predicate `{a.pred}`{did_you_mean(a.pred, self.d.predicates)}", a.span)
+            return False
+        if len(a.args) != len(pred.params):
+            self.err(f"`{a.pred}` takes {len(pred.params)} argument{'s' * (len(pred.params) != 1)} "
+                     f"({', '.join(p.name + ': ' + p.type for p in pred.params)}), got {len(a.args)}", a.span)
+            return False
+        ok = True
+        for arg, sp, prm in zip(a.args, a.arg_spans or [a.span] * len(a.args), pred.params):
+            if arg not in env:
+                self.err(f"`{arg}` is not bound {where}{did_you_mean(arg, list(env))}", sp)
+                ok = False
+            elif env[arg] != prm.type:
+                self.err(f"`{arg}` is a {env[arg]}, but `{a.pred}` expects a {prm.type} for `{prm.name}`", sp)
+                ok = False
+        return ok
+
+    def check_formula(self, f, env: dict[str, str], where: str):
+        if isinstance(f, ir.Atom):
+            self.check_atom(f, env, where)
+        elif isinstance(f, ir.FNot):
+            self.check_formula(f.operand, env, where)
+        elif isinstance(f, (ir.FAnd, ir.FOr, ir.FImplies)):
+            self.check_formula(f.left, env, where)
+            self.check_formula(f.right, env, where)
+        elif isinstance(f, ir.FQuant):
+            if f.var in env:
+                self.err(f"quantified variable `{f.var}` shadows `{f.var}`", f.span)
+            if self.check_type_name(f.type, f.type_span):
+                self.check_formula(f.body, {**env, f.var: f.type}, where)
+
+    # ---- operators ------------------------------------------------------------
+    def check_operators(self):
+        for op in self.d.operators.values():
+            env = self.check_params(op.params, f"operator `{op.name}`")
+            grippers = [p for p in op.params if p.type == "gripper"]
+            if not grippers:
+                self.err(f"operator `{op.name}` has no gripper parameter; every skill moves a gripper", op.span)
+            where = f"in operator `{op.name}` (parameters: {', '.join(env) or 'none'})"
+            for f in op.pre:
+                self.check_formula(f, env, where)
+            if not op.eff:
+                self.err(f"operator `{op.name}` has no effects, so its skill would have no goal", op.span)
+            seen: dict[tuple, ir.Literal] = {}
+            for lit in op.eff:
+                if not self.check_atom(lit.atom, env, where):
+                    continue
+                key = (lit.atom.pred, tuple(lit.atom.args))
+                if key in seen and seen[key].positive != lit.positive:
+                    self.err(f"contradictory effects: `{seen[key]}` and `{lit}`", lit.span,
+                             f"`{seen[key]}` is at line {seen[key].span.line}")
+                seen.setdefault(key, lit)
+                if self.d.predicates[lit.atom.pred].symbolic:
+                    self.err(f"operator `{op.name}` changes symbolic predicate `{lit.atom.pred}`; symbolic predicates are static "
+                             "(given by tasks) because re-planning from a labelled state could never rebuild them", lit.span)
+            for t in op.train_on:
+                if t not in self.d.tasks:
+                    self.err(f"`{op.name}` trains on unknown task `{t}`{did_you_mean(t, self.d.tasks)}", op.clause_spans.get("train_on", op.span))
+            for s in op.context:
+                if s.form == "nearest":
+                    self.check_type_name(s.type, s.span)
+                else:
+                    pred = self.d.predicates.get(s.pred)
+                    if pred is None:
+                        self.err(f"unknown predicate `{s.pred}`{did_you_mean(s.pred, self.d.predicates)}", s.span)
+                    elif len(s.args) != len(pred.params):
+                        self.err(f"`{s.pred}` takes {len(pred.params)} arguments, got {len(s.args)}", s.span)
+                    elif s.args.count("*") != 1:
+                        self.err("a context slot names its object with exactly one `*`", s.span)
+                    else:
+                        for a in s.args:
+                            if a != "*" and a not in env:
+                                self.err(f"`{a}` is not a parameter of `{op.name}`", s.span)
+                if s.max < 1:
+                    self.err("a context slot needs `max` of at least 1", s.span)
+            self.check_mutex(op, env)
+
+    def ground_constraints(self, atom: ir.Atom) -> list[G.Constraint] | None:
+        pred = self.d.predicates.get(atom.pred)
+        if pred is None or pred.grounding is None or len(pred.params) != len(atom.args):
+            return None
+        return G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, atom.args)})
+
+    def check_mutex(self, op: ir.Operator, env: dict[str, str]):
+        """Warn where an operator adds a literal whose grounding excludes another it does not delete."""
+        deleted = {(lit.atom.pred, tuple(lit.atom.args)) for lit in op.eff if not lit.positive}
+        pre_neg = {(f.operand.pred, tuple(f.operand.args)) for f in op.pre if isinstance(f, ir.FNot) and isinstance(f.operand, ir.Atom)}
+        for lit in op.eff:
+            if not lit.positive:
+                continue
+            mine = self.ground_constraints(lit.atom)
+            if not mine:
+                continue
+            for q in self.d.predicates.values():
+                if q.grounding is None:
+                    continue
+                choices = [[v for v, t in env.items() if t == prm.type] for prm in q.params]
+                for args in product(*choices):
+                    if (q.name, args) == (lit.atom.pred, tuple(lit.atom.args)) or (q.name, args) in deleted or (q.name, args) in pre_neg:
+                        continue
+                    other = G.constraints(q.grounding, dict(zip([p.name for p in q.params], args)))
+                    if not other:
+                        continue
+                    pair = G.mutually_exclusive(mine, other)
+                    if pair:
+                        qa = f"{q.name}({', '.join(args)})"
+                        self.warn(f"`{op.name}` adds `{lit.atom}` but does not delete `{qa}`, and their groundings exclude each other "
+                                  f"({pair[0]} vs {pair[1]})", lit.span, f"add `not {qa}` to the effects of `{op.name}`")
+
+    def check_reachability(self):
+        """Warn about grounded preconditions no operator can re-establish once they are false."""
+        added = {lit.atom.pred for op in self.d.operators.values() for lit in op.eff if lit.positive}
+        for op in self.d.operators.values():
+            for f in op.pre:
+                if isinstance(f, ir.Atom) and f.pred in self.d.predicates and not self.d.predicates[f.pred].symbolic:
+                    if f.pred not in added:
+                        self.warn(f"`{op.name}` requires `{f}`, which no operator makes true; a state where it is false "
+                                  "(after another skill, or in the band between thresholds) is a dead end", f.span)
+
+    # ---- tasks ---------------------------------------------------------------
+    def check_tasks(self):
+        if self.d.operators and self.d.tasks and not self.d.training_tasks() and not any(op.train_on for op in self.d.operators.values()):
+            first = next(iter(self.d.tasks.values()))
+            self.warn("no task is marked `training` and no operator says `train_on`; skills have no initial states to train from", first.span)
+        for t in self.d.tasks.values():
+            env: dict[str, str] = {}
+            for o in t.objects:
+                if o.name in env:
+                    self.err(f"duplicate object `{o.name}` in task `{t.name}`", o.span)
+                if o.name in ("any", "table"):
+                    self.err(f"`{o.name}` is a reserved name", o.span)
+                self.check_type_name(o.type, o.type_span)
+                env[o.name] = o.type
+            grippers = [n for n, ty in env.items() if ty == "gripper"]
+            if len(grippers) != 1:
+                self.err(f"task `{t.name}` needs exactly one object of type `gripper`, it has {len(grippers)}", t.span)
+            where = f"in task `{t.name}` (objects: {', '.join(env) or 'none'})"
+            bodies = [n for n, ty in env.items() if ty != "gripper"]
+            placed: dict[str, ir.Span] = {}
+
+            def need(name: str, span: ir.Span, kind: str | None = None) -> bool:
+                if name not in env:
+                    self.err(f"unknown object `{name}` {where}{did_you_mean(name, list(env))}", span)
+                    return False
+                if kind == "body" and env[name] == "gripper":
+                    self.err(f"`{name}` is the gripper; only objects with a body go on the table", span)
+                    return False
+                if kind == "gripper" and env[name] != "gripper":
+                    self.err(f"`{name}` is a {env[name]}; `place X within (...)` places the gripper, put bodies `on table`", span)
+                    return False
+                return True
+
+            for s in t.init:
+                if isinstance(s, ir.PlaceTable):
+                    for n in s.objects:
+                        if need(n, s.span, "body"):
+                            if n in placed:
+                                self.err(f"`{n}` is placed twice in task `{t.name}`", s.span)
+                            placed[n] = s.span
+                    self.check_box(s.box, 2)
+                    self.check_length(s.separation, "separation")
+                else:
+                    if need(s.obj, s.span, "gripper"):
+                        placed[s.obj] = s.span
+                    self.check_box(s.box, 3)
+                    self.check_length(s.clearance, "clearance")
+            for n in bodies:
+                if n not in placed:
+                    self.err(f"object `{n}` of task `{t.name}` has no initial placement; add it to a `place ... on table` line", t.clause_spans.get("init", t.span))
+            goals: dict[str, ir.Span] = {}
+            for s in t.layout:
+                if isinstance(s, ir.LayoutSeparation):
+                    self.check_length(s.value, "separation")
+                    continue
+                if not need(s.obj, s.span, "body"):
+                    continue
+                if s.obj in goals:
+                    self.err(f"the goal of `{s.obj}` is set twice in task `{t.name}`", s.span)
+                goals[s.obj] = s.span
+                if isinstance(s, ir.LayoutTable):
+                    self.check_box(s.box, 2)
+                else:
+                    if need(s.base, s.base_span, "body") and s.base not in goals:
+                        self.err(f"the goal of `{s.obj}` is placed relative to `{s.base}`, whose goal is set later or not at all", s.base_span,
+                                 "set the base's goal first, as in `a on table within (...)` then `b = a + (0, 0, 5 cm)`")
+                    if len(s.offset.items) != 3 or any(G.const_value(x) is None for x in s.offset.items):
+                        self.err("a goal offset is a vector of three numbers", s.offset.span)
+            for f in t.facts:
+                if self.check_atom(f, env, where) and not self.d.predicates[f.pred].symbolic:
+                    self.err(f"`{f.pred}` is grounded, so its truth comes from the scene; facts give only symbolic predicates", f.span)
+            if not t.goal:
+                self.err(f"task `{t.name}` has no goal", t.span)
+            for f in t.goal:
+                self.check_formula(f, env, where)
+                for a in _atoms(f):
+                    if a.pred == "in_goal" or self._reads_goal(a.pred):
+                        for arg in a.args:
+                            if arg in env and env[arg] != "gripper" and arg not in goals:
+                                self.err(f"the goal mentions `{a}`, but `{arg}` has no goal position in the layout", a.span)
+
+    def _reads_goal(self, pred: str) -> bool:
+        p = self.d.predicates.get(pred)
+        return p is not None and p.grounding is not None and any(
+            isinstance(x, ir.Attr) and x.attr == "goal" for x in _walk(p.grounding))
+
+    def check_box(self, box: ir.Box, dims: int):
+        if len(box.ranges) != dims:
+            self.err(f"this region needs {dims} ranges ({'x, y' if dims == 2 else 'x, y, z'}), got {len(box.ranges)}", box.span)
+        for r in box.ranges:
+            c, h = G.const_value(r.center), G.const_value(r.half)
+            if c is None or h is None:
+                self.err("a range is `centre +- half-width` with numbers", r.span)
+            elif h < 0:
+                self.err("the half-width of a range must not be negative", r.half.span)
+
+    def check_length(self, e, what: str):
+        if e is None:
+            return
+        v = G.const_value(e)
+        if v is None or v < 0:
+            self.err(f"`{what}` must be a non-negative length", e.span)
+
+    def errors(self) -> list[Diagnostic]:
+        return [d for d in self.diags if d.severity == "error"]
+
+    def run(self) -> list[Diagnostic]:
+        self.check_settings()
+        self.check_types()
+        self.check_predicates()
+        self.check_operators()
+        self.check_reachability()
+        self.check_tasks()
+        return self.diags
+
+
+def _walk(e):
+    yield e
+    for f in ("base", "left", "right", "operand"):
+        if hasattr(e, f) and getattr(e, f) is not None:
+            yield from _walk(getattr(e, f))
+    for f in ("args", "items"):
+        for x in getattr(e, f, []) if not isinstance(e, ir.Atom) else []:
+            yield from _walk(x)
+
+
+def _names_in(e) -> set[str]:
+    return {x.id for x in _walk(e) if isinstance(x, ir.Name)}
+
+
+def _atoms(f):
+    if isinstance(f, ir.Atom):
+        yield f
+    elif isinstance(f, ir.FNot):
+        yield from _atoms(f.operand)
+    elif isinstance(f, (ir.FAnd, ir.FOr, ir.FImplies)):
+        yield from _atoms(f.left)
+        yield from _atoms(f.right)
+    elif isinstance(f, ir.FQuant):
+        yield from _atoms(f.body)
+
+
+def check_domain(domain: ir.Domain) -> list[Diagnostic]:
+    return Checker(domain).run()
+
+
+def check_spec(path: str | Path) -> CheckedSpec:
+    """Parse, resolve and check; raise SpecError (with warnings too) if any error was found."""
+    domain, diags, sources = resolve(path)
+    if not any(d.severity == "error" for d in diags):
+        diags = diags + check_domain(domain)
+    else:
+        try:
+            diags = diags + check_domain(domain)
+        except Exception:  # a half-resolved domain may confuse later checks; resolution errors come first
+            pass
+    if any(d.severity == "error" for d in diags):
+        raise SpecError(diags, sources)
+    return CheckedSpec(domain=domain, warnings=diags, sources=sources)

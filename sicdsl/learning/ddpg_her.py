@@ -1,0 +1,864 @@
+"""Goal-conditioned DDPG with Hindsight Experience Replay (single file, CleanRL spirit).
+
+Follows OpenAI baselines' HER (Andrychowicz et al. 2017; Plappert et al. 2018):
+'future' relabelling with k = 4 done with numpy at sample time over whole stored
+episodes, running mean/std normalisers updated from relabelled samples of every new
+episode batch, polyak-averaged target networks updated after each cycle of
+gradient updates, an L2 penalty on actor actions, target-Q clipping to
+[-1/(1-gamma), 0], and the exploration of baselines (gaussian noise plus uniform
+random actions).
+
+Schedule: ``n_envs`` environments (a plain in-process list, stepped in lock-step)
+each play one episode of exactly ``episode_length`` steps; the episodes are stored,
+the normalisers updated, and then ``updates_per_step * n_envs * episode_length``
+gradient updates run (fractions carry over), followed by one target-network update
+(``target_update="cycle"``, as baselines) or one after every gradient update
+(``target_update="update"``).  With the defaults (2 envs x 50 steps, 0.4) that is
+baselines' cycle of 2 rollouts and 40 batches.
+
+Environment contract: gymnasium goal env (dict observation with ``observation``,
+``achieved_goal``, ``desired_goal``), actions in a Box (rescaled from [-1, 1]),
+``env.unwrapped.compute_reward(achieved, desired, info)`` vectorised over a leading
+axis, ``info["is_success"]`` at the final step defines success.  ``terminated`` is
+ignored: every episode runs exactly ``episode_length`` steps.
+"""
+
+from __future__ import annotations
+
+import collections
+import copy
+import csv
+import dataclasses
+import json
+import math
+import os
+import pathlib
+import time
+from dataclasses import dataclass
+from typing import Any, Callable, Literal
+
+import numpy as np
+import torch
+import torch.nn as nn
+
+from .checkpoint import (
+    METADATA_KEYS,
+    CheckpointError,
+    check_metadata,
+    load_arrays,
+    load_torch,
+    save_arrays,
+    save_torch,
+)
+
+__all__ = [
+    "DDPGHERConfig",
+    "Normalizer",
+    "HerReplayBuffer",
+    "her_indices",
+    "build_mlp",
+    "Policy",
+    "Trainer",
+    "CheckpointError",
+]
+
+POLICY_FORMAT = "sicdsl.ddpg_her.policy/1"
+CHECKPOINT_FORMAT = "sicdsl.ddpg_her.checkpoint/1"
+CSV_FIELDS = ("env_steps", "episodes", "updates", "eval_success", "train_success", "critic_loss", "actor_loss", "wall_s")
+
+
+# ----------------------------------------------------------------------------------------------
+# Configuration
+# ----------------------------------------------------------------------------------------------
+@dataclass
+class DDPGHERConfig:
+    """DDPG + HER hyper-parameters (defaults: OpenAI baselines HER for Fetch)."""
+
+    seed: int = 0
+    """Seed for network initialisation, exploration, replay sampling and environment resets."""
+    n_envs: int = 2
+    """Environments stepped in lock-step in this process; one rollout batch = one episode from each."""
+    episode_length: int | None = None
+    """Steps per episode T; None reads env.spec.max_episode_steps or env.unwrapped.episode_length."""
+    buffer_size: int = 1_000_000
+    """Replay capacity in transitions (stored as buffer_size // T whole episodes, FIFO)."""
+    batch_size: int = 256
+    """Transitions per gradient update."""
+    hidden_sizes: tuple[int, ...] = (256, 256, 256)
+    """Hidden layer widths of actor and critic MLPs (ReLU; actor output tanh)."""
+    actor_lr: float = 1e-3
+    """Adam learning rate of the actor."""
+    critic_lr: float = 1e-3
+    """Adam learning rate of the critic."""
+    gamma: float = 0.98
+    """Discount factor."""
+    polyak: float = 0.95
+    """Target network averaging: target <- polyak * target + (1 - polyak) * main."""
+    action_l2: float = 1.0
+    """Weight of the mean squared actor action added to the actor loss."""
+    noise_eps: float = 0.2
+    """Std of gaussian exploration noise added to actions in [-1, 1]."""
+    random_eps: float = 0.3
+    """Probability of replacing an exploration action by a uniform random action."""
+    relabel_strategy: Literal["future", "none"] = "future"
+    """HER goal selection: 'future' (achieved goal of a later step of the same episode) or 'none' (plain DDPG)."""
+    replay_k: int = 4
+    """Relabelled : original ratio for 'future'; relabel probability is 1 - 1/(1+k)."""
+    norm_clip: float = 5.0
+    """Normalised observations and goals are clipped to [-norm_clip, norm_clip]."""
+    norm_eps: float = 0.01
+    """Lower bound of the normaliser standard deviation."""
+    clip_obs: float = 200.0
+    """Raw observations and goals are clipped to [-clip_obs, clip_obs] before normalising."""
+    clip_target_q: bool = True
+    """Clip the TD target to [-1/(1-gamma), 0] (rewards are 0 / -1)."""
+    updates_per_step: float = 0.4
+    """Gradient updates per environment step (0.4 = baselines' 40 updates per 2 episodes of 50 steps)."""
+    target_update: Literal["cycle", "update"] = "cycle"
+    """Polyak-update targets once after each rollout batch's updates ('cycle', baselines) or after every update."""
+    torch_threads: int = 2
+    """torch.set_num_threads for this process (measured on the 2-core machine: 2 is ~10% faster than 1)."""
+    eval_every: int = 5_000
+    """Evaluate the deterministic policy every this many training env steps (0 disables periodic eval)."""
+    eval_episodes: int = 20
+    """Episodes per evaluation; success is info['is_success'] at the final step."""
+    checkpoint_every: int = 50_000
+    """Write checkpoint.pt, the replay buffer and policy.pt every this many env steps (0: only at the end)."""
+    train_success_window: int = 100
+    """Number of recent training episodes averaged for the reported training success."""
+
+
+# ----------------------------------------------------------------------------------------------
+# Normaliser
+# ----------------------------------------------------------------------------------------------
+class Normalizer:
+    """Running mean/std (parallel Welford in float64) with baselines' clipping.
+
+    ``normalize(x) = clip((clip(x, -clip_obs, clip_obs) - mean) / max(std, eps), -clip, clip)``.
+    Statistics are updated with ``clip(x, -clip_obs, clip_obs)``.
+    """
+
+    def __init__(self, size: int, eps: float = 0.01, clip: float = 5.0, clip_obs: float = 200.0):
+        self.size, self.eps, self.clip, self.clip_obs = int(size), float(eps), float(clip), float(clip_obs)
+        self.count = 0
+        self.mean64 = np.zeros(size, np.float64)
+        self.m2 = np.zeros(size, np.float64)
+        self._refresh()
+
+    @property
+    def std(self) -> np.ndarray:
+        var = self.m2 / self.count if self.count > 0 else np.ones(self.size)
+        return np.maximum(np.sqrt(var), self.eps)
+
+    def _refresh(self) -> None:
+        self.mean = self.mean64.astype(np.float32)
+        self.inv_std = (1.0 / self.std).astype(np.float32)
+
+    def update(self, x: np.ndarray) -> None:
+        x = np.clip(np.asarray(x, np.float64).reshape(-1, self.size), -self.clip_obs, self.clip_obs)
+        n = x.shape[0]
+        if n == 0:
+            return
+        bmean = x.mean(axis=0)
+        bm2 = ((x - bmean) ** 2).sum(axis=0)
+        tot = self.count + n
+        delta = bmean - self.mean64
+        self.mean64 = self.mean64 + delta * (n / tot)
+        self.m2 = self.m2 + bm2 + delta**2 * (self.count * n / tot)
+        self.count = tot
+        self._refresh()
+
+    def normalize(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Normalise ``x`` (float32 result); writes into ``out`` (may be a strided view) when given."""
+        if out is None:
+            out = np.empty(np.shape(x), np.float32)
+        np.clip(x, -self.clip_obs, self.clip_obs, out=out)
+        out -= self.mean
+        out *= self.inv_std
+        np.clip(out, -self.clip, self.clip, out=out)
+        return out
+
+    def state_dict(self) -> dict:
+        return {"count": int(self.count), "mean": torch.from_numpy(self.mean64.copy()), "m2": torch.from_numpy(self.m2.copy()),
+                "eps": self.eps, "clip": self.clip, "clip_obs": self.clip_obs}
+
+    def load_state_dict(self, state: dict) -> None:
+        mean = np.asarray(state["mean"].numpy(), np.float64)
+        if mean.shape != (self.size,):
+            raise ValueError(f"normaliser size {mean.shape} != {(self.size,)}")
+        self.count = int(state["count"])
+        self.mean64 = mean.copy()
+        self.m2 = np.asarray(state["m2"].numpy(), np.float64).copy()
+        self.eps, self.clip, self.clip_obs = float(state["eps"]), float(state["clip"]), float(state["clip_obs"])
+        self._refresh()
+
+    @classmethod
+    def from_state_dict(cls, state: dict) -> "Normalizer":
+        norm = cls(int(state["mean"].numel()), state["eps"], state["clip"], state["clip_obs"])
+        norm.load_state_dict(state)
+        return norm
+
+
+# ----------------------------------------------------------------------------------------------
+# Hindsight replay
+# ----------------------------------------------------------------------------------------------
+def her_indices(n_episodes: int, T: int, batch_size: int, future_p: float, rng: np.random.Generator):
+    """Vectorised 'future' sampling as in baselines' her_sampler.
+
+    Returns ``(ep, t, future_t, relabel)``: episode indices, time steps t in [0, T), for each a
+    future time step future_t uniform in [t+1, T] (an index into the T+1 achieved goals), and
+    the mask of samples whose goal is replaced by ``achieved_goal[ep, future_t]``.
+    """
+    ep = rng.integers(0, n_episodes, size=batch_size)
+    t = rng.integers(0, T, size=batch_size)
+    relabel = rng.random(batch_size) < future_p
+    future_t = t + 1 + (rng.random(batch_size) * (T - t)).astype(np.int64)
+    return ep, t, future_t, relabel
+
+
+def relabel_batch(o, ag, g, a, ep, t, future_t, relabel):
+    """Gather transitions ``(o, o2, ag2, g, a)`` for the given indices with relabelled goals."""
+    goals = g[ep, t]
+    goals[relabel] = ag[ep[relabel], future_t[relabel]]
+    return {"o": o[ep, t], "o2": o[ep, t + 1], "ag2": ag[ep, t + 1], "g": goals,
+            "a": None if a is None else a[ep, t]}
+
+
+class HerReplayBuffer:
+    """Whole episodes in arrays ``o[N, T+1, od]``, ``ag[N, T+1, gd]``, ``g[N, T, gd]``, ``a[N, T, ad]`` (FIFO).
+
+    ``reward_fn(achieved_goal, desired_goal) -> rewards`` (vectorised) recomputes rewards for
+    relabelled goals at sample time.
+    """
+
+    def __init__(self, obs_dim: int, goal_dim: int, act_dim: int, T: int, capacity_transitions: int,
+                 reward_fn: Callable[[np.ndarray, np.ndarray], np.ndarray], future_p: float):
+        self.T = int(T)
+        self.capacity = max(1, int(capacity_transitions) // self.T)
+        self.reward_fn, self.future_p = reward_fn, float(future_p)
+        self.dims = (int(obs_dim), int(goal_dim), int(act_dim))
+        # np.zeros maps lazily: untouched parts of a large buffer cost no memory.
+        self.o = np.zeros((self.capacity, T + 1, obs_dim), np.float32)
+        self.ag = np.zeros((self.capacity, T + 1, goal_dim), np.float32)
+        self.g = np.zeros((self.capacity, T, goal_dim), np.float32)
+        self.a = np.zeros((self.capacity, T, act_dim), np.float32)
+        self.n_stored = 0
+        self.ptr = 0
+
+    def __len__(self) -> int:
+        return self.n_stored * self.T
+
+    def store(self, o: np.ndarray, ag: np.ndarray, g: np.ndarray, a: np.ndarray) -> None:
+        """Store a batch of whole episodes (leading axis = episodes)."""
+        n = o.shape[0]
+        idx = (self.ptr + np.arange(n)) % self.capacity
+        self.o[idx], self.ag[idx], self.g[idx], self.a[idx] = o, ag, g, a
+        self.ptr = int((self.ptr + n) % self.capacity)
+        self.n_stored = int(min(self.capacity, self.n_stored + n))
+
+    def sample(self, batch_size: int, rng: np.random.Generator, return_indices: bool = False) -> dict:
+        """Sample transitions with 'future' relabelling; rewards recomputed with ``reward_fn``."""
+        ep, t, future_t, relabel = her_indices(self.n_stored, self.T, batch_size, self.future_p, rng)
+        batch = relabel_batch(self.o, self.ag, self.g, self.a, ep, t, future_t, relabel)
+        batch["r"] = np.asarray(self.reward_fn(batch["ag2"], batch["g"]), np.float32).reshape(batch_size)
+        if return_indices:
+            batch.update(ep=ep, t=t, future_t=future_t, relabel=relabel)
+        return batch
+
+    def state_arrays(self) -> dict[str, np.ndarray]:
+        """The filled part only, in storage order, plus the write pointer."""
+        n = self.n_stored
+        return {"o": self.o[:n], "ag": self.ag[:n], "g": self.g[:n], "a": self.a[:n],
+                "ptr": np.array(self.ptr, np.int64), "n_stored": np.array(n, np.int64)}
+
+    def load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
+        n = int(arrays["n_stored"])
+        if n > self.capacity:
+            raise ValueError(f"stored {n} episodes exceed the capacity of {self.capacity}")
+        for key in ("o", "ag", "g", "a"):
+            src, dst = arrays[key], getattr(self, key)
+            if src.shape != (n,) + dst.shape[1:]:
+                raise ValueError(f"replay array {key!r} has shape {src.shape}, expected {(n,) + dst.shape[1:]}")
+            dst[:n] = src
+        self.n_stored, self.ptr = n, int(arrays["ptr"])
+
+
+# ----------------------------------------------------------------------------------------------
+# Networks and the standalone policy
+# ----------------------------------------------------------------------------------------------
+def build_mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, tanh: bool = False) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    last = in_dim
+    for h in hidden:
+        layers += [nn.Linear(last, h), nn.ReLU()]
+        last = h
+    layers.append(nn.Linear(last, out_dim))
+    if tanh:
+        layers.append(nn.Tanh())
+    return nn.Sequential(*layers)
+
+
+def _obs_arrays(obs: dict) -> tuple[np.ndarray, np.ndarray]:
+    return np.asarray(obs["observation"], np.float32), np.asarray(obs["desired_goal"], np.float32)
+
+
+class Policy:
+    """Deterministic actor plus normalisers (no optimiser): ``Policy.load(path).act(obs_dict)``."""
+
+    def __init__(self, actor: nn.Module, o_norm: Normalizer, g_norm: Normalizer, action_low: np.ndarray,
+                 action_high: np.ndarray, hidden_sizes: tuple[int, ...], metadata: dict | None = None):
+        self.actor, self.o_norm, self.g_norm = actor.eval(), o_norm, g_norm
+        self.action_low = np.asarray(action_low, np.float32)
+        self.action_high = np.asarray(action_high, np.float32)
+        self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
+        self.metadata = dict(metadata or {})
+        self.obs_dim, self.goal_dim = o_norm.size, g_norm.size
+        self.act_dim = int(self.action_low.shape[0])
+
+    def normalized_input(self, observation: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        x = np.empty(observation.shape[:-1] + (self.obs_dim + self.goal_dim,), np.float32)
+        self.o_norm.normalize(observation, out=x[..., : self.obs_dim])
+        self.g_norm.normalize(goal, out=x[..., self.obs_dim:])
+        return x
+
+    def act_unit(self, observation: np.ndarray, goal: np.ndarray) -> np.ndarray:
+        """Actions in [-1, 1] for (batched or single) raw observation and goal arrays."""
+        x = torch.from_numpy(self.normalized_input(observation, goal))
+        with torch.inference_mode():
+            return self.actor(x).numpy()
+
+    def to_env_action(self, u: np.ndarray) -> np.ndarray:
+        return self.action_low + (u + 1.0) * 0.5 * (self.action_high - self.action_low)
+
+    def act(self, obs: dict) -> np.ndarray:
+        """Deterministic env action for one observation dict (or a dict of batched arrays)."""
+        return self.to_env_action(self.act_unit(*_obs_arrays(obs)))
+
+    def state_dict(self) -> dict:
+        return {"format": POLICY_FORMAT, "actor": self.actor.state_dict(), "hidden_sizes": list(self.hidden_sizes),
+                "o_norm": self.o_norm.state_dict(), "g_norm": self.g_norm.state_dict(),
+                "action_low": torch.from_numpy(self.action_low.copy()),
+                "action_high": torch.from_numpy(self.action_high.copy()), "metadata": self.metadata}
+
+    def save(self, path: str | os.PathLike) -> pathlib.Path:
+        return save_torch(self.state_dict(), path)
+
+    @classmethod
+    def load(cls, path: str | os.PathLike) -> "Policy":
+        state = load_torch(path)
+        if not isinstance(state, dict) or state.get("format") != POLICY_FORMAT:
+            raise CheckpointError(f"{path} is not a sicdsl DDPG+HER policy file")
+        o_norm, g_norm = Normalizer.from_state_dict(state["o_norm"]), Normalizer.from_state_dict(state["g_norm"])
+        low = state["action_low"].numpy()
+        actor = build_mlp(o_norm.size + g_norm.size, tuple(state["hidden_sizes"]), low.shape[0], tanh=True)
+        actor.load_state_dict(state["actor"])
+        return cls(actor, o_norm, g_norm, low, state["action_high"].numpy(), state["hidden_sizes"], state["metadata"])
+
+
+# ----------------------------------------------------------------------------------------------
+# Trainer
+# ----------------------------------------------------------------------------------------------
+def _episode_length(env, configured: int | None) -> int:
+    if configured:
+        return int(configured)
+    spec = getattr(env, "spec", None)
+    if spec is not None and getattr(spec, "max_episode_steps", None):
+        return int(spec.max_episode_steps)
+    length = getattr(env.unwrapped, "episode_length", None)
+    if length:
+        return int(length)
+    raise ValueError("episode length unknown: set DDPGHERConfig.episode_length, env.spec.max_episode_steps "
+                     "or env.unwrapped.episode_length")
+
+
+def _seed(base: int, stream: int, index: int) -> int:
+    """Independent, reproducible reset seed for (stream, index); stream 0 = training, 1 = evaluation."""
+    return int(np.random.SeedSequence([int(base), int(stream), int(index)]).generate_state(1)[0])
+
+
+def _to_float(value) -> float:
+    return float(np.asarray(value, dtype=np.float64).reshape(-1)[0])
+
+
+class Trainer:
+    """DDPG+HER trainer for one skill; see the module docstring for the schedule."""
+
+    def __init__(self, env_fn: Callable[[], Any], config: DDPGHERConfig, out_dir: pathlib.Path, metadata: dict,
+                 resume: bool = False, progress: bool = True, name: str = "skill"):
+        self.env_fn, self.cfg, self.name, self.progress = env_fn, config, name, progress
+        self.out_dir = pathlib.Path(out_dir)
+        self.out_dir.mkdir(parents=True, exist_ok=True)
+        self.metadata = dict(metadata or {})
+        self.ckpt_path = self.out_dir / "checkpoint.pt"
+        self.policy_path = self.out_dir / "policy.pt"
+        self.csv_path = self.out_dir / "progress.csv"
+        self._log_file = open(self.out_dir / "train.log", "a", buffering=1)
+        cfg = config
+        if cfg.n_envs < 1 or cfg.batch_size < 1:
+            raise ValueError("n_envs and batch_size must be >= 1")
+        torch.set_num_threads(int(cfg.torch_threads))
+
+        # Environments: a plain list stepped in lock-step (cheaper than a subprocess vector env on 2 cores).
+        self.envs = [env_fn() for _ in range(cfg.n_envs)]
+        self._eval_envs: list | None = None
+        env0 = self.envs[0]
+        self.T = _episode_length(env0, cfg.episode_length)
+        space = getattr(env0, "observation_space", None)
+        if space is not None and hasattr(space, "spaces") and "observation" in space.spaces:
+            self.obs_dim = int(np.prod(space["observation"].shape))
+            self.goal_dim = int(np.prod(space["desired_goal"].shape))
+        else:
+            o, _ = env0.reset(seed=_seed(cfg.seed, 2, 0))
+            self.obs_dim, self.goal_dim = int(np.size(o["observation"])), int(np.size(o["desired_goal"]))
+        self.act_dim = int(np.prod(env0.action_space.shape))
+        low = np.broadcast_to(np.asarray(env0.action_space.low, np.float32), (self.act_dim,))
+        high = np.broadcast_to(np.asarray(env0.action_space.high, np.float32), (self.act_dim,))
+        if not (np.all(np.isfinite(low)) and np.all(np.isfinite(high))):
+            raise ValueError("action space must be bounded")
+        self._compute_reward = env0.unwrapped.compute_reward
+
+        # Networks, targets and optimisers.
+        torch.manual_seed(cfg.seed)
+        D = self.obs_dim + self.goal_dim
+        hidden = tuple(cfg.hidden_sizes)
+        self.actor = build_mlp(D, hidden, self.act_dim, tanh=True)
+        self.critic = build_mlp(D + self.act_dim, hidden, 1)
+        self.actor_targ, self.critic_targ = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
+        for p in [*self.actor_targ.parameters(), *self.critic_targ.parameters()]:
+            p.requires_grad_(False)
+        self._actor_params = list(self.actor.parameters())
+        self._main_params = self._actor_params + list(self.critic.parameters())
+        self._targ_params = list(self.actor_targ.parameters()) + list(self.critic_targ.parameters())
+        self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
+        self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
+        self.o_norm = Normalizer(self.obs_dim, cfg.norm_eps, cfg.norm_clip, cfg.clip_obs)
+        self.g_norm = Normalizer(self.goal_dim, cfg.norm_eps, cfg.norm_clip, cfg.clip_obs)
+        self.policy = Policy(self.actor, self.o_norm, self.g_norm, low, high, hidden, self.metadata)
+        self.actor.train()  # Policy() put it in eval mode; no dropout/batchnorm, so only cosmetic.
+
+        self.future_p = 1.0 - 1.0 / (1.0 + cfg.replay_k) if cfg.relabel_strategy == "future" else 0.0
+        self.buffer = HerReplayBuffer(self.obs_dim, self.goal_dim, self.act_dim, self.T, cfg.buffer_size,
+                                      self._reward_fn, self.future_p)
+        self.rng = np.random.default_rng(cfg.seed)
+
+        # Preallocated update tensors; the numpy views are filled in place (no copies into torch).
+        B = cfg.batch_size
+        self._x, self._x2 = torch.zeros(B, D), torch.zeros(B, D)
+        self._xa, self._r = torch.zeros(B, D + self.act_dim), torch.zeros(B, 1)
+        self._x_np, self._x2_np, self._xa_np, self._r_np = (t.numpy() for t in (self._x, self._x2, self._xa, self._r))
+        self._loss_acc = torch.zeros(2)
+        self._q_lo = -1.0 / (1.0 - cfg.gamma) if cfg.clip_target_q else -math.inf
+        self._q_hi = 0.0 if cfg.clip_target_q else math.inf
+
+        # Counters and histories (all saved in checkpoints).
+        self.env_steps = self.episodes = self.updates = 0
+        self._update_credit = 0.0
+        self._wall_before = 0.0
+        self.eval_history: list[dict] = []
+        self.csv_rows: list[dict] = []
+        self._recent_success: collections.deque = collections.deque(maxlen=cfg.train_success_window)
+        self._since_row = {"closs": 0.0, "aloss": 0.0, "n": 0}
+        self._writer = None
+        self._t_start = time.perf_counter()
+
+        if resume and self.ckpt_path.exists():
+            self._restore()
+        else:
+            if resume:
+                self._log(f"resume requested but no checkpoint at {self.ckpt_path}; starting fresh")
+            elif self.ckpt_path.exists():
+                self._log(f"starting fresh (resume=False): removing old checkpoint {self.ckpt_path}")
+            self._remove_checkpoint_files()
+            self._write_csv()
+        self._log(f"{name}: obs_dim={self.obs_dim} goal_dim={self.goal_dim} act_dim={self.act_dim} T={self.T} "
+                  f"n_envs={cfg.n_envs} env_steps={self.env_steps}")
+
+    # ---------------------------------------------------------------- helpers
+    def _log(self, msg: str, level: int = 20) -> None:
+        import logging
+
+        logging.getLogger("sicdsl.learning").log(level, msg)
+        self._log_file.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {msg}\n")
+
+    def _reward_fn(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        return self._compute_reward(achieved, desired, {})
+
+    @property
+    def wall_s(self) -> float:
+        return self._wall_before + (time.perf_counter() - self._t_start)
+
+    def _eval_env_list(self) -> list:
+        if self._eval_envs is None:
+            self._eval_envs = [self.env_fn() for _ in range(min(self.cfg.n_envs, max(1, self.cfg.eval_episodes)))]
+        return self._eval_envs
+
+    # ---------------------------------------------------------------- acting
+    def _noisy(self, u: np.ndarray) -> np.ndarray:
+        """Baselines exploration: gaussian noise, clip, then with prob random_eps a uniform random action."""
+        cfg = self.cfg
+        u = np.clip(u + cfg.noise_eps * self.rng.standard_normal(u.shape, dtype=np.float32), -1.0, 1.0)
+        rand = self.rng.random(u.shape[0]) < cfg.random_eps
+        u[rand] = self.rng.uniform(-1.0, 1.0, size=(int(rand.sum()), u.shape[1]))
+        return u
+
+    def act(self, obs: dict, deterministic: bool = True) -> np.ndarray:
+        """Env action for one observation dict; exploration noise unless ``deterministic``."""
+        o, g = _obs_arrays(obs)
+        u = self.policy.act_unit(o.reshape(1, -1), g.reshape(1, -1))
+        if not deterministic:
+            u = self._noisy(u)
+        return self.policy.to_env_action(u[0])
+
+    def _run_episodes(self, envs: list, seeds: list[int], explore: bool):
+        """One episode in each of ``envs`` in lock-step; returns episode arrays and final successes."""
+        n, T = len(envs), self.T
+        o = np.empty((n, T + 1, self.obs_dim), np.float32)
+        ag = np.empty((n, T + 1, self.goal_dim), np.float32)
+        g = np.empty((n, T, self.goal_dim), np.float32)
+        a = np.empty((n, T, self.act_dim), np.float32)
+        success = np.zeros(n, np.float32)
+        for i, (env, seed) in enumerate(zip(envs, seeds)):
+            ob, _ = env.reset(seed=seed)
+            o[i, 0], ag[i, 0], g[i, 0] = ob["observation"], ob["achieved_goal"], ob["desired_goal"]
+        for t in range(T):
+            u = self.policy.act_unit(o[:, t], g[:, t])
+            if explore:
+                u = self._noisy(u)
+            a[:, t] = u
+            act = self.policy.to_env_action(u)
+            for i, env in enumerate(envs):
+                ob, _, _, _, info = env.step(act[i])
+                o[i, t + 1], ag[i, t + 1] = ob["observation"], ob["achieved_goal"]
+                if t + 1 < T:
+                    g[i, t + 1] = ob["desired_goal"]
+                else:
+                    success[i] = _to_float(info.get("is_success", 0.0))
+        return o, ag, g, a, success
+
+    def evaluate(self, n_episodes: int) -> float:
+        """Success rate of the deterministic policy over ``n_episodes`` (fixed evaluation seeds)."""
+        envs = self._eval_env_list()
+        successes = []
+        while len(successes) < n_episodes:
+            k = min(len(envs), n_episodes - len(successes))
+            seeds = [_seed(self.cfg.seed, 1, len(successes) + i) for i in range(k)]
+            successes.extend(self._run_episodes(envs[:k], seeds, explore=False)[4].tolist())
+        return float(np.mean(successes)) if successes else 0.0
+
+    # ---------------------------------------------------------------- learning
+    def _store(self, o, ag, g, a) -> None:
+        self.buffer.store(o, ag, g, a)
+        # Baselines: update the normalisers from relabelled samples of the new episodes.
+        n = o.shape[0]
+        ep, t, future_t, relabel = her_indices(n, self.T, n * self.T, self.future_p, self.rng)
+        batch = relabel_batch(o, ag, g, None, ep, t, future_t, relabel)
+        self.o_norm.update(batch["o"])
+        self.g_norm.update(batch["g"])
+
+    def _fill_batch(self) -> None:
+        b = self.buffer.sample(self.cfg.batch_size, self.rng)
+        od, D = self.obs_dim, self.obs_dim + self.goal_dim
+        x, x2 = self._x_np, self._x2_np
+        self.o_norm.normalize(b["o"], out=x[:, :od])
+        self.g_norm.normalize(b["g"], out=x[:, od:])
+        self.o_norm.normalize(b["o2"], out=x2[:, :od])
+        x2[:, od:] = x[:, od:]
+        self._xa_np[:, :D] = x
+        self._xa_np[:, D:] = b["a"]
+        self._r_np[:, 0] = b["r"]
+
+    def update(self, n_updates: int = 1) -> tuple[float, float]:
+        """``n_updates`` gradient updates (critic then actor), then target update(s) per ``target_update``.
+
+        Returns the mean critic and actor losses.
+        """
+        cfg = self.cfg
+        if n_updates <= 0 or self.buffer.n_stored == 0:
+            return float("nan"), float("nan")
+        x, x2, xa, r = self._x, self._x2, self._xa, self._r
+        acc = self._loss_acc.zero_()
+        per_update = cfg.target_update == "update"
+        for _ in range(n_updates):
+            self._fill_batch()
+            with torch.no_grad():
+                q2 = self.critic_targ(torch.cat([x2, self.actor_targ(x2)], dim=1))
+                y = (r + cfg.gamma * q2).clamp_(self._q_lo, self._q_hi)
+            critic_loss = (self.critic(xa) - y).pow(2).mean()
+            self.critic_opt.zero_grad(set_to_none=True)
+            critic_loss.backward()
+            self.critic_opt.step()
+
+            pi = self.actor(x)
+            actor_loss = -self.critic(torch.cat([x, pi], dim=1)).mean() + cfg.action_l2 * pi.pow(2).mean()
+            self.actor_opt.zero_grad(set_to_none=True)
+            actor_loss.backward(inputs=self._actor_params)  # no gradients into the critic's weights
+            self.actor_opt.step()
+            with torch.no_grad():
+                acc[0] += critic_loss
+                acc[1] += actor_loss
+                if per_update:
+                    torch._foreach_lerp_(self._targ_params, self._main_params, 1.0 - cfg.polyak)
+        if not per_update:
+            with torch.no_grad():
+                torch._foreach_lerp_(self._targ_params, self._main_params, 1.0 - cfg.polyak)
+        self.updates += n_updates
+        closs, aloss = (acc / n_updates).tolist()
+        return closs, aloss
+
+    # ---------------------------------------------------------------- main loop
+    def train(self, total_env_steps: int) -> dict:
+        """Train until ``env_steps >= total_env_steps`` (an absolute count: a resumed run continues to it)."""
+        from tqdm.auto import tqdm
+
+        cfg = self.cfg
+        steps_per_batch = cfg.n_envs * self.T
+        start_steps, t0 = self.env_steps, time.perf_counter()
+        writer = self._tb()
+        next_eval = self._next_multiple(cfg.eval_every)
+        next_ckpt = self._next_multiple(cfg.checkpoint_every)
+        bar = tqdm(total=total_env_steps, initial=min(self.env_steps, total_env_steps), desc=self.name, unit="step",
+                   disable=not self.progress, dynamic_ncols=True, smoothing=0.05)
+        try:
+            while self.env_steps < total_env_steps:
+                seeds = [_seed(cfg.seed, 0, self.episodes + i) for i in range(cfg.n_envs)]
+                o, ag, g, a, success = self._run_episodes(self.envs, seeds, explore=True)
+                self._store(o, ag, g, a)
+                self._recent_success.extend(success.tolist())
+                self.env_steps += steps_per_batch
+                self.episodes += cfg.n_envs
+
+                self._update_credit += cfg.updates_per_step * steps_per_batch
+                n_upd = int(self._update_credit + 1e-9)
+                self._update_credit -= n_upd
+                if n_upd:
+                    closs, aloss = self.update(n_upd)
+                    acc = self._since_row
+                    acc["closs"] += closs * n_upd
+                    acc["aloss"] += aloss * n_upd
+                    acc["n"] += n_upd
+
+                if cfg.eval_every and self.env_steps >= next_eval:
+                    self._evaluate_and_log(writer)
+                    next_eval = self._next_multiple(cfg.eval_every)
+                if cfg.checkpoint_every and self.env_steps >= next_ckpt:
+                    self.save_checkpoint()
+                    next_ckpt = self._next_multiple(cfg.checkpoint_every)
+                bar.update(min(self.env_steps, total_env_steps) - bar.n)
+                bar.set_postfix(ep=self.episodes, train=f"{self.train_success:.2f}",
+                                eval=f"{self.eval_history[-1]['success']:.2f}" if self.eval_history else "-",
+                                refresh=False)
+            if not self.eval_history or self.eval_history[-1]["env_steps"] != self.env_steps:
+                self._evaluate_and_log(writer)
+            self.save_checkpoint()
+        finally:
+            bar.close()
+            writer.flush()
+        dt = time.perf_counter() - t0
+        summary = self.summary()
+        summary.update(session_wall_s=dt, session_env_steps=self.env_steps - start_steps,
+                       session_env_steps_per_s=(self.env_steps - start_steps) / dt if dt > 0 else float("nan"))
+        self._plot_learning_curve()
+        save_text = json.dumps(summary, indent=2, default=str)
+        from .checkpoint import atomic_write
+
+        atomic_write(self.out_dir / "summary.json", lambda f: f.write(save_text.encode()))
+        self._log(f"{self.name}: done at {self.env_steps} env steps, final success {summary['final_success']}, "
+                  f"t80 {summary['t80']}")
+        return summary
+
+    def _next_multiple(self, every: int) -> int:
+        return (self.env_steps // every + 1) * every if every else 0
+
+    @property
+    def train_success(self) -> float:
+        return float(np.mean(self._recent_success)) if self._recent_success else 0.0
+
+    @property
+    def t80(self) -> int | None:
+        for rec in self.eval_history:
+            if rec["success"] >= 0.8:
+                return int(rec["env_steps"])
+        return None
+
+    def summary(self) -> dict:
+        return {"name": self.name, "env_steps": self.env_steps, "episodes": self.episodes, "updates": self.updates,
+                "final_success": self.eval_history[-1]["success"] if self.eval_history else None,
+                "best_success": max((r["success"] for r in self.eval_history), default=None),
+                "t80": self.t80, "wall_s": self.wall_s, "train_success": self.train_success,
+                "eval_history": [dict(r) for r in self.eval_history],
+                "out_dir": str(self.out_dir), "policy_path": str(self.policy_path),
+                "checkpoint_path": str(self.ckpt_path)}
+
+    def _evaluate_and_log(self, writer) -> None:
+        success = self.evaluate(self.cfg.eval_episodes)
+        self.eval_history.append({"env_steps": self.env_steps, "success": success, "wall_s": self.wall_s})
+        acc = self._since_row
+        n = acc["n"]
+        row = {"env_steps": self.env_steps, "episodes": self.episodes, "updates": self.updates,
+               "eval_success": success, "train_success": self.train_success,
+               "critic_loss": acc["closs"] / n if n else float("nan"),
+               "actor_loss": acc["aloss"] / n if n else float("nan"), "wall_s": round(self.wall_s, 3)}
+        self._since_row = {"closs": 0.0, "aloss": 0.0, "n": 0}
+        self.csv_rows.append(row)
+        with open(self.csv_path, "a", newline="") as f:
+            csv.DictWriter(f, CSV_FIELDS).writerow(row)
+        for key in ("eval_success", "train_success", "critic_loss", "actor_loss"):
+            writer.add_scalar(f"{self.name}/{key}", row[key], self.env_steps)
+        writer.add_scalar(f"{self.name}/updates", self.updates, self.env_steps)
+
+    def _write_csv(self) -> None:
+        with open(self.csv_path, "w", newline="") as f:
+            w = csv.DictWriter(f, CSV_FIELDS)
+            w.writeheader()
+            w.writerows(self.csv_rows)
+
+    def _tb(self):
+        if self._writer is None:
+            from torch.utils.tensorboard import SummaryWriter
+
+            # purge_step drops events logged after the checkpoint by an interrupted run.
+            self._writer = SummaryWriter(str(self.out_dir / "tb"), purge_step=self.env_steps or None)
+        return self._writer
+
+    def _plot_learning_curve(self) -> None:
+        from matplotlib.backends.backend_agg import FigureCanvasAgg
+        from matplotlib.figure import Figure
+
+        fig = Figure(figsize=(6, 4), dpi=100)
+        FigureCanvasAgg(fig)
+        ax = fig.add_subplot(1, 1, 1)
+        rows = self.csv_rows
+        if rows:
+            steps = [r["env_steps"] for r in rows]
+            ax.plot(steps, [r["eval_success"] for r in rows], marker="o", label="eval success (deterministic)")
+            ax.plot(steps, [r["train_success"] for r in rows], alpha=0.6, label="train success (exploring)")
+        if self.t80 is not None:
+            ax.axvline(self.t80, color="gray", linestyle="--", label=f"t80 = {self.t80}")
+        ax.set_xlabel("environment steps")
+        ax.set_ylabel("success rate")
+        ax.set_ylim(-0.02, 1.02)
+        ax.set_title(self.name)
+        ax.grid(alpha=0.3)
+        ax.legend(loc="lower right")
+        fig.tight_layout()
+        tmp = self.out_dir / ".learning_curve.png.tmp"
+        fig.savefig(tmp, format="png")
+        os.replace(tmp, self.out_dir / "learning_curve.png")
+
+    # ---------------------------------------------------------------- checkpoints
+    def _dims(self) -> dict:
+        return {"obs_dim": self.obs_dim, "goal_dim": self.goal_dim, "act_dim": self.act_dim, "episode_length": self.T}
+
+    def _replay_files(self) -> list[pathlib.Path]:
+        return sorted(self.out_dir.glob("replay_*.npz"))
+
+    def _remove_checkpoint_files(self) -> None:
+        for p in [self.ckpt_path, *self._replay_files()]:
+            p.unlink(missing_ok=True)
+
+    def save_policy(self, path: str | os.PathLike | None = None) -> pathlib.Path:
+        return self.policy.save(path or self.policy_path)
+
+    def save_checkpoint(self) -> pathlib.Path:
+        """Atomically write the replay buffer, then checkpoint.pt (which names it), then policy.pt.
+
+        A crash at any point leaves the previous checkpoint and the replay file it names intact.
+        """
+        replay_name = f"replay_{self.env_steps:012d}.npz"
+        arrays = dict(self.buffer.state_arrays(), env_steps=np.array(self.env_steps, np.int64))
+        save_arrays(self.out_dir / replay_name, arrays)
+        state = {
+            "format": CHECKPOINT_FORMAT,
+            "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
+            "actor_targ": self.actor_targ.state_dict(), "critic_targ": self.critic_targ.state_dict(),
+            "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
+            "o_norm": self.o_norm.state_dict(), "g_norm": self.g_norm.state_dict(),
+            "config": dataclasses.asdict(self.cfg), "metadata": self.metadata, "dims": self._dims(),
+            "counters": {"env_steps": self.env_steps, "episodes": self.episodes, "updates": self.updates,
+                         "update_credit": float(self._update_credit), "wall_s": float(self.wall_s)},
+            "rng": {"numpy": _plain(self.rng.bit_generator.state), "torch": torch.get_rng_state()},
+            "eval_history": [dict(r) for r in self.eval_history], "csv_rows": [dict(r) for r in self.csv_rows],
+            "recent_success": [float(s) for s in self._recent_success], "since_row": dict(self._since_row),
+            "replay_file": replay_name, "replay_episodes": self.buffer.n_stored,
+        }
+        save_torch(state, self.ckpt_path)
+        for p in self._replay_files():
+            if p.name != replay_name:
+                p.unlink(missing_ok=True)
+        self.save_policy()
+        return self.ckpt_path
+
+    def _restore(self) -> None:
+        path = self.ckpt_path
+        state = load_torch(path)
+        if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+            raise CheckpointError(f"checkpoint {path} is corrupt or truncated: not a sicdsl DDPG+HER checkpoint")
+        check_metadata(state.get("metadata", {}), self.metadata, path, METADATA_KEYS)
+        check_metadata(state.get("dims", {}), self._dims(), path, ("obs_dim", "goal_dim", "act_dim", "episode_length"))
+        old_cfg, new_cfg = state.get("config", {}), dataclasses.asdict(self.cfg)
+        check_metadata(old_cfg, new_cfg, path, ("hidden_sizes", "buffer_size"))
+        changed = [k for k in new_cfg if k in old_cfg and list(np.atleast_1d(old_cfg[k])) != list(np.atleast_1d(new_cfg[k]))]
+        if changed:
+            self._log(f"resuming with changed config fields: " +
+                      ", ".join(f"{k}: {old_cfg[k]!r} -> {new_cfg[k]!r}" for k in changed), level=30)
+        replay_path = self.out_dir / state["replay_file"]
+        if not replay_path.exists():
+            raise CheckpointError(f"checkpoint {path} is corrupt or truncated: its replay buffer {replay_path} is missing")
+        arrays = load_arrays(replay_path)
+        try:
+            if int(arrays["env_steps"]) != int(state["counters"]["env_steps"]):
+                raise ValueError("replay buffer was written at a different step")
+            for key in ("actor", "critic", "actor_targ", "critic_targ"):
+                getattr(self, key).load_state_dict(state[key])
+            self.actor_opt.load_state_dict(state["actor_opt"])
+            self.critic_opt.load_state_dict(state["critic_opt"])
+            self.o_norm.load_state_dict(state["o_norm"])
+            self.g_norm.load_state_dict(state["g_norm"])
+            self.buffer.load_state_arrays(arrays)
+            c = state["counters"]
+            self.env_steps, self.episodes, self.updates = int(c["env_steps"]), int(c["episodes"]), int(c["updates"])
+            self._update_credit, self._wall_before = float(c["update_credit"]), float(c["wall_s"])
+            self.rng.bit_generator.state = state["rng"]["numpy"]
+            torch.set_rng_state(state["rng"]["torch"])
+            self.eval_history = [dict(r) for r in state["eval_history"]]
+            self.csv_rows = [dict(r) for r in state["csv_rows"]]
+            self._recent_success.extend(state["recent_success"])
+            self._since_row = dict(state["since_row"])
+        except (KeyError, ValueError, RuntimeError, TypeError) as exc:
+            raise CheckpointError(f"checkpoint {path} is corrupt or truncated: {type(exc).__name__}: {exc}") from exc
+        self._t_start = time.perf_counter()
+        self._write_csv()  # drop rows an interrupted run logged after this checkpoint
+        self._log(f"resumed from {path} at {self.env_steps} env steps, {self.episodes} episodes, {self.updates} updates")
+
+    # ---------------------------------------------------------------- cleanup
+    def close(self) -> None:
+        for env in self.envs + (self._eval_envs or []):
+            try:
+                env.close()
+            except Exception:  # noqa: BLE001 - closing is best effort
+                pass
+        self.envs, self._eval_envs = [], None
+        if self._writer is not None:
+            self._writer.close()
+            self._writer = None
+        if not self._log_file.closed:
+            self._log_file.close()
+
+    def __enter__(self) -> "Trainer":
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def _plain(obj):
+    """numpy RNG state -> plain Python ints/strs/dicts (accepted by weights_only loading)."""
+    if isinstance(obj, dict):
+        return {str(k): _plain(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_plain(v) for v in obj]
+    if isinstance(obj, np.ndarray):
+        return obj.tolist()
+    if isinstance(obj, np.integer):
+        return int(obj)
+    return obj

@@ -1,0 +1,189 @@
+"""Goal encodings: effect literals -> (achieved, desired) vectors and a pure reward.
+
+Definition 1 rewards membership of the goal set; HER needs a reward of
+(achieved, desired) alone. Each constraint of an effect literal's grounding
+gets a slice of the goal vector, a tolerance ε and a sampler that draws the
+desired value from the goal set shrunk by ε, so that reaching it within ε
+implies the literal:
+
+| grounding form                | achieved                 | desired                                  | default ε |
+|-------------------------------|--------------------------|------------------------------------------|-----------|
+| distance(a, b) <= r, b a body | a - b (moves with b)     | offset in the ball of radius r - ε       | min(5 cm, r) |
+| distance(a, o.goal) <= r      | a (absolute)             | o.goal + offset in the ball r - ε        | min(5 cm, r) |
+| distance(a, b) >= r           | a - b                    | offset at radius r + ε .. r + ε + span   | 5 cm      |
+| height(p) >= h  (or <= h)     | p.z                      | h + ε .. h + ε + span (mirrored for <=)  | 2 cm      |
+| contact(...) / not contact    | 1 or 0                   | 1 or 0                                   | 0.5       |
+| any other scalar term vs c    | the term                 | inside the interval shrunk by ε          | 1 cm      |
+
+A predicate overrides ε, frame and span with `with { tol = 3 cm  frame = "absolute"  span = 10 cm }`.
+Negative effects implied by a positive one (close_to excludes away_from) get no slice.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from compilers.dmc.evaluate import evaluate
+from compilers.dmc.labelling import contact_mask
+from compilers.dmc.state import POINT_ATTRS, SceneIndex, Snapshot
+from sicdsl import ir
+from sicdsl.errors import SicError
+from sicdsl.language import groundings as G
+
+
+class EncodingError(SicError):
+    pass
+
+
+@dataclass
+class GoalSlice:
+    literal: str           # e.g. "close_to(grip, a)" or "not released(grip)"
+    constraint: G.Constraint
+    kind: str              # rel_ball | abs_ball | rel_shell | height | contact | scalar
+    start: int
+    dim: int
+    tol: float
+    radius: float = 0.0    # ball radius (r - tol), or shell inner radius
+    lo: float = 0.0        # desired range for height/scalar/shell
+    hi: float = 0.0
+    rows: tuple[int, ...] = ()  # point rows read (a, b) or (p,)
+    mask: int = -1         # contact mask index
+
+
+def _prop(pred: ir.Predicate, name: str):
+    for p in pred.encoding:
+        if p.name == name:
+            return p.value if isinstance(p.value, str) else float(G.const_value(p.value))
+    return None
+
+
+class GoalEncoding:
+    """The goal vector of a set of ground literals in one scene."""
+
+    def __init__(self, domain: ir.Domain, literals: list[tuple[str, tuple[str, ...], bool]], idx: SceneIndex):
+        self.idx = idx
+        self.slices: list[GoalSlice] = []
+        self.masks: list[np.ndarray] = []
+        E = len(idx.names)
+        row = lambda p: POINT_ATTRS.index(p.attr) * E + idx.entity[p.var]  # noqa: E731
+        cons = {}
+        for pred_name, args, positive in literals:
+            pred = domain.predicates[pred_name]
+            cs = G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, args)}) if pred.grounding else None
+            cons[(pred_name, args, positive)] = (pred, cs)
+        positives = [cs for (n, a, pos), (_, cs) in cons.items() if pos and cs]
+        start = 0
+        for (pred_name, args, positive), (pred, cs) in cons.items():
+            text = f"{pred_name}({', '.join(args)})" if positive else f"not {pred_name}({', '.join(args)})"
+            if cs is None:
+                raise EncodingError(f"effect `{text}` has no goal encoding: the grounding of `{pred_name}` is not a conjunction "
+                                    "of distance, height, scalar and contact conditions")
+            if not positive:
+                if any(G.mutually_exclusive(p, cs) for p in positives):
+                    continue  # implied by a positive effect
+                if len(cs) != 1 or G.negate(cs[0]) is None:
+                    raise EncodingError(f"effect `{text}` has no goal encoding: only the negation of a single condition can be encoded")
+                cs = [G.negate(cs[0])]
+            tol_o, frame_o, span_o = _prop(pred, "tol"), _prop(pred, "frame"), _prop(pred, "span")
+            for c in cs:
+                sl = self._slice(text, c, start, row, tol_o, frame_o, span_o)
+                self.slices.append(sl)
+                start += sl.dim
+        self.dim = start
+        self.tols = np.array([s.tol for s in self.slices])
+        self._contact_masks = np.array(self.masks, dtype=bool).reshape(len(self.masks), idx.n_parts, idx.n_parts)
+
+    def _slice(self, text, c, start, row, tol_o, frame_o, span_o) -> GoalSlice:
+        r = c.range if not isinstance(c, G.Contact) else None
+        if isinstance(c, G.Distance):
+            a, b = c.a, c.b
+            if a.attr == "goal" and b.attr != "goal":
+                a, b = b, a
+            frame = frame_o or ("absolute" if b.attr == "goal" else "relative")
+            if r.hi != G.INF and r.lo <= 0:
+                tol = tol_o or min(0.05, r.hi)
+                return GoalSlice(text, c, "abs_ball" if frame == "absolute" else "rel_ball", start, 3, tol,
+                                 radius=max(r.hi - tol, 0.0), rows=(row(a), row(b)))
+            if r.hi == G.INF:
+                tol = tol_o or 0.05
+                span = span_o or 0.05
+                return GoalSlice(text, c, "rel_shell", start, 3, tol, lo=r.lo + tol, hi=r.lo + tol + span, rows=(row(a), row(b)))
+            raise EncodingError(f"effect `{text}`: a distance band ({r}) has no default goal encoding")
+        if isinstance(c, (G.Height, G.Scalar)):
+            tol = tol_o or (0.02 if isinstance(c, G.Height) else 0.01)
+            span = span_o or 0.1
+            if r.hi == G.INF:
+                lo, hi = r.lo + tol, r.lo + tol + span
+            elif r.lo == -G.INF:
+                lo, hi = r.hi - tol - span, r.hi - tol
+            else:
+                lo, hi = r.lo + tol, r.hi - tol
+                if lo > hi:
+                    raise EncodingError(f"effect `{text}`: the interval {r} is narrower than twice its tolerance {tol:g}")
+            rows = (row(c.p),) if isinstance(c, G.Height) else ()
+            return GoalSlice(text, c, "height" if isinstance(c, G.Height) else "scalar", start, 1, tol, lo=lo, hi=hi, rows=rows)
+        # contact
+        self.masks.append(contact_mask(self.idx, c))
+        return GoalSlice(text, c, "contact", start, 1, 0.5, lo=float(c.positive), hi=float(c.positive), mask=len(self.masks) - 1)
+
+    # ---- vectors -------------------------------------------------------------
+    def achieved(self, s: Snapshot) -> np.ndarray:
+        out = np.empty(self.dim)
+        for sl in self.slices:
+            k = sl.start
+            if sl.kind == "rel_ball" or sl.kind == "rel_shell":
+                out[k:k + 3] = s.points[sl.rows[0]] - s.points[sl.rows[1]]
+            elif sl.kind == "abs_ball":
+                out[k:k + 3] = s.points[sl.rows[0]]
+            elif sl.kind == "height":
+                out[k] = s.points[sl.rows[0], 2]
+            elif sl.kind == "scalar":
+                out[k] = float(evaluate(sl.constraint.expr, {}, s, self.idx))
+            else:
+                touching = bool((self._contact_masks[sl.mask] & s.contacts).any())
+                out[k] = float(touching)
+        return out
+
+    def sample_desired(self, s: Snapshot, rng: np.random.Generator) -> np.ndarray:
+        """A goal inside the effects' goal set shrunk by ε (absolute slices read the static point from `s`)."""
+        out = np.empty(self.dim)
+        for sl in self.slices:
+            k = sl.start
+            if sl.kind in ("rel_ball", "abs_ball"):
+                off = _in_ball(rng, sl.radius)
+                out[k:k + 3] = off + (s.points[sl.rows[1]] if sl.kind == "abs_ball" else 0.0)
+            elif sl.kind == "rel_shell":
+                d = rng.normal(size=3)
+                d[2] = abs(d[2])  # away upwards: below the table is no place for a gripper
+                out[k:k + 3] = d / np.linalg.norm(d) * rng.uniform(sl.lo, sl.hi)
+            elif sl.kind in ("height", "scalar"):
+                out[k] = rng.uniform(sl.lo, sl.hi)
+            else:
+                out[k] = sl.lo
+        return out
+
+    def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info=None) -> np.ndarray:
+        """0 where every slice of `achieved` is within its ε of `desired`, else -1. Vectorised, pure."""
+        return -(~self.success(achieved, desired)).astype(np.float64)
+
+    def success(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
+        a, d = np.asarray(achieved, dtype=np.float64), np.asarray(desired, dtype=np.float64)
+        ok = None
+        for sl in self.slices:
+            diff = a[..., sl.start:sl.start + sl.dim] - d[..., sl.start:sl.start + sl.dim]
+            dist = np.sqrt((diff * diff).sum(axis=-1))
+            r = dist <= sl.tol
+            ok = r if ok is None else ok & r
+        return ok if ok is not None else np.ones(a.shape[:-1], dtype=bool)
+
+    def describe(self) -> list[dict]:
+        return [{"literal": s.literal, "kind": s.kind, "slice": [s.start, s.start + s.dim], "tol": s.tol} for s in self.slices]
+
+
+def _in_ball(rng: np.random.Generator, r: float) -> np.ndarray:
+    if r <= 0:
+        return np.zeros(3)
+    d = rng.normal(size=3)
+    return d / np.linalg.norm(d) * r * rng.uniform() ** (1 / 3)

@@ -1,0 +1,292 @@
+"""Initial scenes, goal layouts and L⁻¹: ground literals -> a physical state.
+
+`SceneSampler.sample_scene` draws a task's init scene and goal layout by
+rejection (separations, clearances). `realise` turns a set of ground literals
+into a state. What it does is read off each literal's grounding constraints,
+not its predicate's name:
+
+- `distance(o.pos, o.goal) <= r`       -> o is put at its goal (objects in layout order, supports first)
+- `contact(g.left_finger, o)` and `contact(g.right_finger, o)` -> a grasp: o between the pads, fingers closed
+- `height(o.pos) >= h` for a grasped o   -> the gripper lifts it to h + 2..12 cm
+- `distance(g.pos, o.pos) <= r`        -> the pinch point is put within 0.7 r of o, above its centre, fingers open
+- everything else (negations, far-from) is met by the init sampler's clearances and checked.
+
+Then the scene settles with the gripper holding still, L labels it, and every
+literal is checked; the attempt is retried within a budget, and a literal
+that never held is named in the error with how often it held.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from compilers.dmc.labelling import Labeller, fluent_str
+from compilers.dmc.scene import FINGER_RANGE, MAX_DISPLACEMENT, N_SUBSTEPS, WORKSPACE_HI, WORKSPACE_LO
+from compilers.dmc.state import SceneIndex, snapshot
+from sicdsl import ir
+from sicdsl.errors import SicError
+from sicdsl.language import groundings as G
+from sicdsl.language.formulas import GroundLiteral, literal_str
+
+
+class SamplerError(SicError):
+    """A scene or a set of literals could not be realised within the budget."""
+
+
+@dataclass
+class Placement:
+    positions: dict[str, np.ndarray]
+    grip: np.ndarray
+    fingers: float = FINGER_RANGE          # finger target per side (open)
+    goals: dict[str, np.ndarray] = field(default_factory=dict)
+    grasped: str | None = None
+
+
+def _c(e) -> float:
+    return float(G.const_value(e))
+
+
+def _box_sample(rng: np.random.Generator, box: ir.Box) -> np.ndarray:
+    return np.array([_c(r.center) + rng.uniform(-1, 1) * _c(r.half) for r in box.ranges])
+
+
+class SceneSampler:
+    def __init__(self, domain: ir.Domain, task: ir.Task, idx: SceneIndex, labeller: Labeller,
+                 settle_steps: int = 10, settle_tolerance: float = 0.01, attempts: int = 50):
+        self.domain, self.task, self.idx, self.L = domain, task, idx, labeller
+        self.settle_steps = settle_steps
+        self.settle_tolerance = settle_tolerance
+        self.attempts = attempts
+        self.half = {b.name: b.half_size for b in idx.bodies}
+        self.layout_order = [s.obj for s in task.layout if not isinstance(s, ir.LayoutSeparation)]
+
+    # ---- task scene ---------------------------------------------------------
+    def sample_scene(self, rng: np.random.Generator, tries: int = 2000) -> Placement:
+        t = self.task
+        last = "no placement was tried"
+        for _ in range(tries):
+            pos: dict[str, np.ndarray] = {}
+            ok = True
+            for s in t.init:
+                if not isinstance(s, ir.PlaceTable):
+                    continue
+                sep = _c(s.separation) if s.separation is not None else 0.0
+                for n in s.objects:
+                    for _k in range(200):
+                        xy = _box_sample(rng, s.box)
+                        p = np.array([xy[0], xy[1], self.half[n]])
+                        near = [m for m, q in pos.items() if np.linalg.norm(q[:2] - p[:2]) < max(sep, self.half[n] + self.half[m])]
+                        if not near:
+                            pos[n] = p
+                            break
+                    else:
+                        ok, last = False, f"`{n}` could not be placed {sep * 100:g} cm from the other bodies in its region"
+                        break
+                if not ok:
+                    break
+            if not ok:
+                continue
+            goals = self._layout(rng, pos)
+            if isinstance(goals, str):
+                last = goals
+                continue
+            grip = self._place_gripper(rng, pos)
+            if isinstance(grip, str):
+                last = grip
+                continue
+            return Placement(positions=pos, grip=grip, goals=goals)
+        raise SamplerError(f"task `{t.name}`: could not sample its initial scene in {tries} tries; last failure: {last}")
+
+    def _layout(self, rng, pos) -> dict[str, np.ndarray] | str:
+        goals: dict[str, np.ndarray] = {}
+        sep = next((_c(s.value) for s in self.task.layout if isinstance(s, ir.LayoutSeparation)), 0.0)
+        for s in self.task.layout:
+            if isinstance(s, ir.LayoutTable):
+                for _k in range(200):
+                    xy = _box_sample(rng, s.box)
+                    g = np.array([xy[0], xy[1], self.half[s.obj]])
+                    clash = [m for m, q in pos.items() if m != s.obj and np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m])]
+                    if not clash:
+                        goals[s.obj] = g
+                        break
+                else:
+                    return f"the goal of `{s.obj}` could not be kept {sep * 100:g} cm from the other bodies' start"
+            elif isinstance(s, ir.LayoutOffset):
+                g = goals[s.base] + np.array([_c(x) for x in s.offset.items])
+                if abs(g[2] - self.half[s.obj]) < 1e-6:  # on the table: keep it clear of other bodies' start
+                    if any(m != s.obj and np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m]) for m, q in pos.items()):
+                        return f"the goal of `{s.obj}` lands on another body's start"
+                goals[s.obj] = g
+        return goals
+
+    def _place_gripper(self, rng, pos: dict[str, np.ndarray]) -> np.ndarray | str:
+        s = next((s for s in self.task.init if isinstance(s, ir.PlaceFree)), None)
+        if s is None:
+            return np.array([0.0, 0.0, 0.25])
+        clear = _c(s.clearance) if s.clearance is not None else 0.0
+        for _k in range(200):
+            g = _box_sample(rng, s.box)
+            g = np.clip(g, WORKSPACE_LO, WORKSPACE_HI)
+            if all(np.linalg.norm(g - q) >= clear for q in pos.values()):
+                return g
+        return f"the gripper could not be kept {clear * 100:g} cm from every body"
+
+    # ---- applying a placement -------------------------------------------------
+    def goals_array(self, goals: dict[str, np.ndarray]) -> np.ndarray:
+        out = np.full((len(self.idx.names), 3), np.nan)
+        for n, g in goals.items():
+            out[self.idx.entity[n]] = g
+        return out
+
+    def apply(self, physics, pl: Placement) -> None:
+        idx = self.idx
+        with physics.reset_context():
+            d = physics.data.ptr
+            d.qpos[idx.grip_qpos] = pl.grip
+            d.qpos[idx.finger_qpos] = pl.fingers
+            for b, adr in zip(idx.bodies, idx.free_qpos):
+                p = pl.positions[b.name]
+                d.qpos[adr:adr + 3] = p
+                d.qpos[adr + 3:adr + 7] = (1, 0, 0, 0)
+            d.qvel[:] = 0
+            d.ctrl[[idx.actuators[a] for a in "xyz"]] = pl.grip
+            finger_ctrl = 0.0 if pl.grasped else pl.fingers
+            d.ctrl[[idx.actuators["left_finger"], idx.actuators["right_finger"]]] = finger_ctrl
+            m = physics.model.ptr
+            for b, site in zip(idx.bodies, idx.goal_sites):
+                if b.name in pl.goals:
+                    m.site_pos[site] = pl.goals[b.name]
+
+    def settle(self, physics, max_steps: int | None = None) -> int:
+        """Step with the controls held until bodies are still (or the budget ends); returns control steps taken."""
+        n = max_steps if max_steps is not None else 3 * self.settle_steps
+        d = physics.data.ptr
+        for k in range(n):
+            physics.step(N_SUBSTEPS)
+            if k + 1 >= self.settle_steps // 2 and np.abs(d.qvel).max() < self.settle_tolerance * 10:
+                return k + 1
+        return n
+
+    # ---- L⁻¹ -----------------------------------------------------------------
+    def _plan_literals(self, literals: list[GroundLiteral]):
+        """Read what to build from the literals' grounding constraints."""
+        at_goal: dict[str, float] = {}
+        grasp: str | None = None
+        lift: dict[str, float] = {}
+        near: dict[str, float] = {}
+        g = self.idx.grip
+        for pred_name, args, positive in literals:
+            if not positive:
+                continue
+            pred = self.domain.predicates[pred_name]
+            cs = G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, args)}) or []
+            fingers = {}
+            for c in cs:
+                if isinstance(c, G.Distance) and c.range.hi != G.INF:
+                    pts = {c.a, c.b}
+                    goal_pts = [p for p in pts if p.attr == "goal"]
+                    if goal_pts and any(p.var == goal_pts[0].var and p.attr == "pos" for p in pts):
+                        at_goal[goal_pts[0].var] = c.range.hi
+                    elif any(p.var == g for p in pts):
+                        other = next(p.var for p in pts if p.var != g)
+                        near[other] = c.range.hi
+                elif isinstance(c, G.Contact) and c.positive:
+                    for x, y in ((c.a, c.b), (c.b, c.a)):
+                        if x.var == g and x.part in ("left_finger", "right_finger") and y.part is None and y.var in self.half:
+                            fingers.setdefault(y.var, set()).add(x.part)
+                elif isinstance(c, G.Height) and c.range.lo != -G.INF and c.p.var in self.half:
+                    lift[c.p.var] = c.range.lo + (self.half[c.p.var] if c.p.attr == "bottom" else -self.half[c.p.var] if c.p.attr == "top" else 0.0)
+            for o, parts in fingers.items():
+                if parts == {"left_finger", "right_finger"}:
+                    grasp = o
+        return at_goal, grasp, lift, near
+
+    def realise(self, physics, literals: list[GroundLiteral], rng: np.random.Generator,
+                scene: Placement | None = None, what: str = "") -> Placement:
+        """Put `physics` in a settled state where every literal holds by L; SamplerError after the budget."""
+        at_goal, grasp, lift, near = self._plan_literals(literals)
+        held = Counter()
+        tried = 0
+        for _ in range(self.attempts):
+            tried += 1
+            pl = scene if scene is not None and tried == 1 else self.sample_scene(rng)
+            pl = Placement(positions={k: v.copy() for k, v in pl.positions.items()}, grip=pl.grip.copy(), goals=pl.goals)
+            if not self._build(pl, at_goal, grasp, lift, near, rng):
+                continue
+            self.apply(physics, pl)
+            self.settle(physics)
+            true = self.L.true_fluents(snapshot(physics, self.idx, self.goals_array(pl.goals)))
+            ok = True
+            for lit in literals:
+                if ((lit[0], lit[1]) in true) == lit[2]:
+                    held[lit] += 1
+                else:
+                    ok = False
+            if ok:
+                return pl
+        worst = min(literals, key=lambda lit: held[lit]) if literals else None
+        where = f" for {what}" if what else ""
+        if worst is None:
+            raise SamplerError(f"could not build the scene{where} in {tried} attempts")
+        raise SamplerError(f"could not realise `{literal_str(worst)}`{where}: it held in {held[worst]} of {tried} attempts "
+                           f"(after settling {self.settle_steps} steps); check its grounding's thresholds against the scene")
+
+    def _build(self, pl: Placement, at_goal, grasp, lift, near, rng) -> bool:
+        """Edit the placement so the constraints read off the literals hold (before physics)."""
+        for o in [o for o in self.layout_order if o in at_goal] + [o for o in at_goal if o not in self.layout_order]:
+            if o not in pl.goals:
+                return False
+            noise = np.zeros(3)
+            noise[:2] = rng.uniform(-1, 1, 2) * min(at_goal[o] / 4, 0.01)
+            pl.positions[o] = pl.goals[o] + noise
+        placed = set(at_goal)
+        # bodies not at their goal must not sit where a placed body now is
+        for o, p in pl.positions.items():
+            if o in placed:
+                continue
+            for _k in range(50):
+                if all(np.linalg.norm(p[:2] - pl.positions[m][:2]) >= 2.5 * self.half[o] for m in placed):
+                    break
+                p = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.15, 0.15), self.half[o]])
+            else:
+                return False
+            pl.positions[o] = p
+        if grasp is not None:
+            h = self.half[grasp]
+            z = (lift[grasp] + rng.uniform(0.02, 0.12)) if grasp in lift else h + 0.002
+            for _k in range(50):
+                xy = rng.uniform(-0.15, 0.15, 2)
+                p = np.array([xy[0], xy[1], z])
+                if all(np.linalg.norm(p[:2] - q[:2]) >= 2.5 * h + 0.03 for m, q in pl.positions.items() if m != grasp):
+                    break
+            else:
+                return False
+            pl.positions[grasp] = p
+            pl.grip = p.copy()
+            pl.fingers = max(h - 0.001, 0.0)
+            pl.grasped = grasp
+        elif near:
+            o, r = next(iter(near.items()))
+            for _k in range(50):
+                off = np.array([rng.uniform(-1, 1) * 0.6 * r, rng.uniform(-1, 1) * 0.25 * r, rng.uniform(0.05, 0.6) * r])
+                if np.linalg.norm(off) <= 0.7 * r:
+                    break
+            pl.grip = np.clip(pl.positions[o] + off, WORKSPACE_LO, WORKSPACE_HI)
+            pl.fingers = FINGER_RANGE
+        else:
+            # keep the init sampler's clearance from the bodies as they are now
+            s = next((s for s in self.task.init if isinstance(s, ir.PlaceFree)), None)
+            if s is not None and s.clearance is not None:
+                clear = _c(s.clearance)
+                if any(np.linalg.norm(pl.grip - q) < clear for q in pl.positions.values()):
+                    g = self._place_gripper(rng, pl.positions)
+                    if isinstance(g, str):
+                        return False
+                    pl.grip = g
+        return True
+
+
+__all__ = ["SceneSampler", "SamplerError", "Placement", "MAX_DISPLACEMENT", "fluent_str"]

@@ -1,0 +1,160 @@
+"""Reading the physical state of a compiled scene: indices, snapshots, observations.
+
+`SceneIndex` maps the spec's names to model ids once; `Snapshot` reads what
+groundings and observations need from `physics.data` in a few vectorised
+gathers per step.
+
+Entities are numbered: 0 is the gripper, 1..n the task's bodies in declaration
+order. Contact "parts" are the table, each body, and the gripper's palm, left
+and right finger.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from compilers.dmc.scene import FINGER_RANGE, body_specs, gripper_name
+from sicdsl import ir
+
+GRIPPER_OBS = 10  # pinch point position 3, its velocity 3, finger positions 2, finger velocities 2
+OBJECT_OBS = 15   # position 3, rotation vector 3, linear velocity 3, angular velocity 3, position - gripper 3
+POINT_ATTRS = ("pos", "goal", "bottom", "top")
+GRIPPER_PARTS = ("palm", "left_finger", "right_finger")
+
+
+class SceneIndex:
+    """Model ids and qpos/qvel addresses of one task's scene, by spec name."""
+
+    def __init__(self, physics, domain: ir.Domain, task: ir.Task):
+        m = physics.model
+        self.task = task
+        self.grip = gripper_name(task)
+        self.bodies = body_specs(domain, task)
+        self.names = [self.grip] + [b.name for b in self.bodies]
+        self.entity = {n: i for i, n in enumerate(self.names)}
+        self.types = {o.name: o.type for o in task.objects}
+        self.half = np.array([0.0] + [b.half_size for b in self.bodies])
+        self.body_ids = np.array([m.name2id(b.name, "body") for b in self.bodies], dtype=int)
+        self.pinch_site = m.name2id(f"{self.grip}_pinch", "site")
+        self.goal_sites = np.array([m.name2id(f"goal_{b.name}", "site") for b in self.bodies], dtype=int)
+        jadr = lambda j: int(m.jnt_qposadr[m.name2id(j, "joint")])  # noqa: E731
+        vadr = lambda j: int(m.jnt_dofadr[m.name2id(j, "joint")])  # noqa: E731
+        g = self.grip
+        self.grip_qpos = np.array([jadr(f"{g}_{a}") for a in "xyz"])
+        self.grip_qvel = np.array([vadr(f"{g}_{a}") for a in "xyz"])
+        self.finger_qpos = np.array([jadr(f"{g}_{s}_finger") for s in ("left", "right")])
+        self.finger_qvel = np.array([vadr(f"{g}_{s}_finger") for s in ("left", "right")])
+        self.free_qpos = np.array([jadr(b.name) for b in self.bodies], dtype=int)
+        self.free_qvel = np.array([vadr(b.name) for b in self.bodies], dtype=int)
+        # contact parts
+        self.parts = ["table"] + [b.name for b in self.bodies] + [f"{g}.{p}" for p in GRIPPER_PARTS]
+        self.part = {p: i for i, p in enumerate(self.parts)}
+        geom2part = np.full(m.ngeom, -1, dtype=int)
+        geom2part[m.name2id("table", "geom")] = 0
+        for b in self.bodies:
+            geom2part[m.name2id(b.name, "geom")] = self.part[b.name]
+        for p in GRIPPER_PARTS:
+            geom2part[m.name2id(f"{g}_{p}", "geom")] = self.part[f"{g}.{p}"]
+        self.geom2part = geom2part
+        self.n_parts = len(self.parts)
+        n = len(self.bodies)
+        self._pos_idx = np.arange(1, n + 1)
+        self.actuators = {a: m.name2id(f"{g}_{a}", "actuator") for a in ("x", "y", "z", "left_finger", "right_finger")}
+        self.ctrl_xyz = np.array([self.actuators[a] for a in "xyz"])
+        self.ctrl_fingers = np.array([self.actuators["left_finger"], self.actuators["right_finger"]])
+
+    def parts_of(self, var: str, part: str | None) -> list[int]:
+        """Contact parts of an object (all of the gripper's parts for the gripper itself)."""
+        if var == self.grip:
+            return [self.part[f"{var}.{part}"]] if part else [self.part[f"{var}.{p}"] for p in GRIPPER_PARTS]
+        return [self.part[var]]
+
+    def object_parts(self) -> set[int]:
+        """Parts that count as `any` object (everything but the table)."""
+        return set(range(1, self.n_parts))
+
+
+@dataclass
+class Snapshot:
+    """The quantities groundings and observations read, for one instant."""
+
+    points: np.ndarray     # (4 * E, 3): pos, goal, bottom, top of every entity, attribute-major
+    vel: np.ndarray        # (E, 3) linear velocities
+    angvel: np.ndarray     # (E, 3) angular velocities (bodies; 0 for the gripper)
+    quat: np.ndarray       # (E, 4)
+    fingers: np.ndarray    # (2,) finger positions
+    finger_vel: np.ndarray  # (2,)
+    contacts: np.ndarray   # (P, P) bool
+    n_entities: int
+
+    def point(self, entity: int, attr: str) -> np.ndarray:
+        return self.points[POINT_ATTRS.index(attr) * self.n_entities + entity]
+
+
+def snapshot(physics, idx: SceneIndex, goals: np.ndarray) -> Snapshot:
+    """Read a snapshot; `goals` is (E, 3) with the goal position of every entity (nan for the gripper)."""
+    d = physics.data.ptr
+    E = len(idx.names)
+    pos = np.empty((E, 3))
+    pos[0] = d.site_xpos[idx.pinch_site]
+    pos[1:] = d.xpos[idx.body_ids]
+    up = np.zeros((E, 3))
+    up[:, 2] = idx.half
+    points = np.concatenate([pos, goals, pos - up, pos + up])
+    qvel = d.qvel
+    vel = np.empty((E, 3))
+    vel[0] = qvel[idx.grip_qvel]
+    ang = np.zeros((E, 3))
+    if E > 1:
+        fv = idx.free_qvel[:, None] + np.arange(6)
+        v6 = qvel[fv]
+        vel[1:] = v6[:, :3]
+        ang[1:] = v6[:, 3:]
+    quat = np.zeros((E, 4))
+    quat[:, 0] = 1.0
+    quat[1:] = d.xquat[idx.body_ids]
+    C = np.zeros((idx.n_parts, idx.n_parts), dtype=bool)
+    n = d.ncon
+    if n:
+        c = d.contact
+        p1, p2 = idx.geom2part[c.geom1[:n]], idx.geom2part[c.geom2[:n]]
+        ok = (p1 >= 0) & (p2 >= 0)
+        C[p1[ok], p2[ok]] = True
+        C[p2[ok], p1[ok]] = True
+    return Snapshot(points, vel, ang, quat, d.qpos[idx.finger_qpos].copy(), qvel[idx.finger_qvel].copy(), C, E)
+
+
+def rotation_vectors(quat: np.ndarray) -> np.ndarray:
+    """Unit quaternions (w, x, y, z) -> rotation vectors (axis * angle), angle in [0, pi]."""
+    q = np.where(quat[:, :1] < 0, -quat, quat)
+    s = np.linalg.norm(q[:, 1:], axis=1)
+    angle = 2.0 * np.arctan2(s, q[:, 0])
+    scale = np.where(s > 1e-9, angle / np.maximum(s, 1e-12), 2.0)
+    return q[:, 1:] * scale[:, None]
+
+
+def gripper_obs(s: Snapshot) -> np.ndarray:
+    return np.concatenate([s.points[0], s.vel[0], s.fingers, s.finger_vel])
+
+
+def objects_obs(s: Snapshot, entities: list[int]) -> np.ndarray:
+    """15 numbers per entity; an entity of -1 is an empty slot (zeros)."""
+    out = np.zeros((len(entities), OBJECT_OBS))
+    ent = np.array(entities, dtype=int)
+    real = ent >= 0
+    if real.any():
+        e = ent[real]
+        pos = s.points[e]
+        out[real] = np.concatenate(
+            [pos, rotation_vectors(s.quat[e]), s.vel[e], s.angvel[e], pos - s.points[0]], axis=1)
+    return out.ravel()
+
+
+def finger_opening(s: Snapshot) -> float:
+    return float(s.fingers.sum())
+
+
+__all__ = ["SceneIndex", "Snapshot", "snapshot", "gripper_obs", "objects_obs", "rotation_vectors",
+           "GRIPPER_OBS", "OBJECT_OBS", "FINGER_RANGE"]

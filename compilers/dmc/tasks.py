@@ -1,0 +1,319 @@
+"""dm-control task classes compiled from a spec: one per operator (a skill) and one per task.
+
+`SceneRuntime` holds one task's compiled scene: physics, indices, L, the
+sampler. `SkillTask` and `EvalTask` are `dm_control.suite.base.Task`
+subclasses (`initialize_episode` samples with L⁻¹, `before_step` applies the
+action, `get_observation` and `get_reward` read the goal encoding), run by
+`dm_control.rl.control.Environment` or by the Gymnasium adapter in
+sicdsl/runtime/env.py. `task_classes(checked)` names a class per operator and
+task, as dm-control's factories do.
+"""
+
+from __future__ import annotations
+
+import collections
+from dataclasses import dataclass
+
+import numpy as np
+from dm_control import mjcf
+from dm_control.rl import control
+from dm_control.suite import base
+
+from compilers.dmc.encoding import GoalEncoding
+from compilers.dmc.labelling import Labeller, fluent_str
+from compilers.dmc.sampler import Placement, SamplerError, SceneSampler
+from compilers.dmc.scene import (FINGER_RANGE, MAX_DISPLACEMENT, N_SUBSTEPS, TIMESTEP, WORKSPACE_HI, WORKSPACE_LO,
+                                 build_scene)
+from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS, SceneIndex, gripper_obs, objects_obs, snapshot
+from sicdsl import ir
+from sicdsl.language import formulas as F
+from sicdsl.language import groundings as G
+from sicdsl.language.nominal import nominal_facts
+
+CONTROL_DT = TIMESTEP * N_SUBSTEPS
+DEFAULT_EPISODE_STEPS = 50
+
+
+class SceneRuntime:
+    """One task's compiled scene with its L and sampler."""
+
+    def __init__(self, checked, task_name: str):
+        self.checked = checked
+        self.domain: ir.Domain = checked.domain
+        self.task: ir.Task = self.domain.tasks[task_name]
+        self.mjcf_model = build_scene(self.domain, self.task)
+        self.physics = mjcf.Physics.from_mjcf_model(self.mjcf_model)
+        self.idx = SceneIndex(self.physics, self.domain, self.task)
+        self.labeller = Labeller(self.domain, self.task, self.idx)
+        self.sampler = SceneSampler(self.domain, self.task, self.idx, self.labeller,
+                                    settle_steps=int(checked.setting("settle_steps", 10)),
+                                    settle_tolerance=checked.setting("settle_tolerance", 0.01),
+                                    attempts=int(checked.setting("sampler_attempts", 50)))
+        self.facts = {(a.pred, tuple(a.args)) for a in self.task.facts}
+        self.objs = F.objects_by_type(self.task)
+        self.goals = np.full((len(self.idx.names), 3), np.nan)
+        self.placement: Placement | None = None
+
+    def set_goals(self, placement: Placement) -> None:
+        self.placement = placement
+        self.goals = self.sampler.goals_array(placement.goals)
+
+    def snap(self):
+        return snapshot(self.physics, self.idx, self.goals)
+
+    def state(self, s=None) -> set[F.Fact]:
+        """L(s) plus the task's symbolic facts: the symbolic state the planner sees."""
+        return self.labeller.true_fluents(s if s is not None else self.snap()) | self.facts
+
+    def apply_action(self, action: np.ndarray) -> None:
+        """Fetch-like: move the pinch point's target by at most 5 cm per step; grip command -1 closed .. 1 open."""
+        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        d = self.physics.data.ptr
+        idx = self.idx
+        target = np.clip(d.qpos[idx.grip_qpos] + MAX_DISPLACEMENT * a[:3], WORKSPACE_LO, WORKSPACE_HI)
+        d.ctrl[idx.ctrl_xyz] = target
+        d.ctrl[idx.ctrl_fingers] = 0.5 * (a[3] + 1.0) * FINGER_RANGE
+
+    def goal_holds(self, state: set[F.Fact]) -> bool:
+        return all(F.holds(f, state, {}, self.objs) for f in self.task.goal)
+
+
+_PLANS: dict[tuple[str, str], list] = {}
+
+
+def _plan_cached(checked, task_name: str) -> list[tuple[str, ...]]:
+    from sicdsl.planning import plan_task
+
+    key = (checked.spec_hash(), task_name)
+    if key not in _PLANS:
+        _PLANS[key] = plan_task(checked.domain, task_name).plan
+    return _PLANS[key]
+
+
+@dataclass
+class SkillStart:
+    """One element of a skill's initial set: a state along a training task's plan."""
+
+    task: str
+    step: int
+    action: tuple[str, ...]
+    binding: dict[str, str]
+    state: frozenset
+    literals: list[F.GroundLiteral]
+
+
+def skill_starts(checked, op_name: str) -> list[SkillStart]:
+    """States where `op_name` is applied along the plans of its training tasks, with the literals to realise."""
+    d = checked.domain
+    op = d.operators[op_name]
+    tasks = op.train_on or d.training_tasks()
+    if not tasks:
+        raise SamplerError(f"operator `{op_name}` has no training task: mark a task `training` or add `train_on:` to it")
+    starts = []
+    for t in tasks:
+        task = d.tasks[t]
+        plan = _plan_cached(checked, t)
+        states = F.progress(d, task, nominal_facts(d, task), plan)
+        objs = F.objects_by_type(task)
+        for i, a in enumerate(plan):
+            if a[0] != op_name:
+                continue
+            binding = F.binding_of(op, a)
+            lits: list[F.GroundLiteral] = []
+            for f in op.pre:
+                lits += F.needed_literals(f, states[i], binding, objs, d)
+            lits += F.goal_literals(task, d, states[i])
+            starts.append(SkillStart(t, i, a, binding, frozenset(states[i]), list(dict.fromkeys(lits))))
+    if not starts:
+        raise SamplerError(f"operator `{op_name}` never appears in the plans of its training tasks ({', '.join(tasks)}), "
+                           "so it has no initial states")
+    return starts
+
+
+def effect_literals(op: ir.Operator, binding: dict[str, str]) -> list[F.GroundLiteral]:
+    return [(lit.atom.pred, tuple(binding[a] for a in lit.atom.args), lit.positive) for lit in op.eff]
+
+
+def episode_steps(checked, op: ir.Operator | None = None) -> int:
+    if op is not None:
+        for p in op.config:
+            if p.name == "episode_steps":
+                return int(G.const_value(p.value))
+    return int(checked.setting("episode_steps", DEFAULT_EPISODE_STEPS))
+
+
+class SkillView:
+    """What a skill sees: the gripper, its bound objects, and its context slots (zero-padded)."""
+
+    def __init__(self, op: ir.Operator):
+        self.op = op
+        self.bodies = [p.name for p in op.params if p.type != "gripper"]
+        self.slots = op.context
+        self.n_objects = len(self.bodies) + sum(s.max for s in op.context)
+        self.obs_dim = GRIPPER_OBS + OBJECT_OBS * self.n_objects
+
+    def entities(self, rt: SceneRuntime, binding: dict[str, str], s) -> list[int]:
+        idx = rt.idx
+        bound = [idx.entity[binding[b]] for b in self.bodies]
+        out = list(bound)
+        for slot in self.slots:
+            if slot.form == "related":
+                found = []
+                for pred, args in sorted(rt.facts):
+                    if pred != slot.pred or len(args) != len(slot.args):
+                        continue
+                    star = None
+                    for want, got in zip(slot.args, args):
+                        if want == "*":
+                            star = got
+                        elif binding.get(want, want) != got:
+                            break
+                    else:
+                        if star is not None:
+                            found.append(idx.entity[star])
+            else:
+                ref = bound[0] if bound else 0
+                cands = [idx.entity[n] for n in rt.objs.get(slot.type, []) if idx.entity[n] not in bound]
+                found = sorted(cands, key=lambda e: float(np.linalg.norm(s.points[e] - s.points[ref])))
+            found = found[: slot.max]
+            out += found + [-1] * (slot.max - len(found))
+        return out
+
+    def observation(self, rt: SceneRuntime, binding: dict[str, str], s) -> np.ndarray:
+        return np.concatenate([gripper_obs(s), objects_obs(s, self.entities(rt, binding, s))]).astype(np.float64)
+
+
+class SkillTask(base.Task):
+    """The goal-conditioned MDP of one operator: ρ0 from L⁻¹ of states along training plans, G from its effects."""
+
+    def __init__(self, checked, op_name: str, random=None, runtimes: dict[str, SceneRuntime] | None = None):
+        super().__init__(random=random)
+        self.checked = checked
+        self.op = checked.domain.operators[op_name]
+        self.starts = skill_starts(checked, op_name)
+        self.runtimes = runtimes or {}
+        for st in self.starts:
+            if st.task not in self.runtimes:
+                self.runtimes[st.task] = SceneRuntime(checked, st.task)
+        self.view = SkillView(self.op)
+        self.episode_steps = episode_steps(checked, self.op)
+        self.encodings = {t: None for t in self.runtimes}
+        first = self.starts[0]
+        self.rt = self.runtimes[first.task]
+        self.start = first
+        self.encoding = self._encoding(first)
+        self.desired = np.zeros(self.encoding.dim)
+        self.goal_dim = self.encoding.dim
+
+    @property
+    def physics(self):
+        return self.rt.physics
+
+    def _encoding(self, st: SkillStart) -> GoalEncoding:
+        return GoalEncoding(self.checked.domain, effect_literals(self.op, st.binding), self.runtimes[st.task].idx)
+
+    def initialize_episode(self, physics=None) -> None:
+        rng = self.random
+        st = self.starts[rng.randint(len(self.starts))]
+        self.start, self.rt = st, self.runtimes[st.task]
+        self.encoding = self._encoding(st)
+        pl = self.rt.sampler.realise(self.rt.physics, st.literals, rng=np.random.default_rng(rng.randint(2**31)),
+                                     what=f"{self.op.name} at step {st.step + 1} of {st.task}'s plan")
+        self.rt.set_goals(pl)
+        self.desired = self.encoding.sample_desired(self.rt.snap(), np.random.default_rng(rng.randint(2**31)))
+
+    def before_step(self, action, physics=None) -> None:
+        self.rt.apply_action(action)
+
+    def get_observation(self, physics=None) -> collections.OrderedDict:
+        s = self.rt.snap()
+        return collections.OrderedDict(
+            observation=self.view.observation(self.rt, self.start.binding, s),
+            achieved_goal=self.encoding.achieved(s),
+            desired_goal=self.desired.copy(),
+        )
+
+    def get_reward(self, physics=None) -> float:
+        s = self.rt.snap()
+        return float(self.encoding.compute_reward(self.encoding.achieved(s), self.desired))
+
+    def effects_hold(self, s=None) -> bool:
+        state = self.rt.state(s)
+        return all(((p, a) in state) == pos for p, a, pos in effect_literals(self.op, self.start.binding))
+
+    def compute_reward(self, achieved, desired, info=None):
+        return self.encoding.compute_reward(achieved, desired, info)
+
+
+class EvalTask(base.Task):
+    """A whole task: its init scene and goal layout; success is its goal formula under L."""
+
+    def __init__(self, checked, task_name: str, random=None):
+        super().__init__(random=random)
+        self.checked = checked
+        self.rt = SceneRuntime(checked, task_name)
+        t = self.rt.task
+        self.bodies = [o.name for o in t.objects if o.type != "gripper"]
+        objs = self.rt.objs
+        lits = []
+        for f in t.goal:
+            full = {(p, a) for p, a, _ in F.needed_literals(f, set(), {}, objs, checked.domain)}
+            lits += [(p, a, True) for p, a in sorted(full)]
+        self.goal_literals = list(dict.fromkeys(lits))
+        self.encoding = GoalEncoding(checked.domain, self.goal_literals, self.rt.idx)
+        self.obs_dim = GRIPPER_OBS + OBJECT_OBS * len(self.bodies)
+        self.goal_dim = self.encoding.dim
+        self.episode_steps = episode_steps(checked) * max(1, len(self.bodies)) * 3
+        self.desired = np.zeros(self.goal_dim)
+
+    @property
+    def physics(self):
+        return self.rt.physics
+
+    def initialize_episode(self, physics=None) -> None:
+        rng = np.random.default_rng(self.random.randint(2**31))
+        pl = self.rt.sampler.sample_scene(rng)
+        self.rt.sampler.apply(self.rt.physics, pl)
+        self.rt.set_goals(pl)
+        self.rt.sampler.settle(self.rt.physics)
+        self.desired = self.encoding.sample_desired(self.rt.snap(), rng)
+
+    def before_step(self, action, physics=None) -> None:
+        self.rt.apply_action(action)
+
+    def get_observation(self, physics=None) -> collections.OrderedDict:
+        s = self.rt.snap()
+        ents = [self.rt.idx.entity[n] for n in self.bodies]
+        return collections.OrderedDict(
+            observation=np.concatenate([gripper_obs(s), objects_obs(s, ents)]),
+            achieved_goal=self.encoding.achieved(s), desired_goal=self.desired.copy())
+
+    def get_reward(self, physics=None) -> float:
+        return 0.0 if self.rt.goal_holds(self.rt.state()) else -1.0
+
+    def compute_reward(self, achieved, desired, info=None):
+        return self.encoding.compute_reward(achieved, desired, info)
+
+
+def environment(task: base.Task, time_limit_steps: int) -> control.Environment:
+    """A dm_env environment running `task` (25 Hz control, 20 physics steps per control step)."""
+    return control.Environment(task.physics, task, time_limit=time_limit_steps * CONTROL_DT, n_sub_steps=N_SUBSTEPS,
+                               flat_observation=False)
+
+
+def task_classes(checked) -> dict[str, type]:
+    """One named Task class per operator (`ReachSkill`) and per task (`InTowerOfThreeTask`)."""
+    out: dict[str, type] = {}
+    for name in checked.domain.operators:
+        out[f"{name}Skill"] = type(f"{name}Skill", (SkillTask,), {
+            "__init__": lambda self, random=None, _n=name: SkillTask.__init__(self, checked, _n, random=random),
+            "__doc__": f"Skill task of operator {checked.domain.operators[name].signature()}."})
+    for name in checked.domain.tasks:
+        out[f"{name}Task"] = type(f"{name}Task", (EvalTask,), {
+            "__init__": lambda self, random=None, _n=name: EvalTask.__init__(self, checked, _n, random=random),
+            "__doc__": f"Evaluation task {name}."})
+    return out
+
+
+__all__ = ["SceneRuntime", "SkillTask", "EvalTask", "SkillView", "SkillStart", "skill_starts", "task_classes",
+           "environment", "effect_literals", "fluent_str", "episode_steps", "CONTROL_DT"]

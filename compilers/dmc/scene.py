@@ -56,8 +56,20 @@ def type_props(domain: ir.Domain, typ: str) -> dict[str, object]:
     return out
 
 
+def _shade(color: tuple[float, ...], k: int) -> tuple[float, ...]:
+    """The k-th object of a type gets the type's colour with its hue turned, so objects can be told apart."""
+    import colorsys
+
+    if k == 0:
+        return color
+    h, lum, sat = colorsys.rgb_to_hls(*color[:3])
+    r, g, b = colorsys.hls_to_rgb((h + 0.17 * k) % 1.0, lum, sat)
+    return (r, g, b) + tuple(color[3:])
+
+
 def body_specs(domain: ir.Domain, task: ir.Task) -> list[BodySpec]:
     specs = []
+    seen: dict[str, int] = {}
     for o in task.objects:
         if o.type == "gripper":
             continue
@@ -65,6 +77,8 @@ def body_specs(domain: ir.Domain, task: ir.Task) -> list[BodySpec]:
         color = tuple(pr.get("color", (0.8, 0.3, 0.2, 1.0)))
         if len(color) == 3:
             color = color + (1.0,)
+        color = _shade(color, seen.get(o.type, 0))
+        seen[o.type] = seen.get(o.type, 0) + 1
         specs.append(BodySpec(o.name, o.type, float(pr["half_size"]), float(pr.get("mass", 0.1)),
                               float(pr.get("friction", 1.0)), color))  # type: ignore[arg-type]
     return specs
@@ -89,7 +103,7 @@ def build_scene(domain: ir.Domain, task: ir.Task) -> mjcf.RootElement:
     root.asset.add("material", name="grid", texture="grid", texrepeat=(8, 8), reflectance=0.1)
     wb = root.worldbody
     wb.add("light", name="top", pos=(0, 0, 1.5), dir=(0, 0, -1), diffuse=(0.7, 0.7, 0.7))
-    wb.add("camera", name="overview", pos=(0.0, -0.75, 0.55), xyaxes=(1, 0, 0, 0, 0.6, 0.8))
+    wb.add("camera", name="overview", pos=(0.0, -0.55, 0.45), xyaxes=(1, 0, 0, 0, 0.63, 0.78))
     wb.add("camera", name="side", pos=(0.75, 0.0, 0.35), xyaxes=(0, 1, 0, -0.35, 0, 0.94))
     wb.add("geom", name="floor", type="plane", pos=(0, 0, -0.6), size=(2, 2, 0.1), material="grid")
     wb.add("geom", name="table", type="box", pos=(0, 0, -TABLE_HALF[2]), size=TABLE_HALF, rgba=(0.55, 0.45, 0.35, 1),

@@ -164,6 +164,21 @@ class GoalEncoding:
                 out[k] = sl.lo
         return out
 
+    def nominal_desired(self, s: Snapshot) -> np.ndarray:
+        """The centre of the shrunk goal set: what a chained skill is asked for (no sampling noise)."""
+        out = np.empty(self.dim)
+        for sl in self.slices:
+            k = sl.start
+            if sl.kind in ("rel_ball", "abs_ball"):
+                out[k:k + 3] = s.points[sl.rows[1]] if sl.kind == "abs_ball" else 0.0
+            elif sl.kind == "rel_shell":
+                out[k:k + 3] = np.array([0.0, 0.0, 0.5 * (sl.lo + sl.hi)])
+            elif sl.kind in ("height", "scalar"):
+                out[k] = 0.5 * (sl.lo + sl.hi)
+            else:
+                out[k] = sl.lo
+        return out
+
     def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info=None) -> np.ndarray:
         """0 where every slice of `achieved` is within its ε of `desired`, else -1. Vectorised, pure."""
         return -(~self.success(achieved, desired)).astype(np.float64)

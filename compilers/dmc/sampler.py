@@ -62,6 +62,7 @@ class SceneSampler:
         self.attempts = attempts
         self.half = {b.name: b.half_size for b in idx.bodies}
         self.layout_order = [s.obj for s in task.layout if not isinstance(s, ir.LayoutSeparation)]
+        self.stats = Counter()  # realise(): attempts and accepted states, for the sampler benchmark
 
     # ---- task scene ---------------------------------------------------------
     def sample_scene(self, rng: np.random.Generator, tries: int = 2000) -> Placement:
@@ -212,6 +213,7 @@ class SceneSampler:
         tried = 0
         for _ in range(self.attempts):
             tried += 1
+            self.stats["attempts"] += 1
             pl = scene if scene is not None and tried == 1 else self.sample_scene(rng)
             pl = Placement(positions={k: v.copy() for k, v in pl.positions.items()}, grip=pl.grip.copy(), goals=pl.goals)
             if not self._build(pl, at_goal, grasp, lift, near, rng):
@@ -226,6 +228,7 @@ class SceneSampler:
                 else:
                     ok = False
             if ok:
+                self.stats["accepted"] += 1
                 return pl
         worst = min(literals, key=lambda lit: held[lit]) if literals else None
         where = f" for {what}" if what else ""

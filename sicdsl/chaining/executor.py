@@ -1,0 +1,269 @@
+"""Chaining skills along a plan, with monitoring and re-planning.
+
+An episode: label s0, plan from L(s0) plus the task's facts with Fast
+Downward, then run each ground action's skill (bound to the action's
+objects) for at most its budget T, stopping early once its effects hold.
+An effect counts only after the scene has settled and the effects have held
+for the settle window. Open loop (the paper's SIC) fails the episode at the
+first skill whose effects do not hold. Closed loop labels the state after
+every skill; when the rest of the plan no longer applies to what is observed
+(an effect missing, an earlier goal undone) it re-plans from the observed
+state, within a bounded number of re-plans and a total step budget, and logs
+each re-plan with its reason.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from dataclasses import asdict, dataclass, field
+from typing import Callable, Literal, Protocol
+
+import numpy as np
+
+from compilers.dmc.encoding import GoalEncoding
+from compilers.dmc.scene import N_SUBSTEPS
+from compilers.dmc.tasks import EvalTask, SkillView, effect_literals, episode_steps
+from sicdsl.language import formulas as F
+from sicdsl.language.formatter import format_formula
+from sicdsl.planning import PlanningError, plan_task
+
+
+class Skill(Protocol):
+    def act(self, obs: dict) -> np.ndarray: ...
+
+
+@dataclass
+class SkillOutcome:
+    action: list[str]
+    success: bool
+    steps: int
+    missing: list[str] = field(default_factory=list)
+
+
+@dataclass
+class EpisodeResult:
+    task: str
+    seed: int
+    success: bool
+    plan: list[list[str]]
+    outcomes: list[SkillOutcome]
+    replans: list[dict]
+    failure: str | None
+    env_steps: int
+    completed_subtasks: int
+
+    def to_json(self) -> dict:
+        return asdict(self)
+
+
+def _lit(lit: F.GroundLiteral) -> str:
+    return F.literal_str(lit)
+
+
+class Executor:
+    """Runs one task with a skill per operator."""
+
+    def __init__(self, checked, task_name: str, skills: dict[str, Skill], mode: Literal["open", "closed"] = "closed",
+                 max_replans: int = 6, step_budget: int | None = None, settle_window: int | None = None,
+                 frame_hook: Callable[[object], None] | None = None, log: Callable[[str], None] | None = None):
+        self.checked = checked
+        self.domain = checked.domain
+        self.task = EvalTask(checked, task_name)
+        self.rt = self.task.rt
+        self.skills = skills
+        self.mode = mode
+        self.max_replans = max_replans
+        self.settle_window = settle_window if settle_window is not None else int(checked.setting("settle_steps", 10))
+        n_bodies = len(self.task.bodies)
+        self.step_budget = step_budget or 3 * episode_steps(checked) * 3 * n_bodies
+        self.frame_hook = frame_hook
+        self.log = log or (lambda s: None)
+        self.views = {name: SkillView(op) for name, op in self.domain.operators.items()}
+
+    # ---- low level ---------------------------------------------------------
+    def _step(self, action: np.ndarray) -> None:
+        self.rt.apply_action(action)
+        self.rt.physics.step(N_SUBSTEPS)
+        self.env_steps += 1
+        if self.frame_hook is not None:
+            self.frame_hook(self.rt.physics)
+
+    def _holds(self, lits: list[F.GroundLiteral]) -> list[F.GroundLiteral]:
+        """The literals of `lits` that do not hold now."""
+        state = self.rt.state()
+        return [lit for lit in lits if ((lit[0], lit[1]) in state) != lit[2]]
+
+    def _settled_hold(self, lits: list[F.GroundLiteral], grip_cmd: float) -> list[F.GroundLiteral]:
+        """Hold still until the scene settles, then require `lits` over the settle window; returns what failed."""
+        hold = np.array([0.0, 0.0, 0.0, grip_cmd])
+        for _ in range(3 * self.settle_window):
+            self._step(hold)
+            if np.abs(self.rt.physics.data.ptr.qvel).max() < 0.05:
+                break
+        for _ in range(self.settle_window):
+            self._step(hold)
+            missing = self._holds(lits)
+            if missing:
+                return missing
+        return []
+
+    def run_skill(self, action: tuple[str, ...]) -> SkillOutcome:
+        op = self.domain.operators[action[0]]
+        binding = F.binding_of(op, action)
+        lits = effect_literals(op, binding)
+        view = self.views[op.name]
+        enc = GoalEncoding(self.domain, lits, self.rt.idx)
+        s = self.rt.snap()
+        desired = enc.nominal_desired(s)
+        policy = self.skills[op.name]
+        budget = episode_steps(self.checked, op)
+        grip_cmd = 1.0
+        steps = 0
+        missing = lits
+        while steps < budget and self.env_steps < self.step_budget:
+            s = self.rt.snap()
+            obs = {"observation": view.observation(self.rt, binding, s), "achieved_goal": enc.achieved(s), "desired_goal": desired}
+            a = np.asarray(policy.act(obs), dtype=np.float64)
+            grip_cmd = float(np.clip(a[3], -1, 1))
+            self._step(a)
+            steps += 1
+            missing = self._holds(lits)
+            if not missing:
+                missing = self._settled_hold(lits, grip_cmd)
+                if not missing:
+                    return SkillOutcome(list(action), True, steps)
+        return SkillOutcome(list(action), False, steps, [_lit(m) for m in missing])
+
+    # ---- plans -----------------------------------------------------------------
+    def _plan(self, state: set[F.Fact]) -> list[tuple[str, ...]]:
+        return plan_task(self.domain, self.task.rt.task.name, init=state).plan
+
+    def _still_valid(self, plan: list[tuple[str, ...]], state: set[F.Fact]) -> str | None:
+        """None if `plan` applies from `state` and reaches the goal; else why not."""
+        objs = self.rt.objs
+        s = set(state)
+        for a in plan:
+            op = self.domain.operators[a[0]]
+            b = F.binding_of(op, a)
+            if not F.applicable(op, b, s, objs):
+                return f"{a[0]}({', '.join(a[1:])}) no longer applies"
+            s = F.apply(op, b, s)
+        if not self.rt.goal_holds(s):
+            return "the rest of the plan no longer reaches the goal"
+        return None
+
+    def run(self, seed: int) -> EpisodeResult:
+        self.task._random = np.random.RandomState(seed)
+        self.task.initialize_episode()
+        self.env_steps = 0
+        if self.frame_hook is not None:
+            self.frame_hook(self.rt.physics)
+        state = self.rt.state()
+        outcomes: list[SkillOutcome] = []
+        replans: list[dict] = []
+        failure = None
+        try:
+            plan = self._plan(state)
+        except PlanningError as e:
+            return EpisodeResult(self.rt.task.name, seed, False, [], [], [], f"no plan from the initial state: {e}", 0, 0)
+        first_plan = [list(a) for a in plan]
+        self.log("plan: " + ", ".join(f"{a[0]}({', '.join(a[1:])})" for a in plan))
+        completed = 0
+        achieved_goals: set[F.Fact] = set()
+        i = 0
+        while i < len(plan):
+            a = plan[i]
+            out = self.run_skill(a)
+            outcomes.append(out)
+            self.log(f"  {a[0]}({', '.join(a[1:])}): {'ok' if out.success else 'FAILED, missing ' + ', '.join(out.missing)} "
+                     f"in {out.steps} steps")
+            completed += out.success
+            if self.env_steps >= self.step_budget:
+                failure = "step budget exhausted"
+                break
+            if self.mode == "open":
+                if not out.success:
+                    failure = f"skill {a[0]}({', '.join(a[1:])}) did not achieve {', '.join(out.missing)}"
+                    break
+                i += 1
+                continue
+            # closed loop: compare what is observed with what the plan expects
+            state = self.rt.state()
+            goal_now = {f for f in state if f[0] in {g[0] for g in self._goal_facts()}}
+            undone = sorted(achieved_goals - goal_now)
+            achieved_goals |= {f for f in goal_now if f in self._goal_facts()}
+            why = None
+            if not out.success:
+                why = f"{a[0]}({', '.join(a[1:])}) missed {', '.join(out.missing)}"
+            elif undone:
+                why = "goal undone: " + ", ".join(f"{p}({', '.join(x)})" for p, x in undone)
+            rest = plan[i + 1:]
+            invalid = self._still_valid(rest, state)
+            if why is None and invalid is None:
+                i += 1
+                continue
+            if self.rt.goal_holds(state) and not rest:
+                break
+            if len(replans) >= self.max_replans:
+                failure = f"re-plan budget ({self.max_replans}) exhausted; last reason: {why or invalid}"
+                break
+            try:
+                plan = self._plan(state)
+            except PlanningError:
+                failure = (f"no plan from the observed state after {a[0]}({', '.join(a[1:])})"
+                           f" ({why or invalid}); observed: {', '.join(sorted(f'{p}({chr(44).join(x)})' for p, x in state if p in self.domain.predicates and not self.domain.predicates[p].symbolic))}")
+                break
+            replans.append({"after": list(a), "reason": why or invalid, "env_steps": self.env_steps,
+                            "new_plan": [list(x) for x in plan]})
+            self.log(f"  re-plan ({why or invalid}): " + ", ".join(f"{x[0]}({', '.join(x[1:])})" for x in plan))
+            i = 0
+        success = False
+        if failure is None:
+            missing = self._goal_missing_after_settle()
+            success = not missing
+            if missing:
+                failure = "task goal not held after settling: " + ", ".join(missing)
+        completed = min(completed, len(first_plan))
+        return EpisodeResult(self.rt.task.name, seed, success, first_plan, outcomes, replans, failure, self.env_steps, completed)
+
+    def _goal_facts(self) -> set[F.Fact]:
+        lits = [lit for f in self.rt.task.goal for lit in F.needed_literals(f, set(), {}, self.rt.objs, self.domain)]
+        return {(p, a) for p, a, _ in lits}
+
+    def _goal_missing_after_settle(self) -> list[str]:
+        hold = np.array([0.0, 0.0, 0.0, 1.0])
+        for _ in range(3 * self.settle_window):
+            self._step(hold)
+            if np.abs(self.rt.physics.data.ptr.qvel).max() < 0.05:
+                break
+        for _ in range(self.settle_window):
+            self._step(hold)
+            state = self.rt.state()
+            if not self.rt.goal_holds(state):
+                return [format_formula(f) for f in self.rt.task.goal if not F.holds(f, state, {}, self.rt.objs)]
+        return []
+
+
+def summarize(results: list[EpisodeResult]) -> dict:
+    """Success rate, progressive completion per plan position, re-plans, failure census, steps."""
+    n = len(results)
+    longest = max((len(r.plan) for r in results), default=0)
+    progressive = [sum(r.completed_subtasks > k for r in results) / max(1, n) for k in range(longest)]
+    census = Counter(_reason_kind(r.failure) for r in results if r.failure)
+    fluent_census = Counter(m for r in results for o in r.outcomes if not o.success for m in o.missing)
+    skill_census = Counter(o.action[0] for r in results for o in r.outcomes if not o.success)
+    return {
+        "episodes": n, "success_rate": sum(r.success for r in results) / max(1, n),
+        "progressive_completion": progressive,
+        "replans_per_episode": sum(len(r.replans) for r in results) / max(1, n),
+        "failure_census": dict(census), "failed_fluents": dict(fluent_census), "failed_skills": dict(skill_census),
+        "env_steps_per_episode": sum(r.env_steps for r in results) / max(1, n),
+    }
+
+
+def _reason_kind(reason: str) -> str:
+    for key in ("did not achieve", "no plan from the observed state", "re-plan budget", "step budget", "task goal not held",
+                "no plan from the initial state"):
+        if key in reason:
+            return key
+    return reason

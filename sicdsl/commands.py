@@ -36,3 +36,189 @@ def render(spec: Path, /, task: str, out: Path = Path("scene.png"), seed: int = 
     iio.imwrite(out, env.render(width=width, height=height, camera=camera))
     print(out)
     return 0
+
+
+def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, seed: int = 0,
+          out: Path = Path("runs/skills"), resume: bool = False, config: list[str] | None = None,
+          progress: bool = True) -> int:
+    """Train one DDPG+HER skill per operator on the spec's training task(s).
+
+    Args:
+        spec: The .sic file.
+        skills: Operators to train (default: every operator of the spec).
+        steps: Environment steps per skill.
+        seed: Training seed (networks, exploration, scenes).
+        out: Run directory; each skill goes to OUT/<Operator>/.
+        resume: Continue each skill from its last checkpoint (after an interruption, even kill -9).
+        config: Training config overrides, KEY=VALUE (fields of DDPGHERConfig, e.g. batch_size=512).
+        progress: Show a progress bar per skill.
+    """
+    import json
+
+    from sicdsl.cli import UserError, _load
+    from sicdsl.diagnostics import did_you_mean
+    from sicdsl.learning.skillset import train_skill
+
+    checked = _load(spec)
+    names = skills or list(checked.domain.operators)
+    for n in names:
+        if n not in checked.domain.operators:
+            raise UserError(f"unknown operator `{n}`{did_you_mean(n, checked.domain.operators)} "
+                            f"(operators: {', '.join(checked.domain.operators)})")
+    out.mkdir(parents=True, exist_ok=True)
+    manifests = {}
+    for n in names:
+        manifests[n] = train_skill(checked, str(spec), n, steps, seed, out, config or [], resume, progress)
+        m = manifests[n]
+        print(f"{n}: final success {m['final_success']}, t80 {m['t80']}, {m['steps']} steps, {m['wall_s']:.0f} s")
+    top = out / "manifest.json"
+    prev = json.loads(top.read_text()) if top.exists() else {}
+    prev.setdefault("skills", {}).update({n: {k: m[k] for k in ("final_success", "t80", "steps", "seed", "spec_hash")}
+                                          for n, m in manifests.items()})
+    prev.update({"spec": str(spec), "seed": seed})
+    top.write_text(json.dumps(prev, indent=1))
+    return 0
+
+
+def _resolve_skills(spec: Path, skills: Path | None) -> Path:
+    from sicdsl.learning.skillset import default_skills_dir
+
+    return skills if skills is not None else default_skills_dir(spec)
+
+
+def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 20, open_loop: bool = False,
+          json_out: Path | None = None, seed: int = 0, max_replans: int = 6, plot: bool = True) -> int:
+    """Evaluate chained skills on a task: success (mean ± std over training seeds), progressive completion, failures.
+
+    Args:
+        spec: The .sic file.
+        task: The task to evaluate.
+        skills: A skill set, or a directory of seed<N>/ skill sets (default: the shipped skills of the spec).
+        episodes: Episodes per skill set.
+        open_loop: Follow the first plan without re-planning (the paper's SIC).
+        json_out: Write everything as JSON to this file (a Fig. 5-style plot is written beside it).
+        seed: First episode seed; episode k uses seed + k.
+        max_replans: Re-plans allowed per episode in closed loop.
+        plot: Write the progressive-completion plot next to the JSON.
+    """
+    import json
+
+    import numpy as np
+
+    from sicdsl.chaining.executor import Executor, summarize
+    from sicdsl.cli import _load, _task
+    from sicdsl.learning.skillset import load_skill_set, seed_dirs
+
+    checked = _load(spec)
+    _task(checked, task)
+    root = _resolve_skills(spec, skills)
+    per_seed = {}
+    for d in seed_dirs(root):
+        policies = load_skill_set(d, checked)
+        ex = Executor(checked, task, policies, mode="open" if open_loop else "closed", max_replans=max_replans)
+        results = [ex.run(seed + k) for k in range(episodes)]
+        per_seed[d.name] = {"summary": summarize(results), "episodes": [r.to_json() for r in results]}
+        s = per_seed[d.name]["summary"]
+        print(f"{d.name}: success {s['success_rate'] * 100:.1f}% over {episodes} episodes, "
+              f"{s['replans_per_episode']:.2f} re-plans/episode, failures {s['failure_census']}")
+    rates = np.array([v["summary"]["success_rate"] for v in per_seed.values()])
+    prog = np.array([v["summary"]["progressive_completion"] for v in per_seed.values()], dtype=object)
+    longest = max(len(p) for p in prog)
+    prog_m = np.array([list(p) + [np.nan] * (longest - len(p)) for p in prog], dtype=float)
+    result = {
+        "task": task, "spec": str(spec), "skills": str(root), "mode": "open-loop" if open_loop else "closed-loop",
+        "episodes_per_seed": episodes, "seeds": list(per_seed), "success_mean": float(rates.mean()),
+        "success_std": float(rates.std()), "progressive_completion_mean": np.nanmean(prog_m, axis=0).tolist(),
+        "progressive_completion_std": np.nanstd(prog_m, axis=0).tolist(), "per_seed": per_seed,
+    }
+    print(f"{task} ({result['mode']}): {result['success_mean'] * 100:.1f} ± {result['success_std'] * 100:.1f}% "
+          f"over {len(per_seed)} skill set(s) x {episodes} episodes")
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(result, indent=1))
+        print(json_out)
+        if plot:
+            print(_plot_progressive(result, json_out.with_suffix(".png")))
+    return 0
+
+
+def _plot_progressive(result: dict, path: Path) -> Path:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    first = next(iter(result["per_seed"].values()))["episodes"][0]["plan"]
+    labels = [f"{a[0]}({', '.join(a[2:] if len(a) > 2 else a[1:])})" for a in first]
+    m = np.array(result["progressive_completion_mean"])
+    s = np.array(result["progressive_completion_std"])
+    x = np.arange(len(m))
+    fig, ax = plt.subplots(figsize=(max(6, 0.7 * len(m)), 3.5))
+    ax.plot(x, m, "o-", label="progressive completion")
+    ax.fill_between(x, m - s, m + s, alpha=0.25)
+    ax.axhline(result["success_mean"], ls=":", color="tab:orange", label="full task")
+    ax.set_xticks(x[: len(labels)], labels[: len(x)], rotation=45, ha="right", fontsize=8)
+    ax.set_ylim(0, 1.05)
+    ax.set_ylabel("completion rate")
+    ax.set_title(f"{result['task']} ({result['mode']})")
+    ax.legend(loc="lower left", fontsize=8)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
+def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, video: Path | None = None,
+        open_loop: bool = False, fps: int = 25, width: int = 320, height: int = 240) -> int:
+    """Plan a task, chain the (shipped) skills, print each skill's outcome, and write a video of the episode.
+
+    Args:
+        spec: The .sic file.
+        task: The task to run.
+        skills: A skill set or a directory of seeds (default: the shipped skills, default seed).
+        seed: Episode seed.
+        video: Output video, .gif or .mp4 (default: ./<task>.gif).
+        open_loop: Do not re-plan.
+        fps: Frames per second of the video (one frame per control step at 25).
+        width: Video width.
+        height: Video height.
+    """
+    import imageio.v3 as iio
+
+    from sicdsl.chaining.executor import Executor
+    from sicdsl.cli import UserError, _load, _task
+    from sicdsl.learning.skillset import default_seed_dir, load_skill_set
+
+    checked = _load(spec)
+    _task(checked, task)
+    root = _resolve_skills(spec, skills)
+    d = default_seed_dir(root) if any(p.name.startswith("seed") for p in root.iterdir()) else root
+    policies = load_skill_set(d, checked)
+    video = video or Path(f"{task}.gif")
+    if video.suffix.lower() not in (".gif", ".mp4"):
+        raise UserError(f"video {video} must end in .gif or .mp4")
+    frames = []
+    every = max(1, round(25 / fps))
+    count = [0]
+
+    def grab(physics):
+        if count[0] % every == 0:
+            frames.append(physics.render(height=height, width=width, camera_id="overview"))
+        count[0] += 1
+
+    print(f"skills: {d}")
+    ex = Executor(checked, task, policies, mode="open" if open_loop else "closed", frame_hook=grab, log=print)
+    r = ex.run(seed)
+    print(f"{task}: {'SUCCESS' if r.success else 'FAILURE'}" + (f" ({r.failure})" if r.failure else "") +
+          f", {r.env_steps} env steps, {len(r.replans)} re-plans")
+    video.parent.mkdir(parents=True, exist_ok=True)
+    if video.suffix.lower() == ".gif":
+        iio.imwrite(video, frames, duration=1000 / fps * every, loop=0)
+    else:
+        try:
+            iio.imwrite(video, frames, fps=fps / every)
+        except Exception as e:  # noqa: BLE001 - imageio raises several kinds when no ffmpeg plugin is installed
+            raise UserError(f"cannot write {video}: {e}; use a .gif or `pip install imageio-ffmpeg`") from None
+    print(f"video: {video.resolve()}")
+    return 0

@@ -101,6 +101,8 @@ class Labeller:
                 (self.need_true if positive else self.need_false)[fi, offsets[kind] + k] = 1
         self.n_cols = n_cols
         self.sub_of = [e[1] for e in self.entries]
+        self._names = [fluent_str(f) for f in self.fluents]
+        self._name_order = sorted(range(len(self._names)), key=lambda i: self._names[i])
 
     def constraint_values(self, s: Snapshot) -> np.ndarray:
         """Truth of every compiled constraint, in column order."""
@@ -131,7 +133,9 @@ class Labeller:
         return {f for f, ok in zip(self.fluents, v) if ok}
 
     def names(self, s: Snapshot) -> list[str]:
-        return sorted(fluent_str(f) for f in self.true_fluents(s))
+        """The true ground fluents as sorted strings ("close_to(grip, a)")."""
+        v = self.values(s)
+        return [self._names[i] for i in self._name_order if v[i]]
 
 
 def _bounds(ranges: list[G.Interval]):

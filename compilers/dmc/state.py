@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 
 from compilers.dmc.scene import FINGER_RANGE, body_specs, gripper_name
@@ -57,8 +58,15 @@ class SceneIndex:
             geom2part[m.name2id(b.name, "geom")] = self.part[b.name]
         for p in GRIPPER_PARTS:
             geom2part[m.name2id(f"{g}_{p}", "geom")] = self.part[f"{g}.{p}"]
-        self.geom2part = geom2part
         self.n_parts = len(self.parts)
+        geom2part[geom2part < 0] = self.n_parts
+        self.geom2part = geom2part
+        grip_body = m.name2id(g, "body")
+        self.entity_bodies = np.concatenate([[grip_body], self.body_ids]).astype(int)
+        self.half_up = np.zeros((len(self.names), 3))
+        self.half_up[:, 2] = self.half
+        self.vel_idx = np.concatenate([self.grip_qvel] + [adr + np.arange(3) for adr in self.free_qvel]).astype(int)
+        self.ang_idx = np.concatenate([adr + 3 + np.arange(3) for adr in self.free_qvel] or [np.zeros(0)]).astype(int)
         n = len(self.bodies)
         self._pos_idx = np.arange(1, n + 1)
         self.actuators = {a: m.name2id(f"{g}_{a}", "actuator") for a in ("x", "y", "z", "left_finger", "right_finger")}
@@ -94,36 +102,25 @@ class Snapshot:
 
 
 def snapshot(physics, idx: SceneIndex, goals: np.ndarray) -> Snapshot:
-    """Read a snapshot; `goals` is (E, 3) with the goal position of every entity (nan for the gripper)."""
+    """Read a snapshot; `goals` is (E, 3) with the goal position of every entity (nan for the gripper).
+
+    A handful of gathers with index arrays prepared by SceneIndex: this runs every control step.
+    """
     d = physics.data.ptr
-    E = len(idx.names)
-    pos = np.empty((E, 3))
-    pos[0] = d.site_xpos[idx.pinch_site]
-    pos[1:] = d.xpos[idx.body_ids]
-    up = np.zeros((E, 3))
-    up[:, 2] = idx.half
-    points = np.concatenate([pos, goals, pos - up, pos + up])
+    pos = d.xpos[idx.entity_bodies]  # the pinch site sits at the gripper body's origin
+    points = np.concatenate((pos, goals, pos - idx.half_up, pos + idx.half_up))
     qvel = d.qvel
-    vel = np.empty((E, 3))
-    vel[0] = qvel[idx.grip_qvel]
-    ang = np.zeros((E, 3))
-    if E > 1:
-        fv = idx.free_qvel[:, None] + np.arange(6)
-        v6 = qvel[fv]
-        vel[1:] = v6[:, :3]
-        ang[1:] = v6[:, 3:]
-    quat = np.zeros((E, 4))
-    quat[:, 0] = 1.0
-    quat[1:] = d.xquat[idx.body_ids]
-    C = np.zeros((idx.n_parts, idx.n_parts), dtype=bool)
-    n = d.ncon
-    if n:
-        c = d.contact
-        p1, p2 = idx.geom2part[c.geom1[:n]], idx.geom2part[c.geom2[:n]]
-        ok = (p1 >= 0) & (p2 >= 0)
-        C[p1[ok], p2[ok]] = True
-        C[p2[ok], p1[ok]] = True
-    return Snapshot(points, vel, ang, quat, d.qpos[idx.finger_qpos].copy(), qvel[idx.finger_qvel].copy(), C, E)
+    vel = qvel[idx.vel_idx].reshape(-1, 3)
+    ang = np.zeros_like(vel)
+    ang[1:] = qvel[idx.ang_idx].reshape(-1, 3)
+    quat = d.xquat[idx.entity_bodies]
+    P = idx.n_parts
+    C = np.zeros((P + 1, P + 1), dtype=bool)  # row/column P collects geoms that are no part (the floor)
+    if d.ncon:
+        parts = idx.geom2part[d.contact.geom]
+        C[parts[:, 0], parts[:, 1]] = True
+        C[parts[:, 1], parts[:, 0]] = True
+    return Snapshot(points, vel, ang, quat, d.qpos[idx.finger_qpos], qvel[idx.finger_qvel], C[:P, :P], len(idx.names))
 
 
 def rotation_vectors(quat: np.ndarray) -> np.ndarray:
@@ -139,17 +136,35 @@ def gripper_obs(s: Snapshot) -> np.ndarray:
     return np.concatenate([s.points[0], s.vel[0], s.fingers, s.finger_vel])
 
 
+def write_obs(s: Snapshot, entities: list[int], out: np.ndarray) -> np.ndarray:
+    """Gripper (10) then 15 numbers per entity into `out`; an entity of -1 is an empty slot (zeros).
+
+    Slices of a preallocated array and mju_quat2Vel per body: cheaper than stacking arrays at this size.
+    """
+    out[0:3] = s.points[0]
+    out[3:6] = s.vel[0]
+    out[6:8] = s.fingers
+    out[8:10] = s.finger_vel
+    k = GRIPPER_OBS
+    g = s.points[0]
+    for e in entities:
+        if e < 0:
+            out[k:k + OBJECT_OBS] = 0.0
+        else:
+            p = s.points[e]
+            out[k:k + 3] = p
+            mujoco.mju_quat2Vel(out[k + 3:k + 6], s.quat[e], 1.0)
+            out[k + 6:k + 9] = s.vel[e]
+            out[k + 9:k + 12] = s.angvel[e]
+            out[k + 12:k + 15] = p - g
+        k += OBJECT_OBS
+    return out
+
+
 def objects_obs(s: Snapshot, entities: list[int]) -> np.ndarray:
     """15 numbers per entity; an entity of -1 is an empty slot (zeros)."""
-    out = np.zeros((len(entities), OBJECT_OBS))
-    ent = np.array(entities, dtype=int)
-    real = ent >= 0
-    if real.any():
-        e = ent[real]
-        pos = s.points[e]
-        out[real] = np.concatenate(
-            [pos, rotation_vectors(s.quat[e]), s.vel[e], s.angvel[e], pos - s.points[0]], axis=1)
-    return out.ravel()
+    out = np.empty(GRIPPER_OBS + OBJECT_OBS * len(entities))
+    return write_obs(s, entities, out)[GRIPPER_OBS:]
 
 
 def finger_opening(s: Snapshot) -> float:

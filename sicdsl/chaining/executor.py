@@ -83,7 +83,7 @@ class Executor:
     # ---- low level ---------------------------------------------------------
     def _step(self, action: np.ndarray) -> None:
         self.rt.apply_action(action)
-        self.rt.physics.step(N_SUBSTEPS)
+        self.rt.step_physics()
         self.env_steps += 1
         if self.frame_hook is not None:
             self.frame_hook(self.rt.physics)

@@ -11,14 +11,44 @@ fluents under L) and `.physics`.
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
-from compilers.dmc.scene import N_SUBSTEPS
 from compilers.dmc.tasks import EvalTask, SkillTask
+
+
+class Fluents(Sequence):
+    """The sorted true ground fluents of one step, labelled by L when first read.
+
+    Most training loops never look at them, so a step does not pay for L unless they do.
+    """
+
+    __slots__ = ("_labeller", "_snap", "_names")
+
+    def __init__(self, labeller, snap):
+        self._labeller, self._snap, self._names = labeller, snap, None
+
+    def _get(self) -> list[str]:
+        if self._names is None:
+            self._names = self._labeller.names(self._snap)
+            self._snap = None
+        return self._names
+
+    def __getitem__(self, i):
+        return self._get()[i]
+
+    def __len__(self) -> int:
+        return len(self._get())
+
+    def __eq__(self, other) -> bool:
+        return list(self._get()) == list(other)
+
+    def __repr__(self) -> str:
+        return repr(self._get())
 
 
 def _space(dim: int) -> spaces.Box:
@@ -52,13 +82,19 @@ class SicEnv(gym.Env):
     def compute_reward(self, achieved_goal, desired_goal, info=None) -> np.ndarray:
         return self.task.compute_reward(achieved_goal, desired_goal, info)
 
-    def _info(self, obs) -> dict:
-        success = bool(self.task.compute_reward(obs["achieved_goal"], obs["desired_goal"]) == 0) \
-            if isinstance(self.task, SkillTask) else bool(self.task.get_reward() == 0)
-        info = {"is_success": success}
+    def _observe(self):
+        """Observation, reward and info from one snapshot of the physics."""
+        task = self.task
+        s = task.rt.snap()
+        obs = task.get_observation(s=s)
+        if isinstance(task, SkillTask):
+            reward = float(task.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
+        else:
+            reward = task.get_reward(s=s)
+        info = {"is_success": reward == 0.0}
         if self.fluents_in_info:
-            info["fluents"] = self.task.rt.labeller.names(self.task.rt.snap())
-        return info
+            info["fluents"] = Fluents(task.rt.labeller, s)
+        return obs, reward, info
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
@@ -66,21 +102,16 @@ class SicEnv(gym.Env):
             self.task._random = np.random.RandomState(seed)
         self.task.initialize_episode(self.task.physics)
         self._t = 0
-        obs = self.task.get_observation()
-        return obs, self._info(obs)
+        obs, _, info = self._observe()
+        return obs, info
 
     def step(self, action):
         task = self.task
         task.before_step(action, task.physics)
-        task.physics.step(N_SUBSTEPS)
+        task.rt.step_physics()
         task.after_step(task.physics)
         self._t += 1
-        obs = task.get_observation()
-        info = self._info(obs)
-        if isinstance(task, SkillTask):
-            reward = float(task.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
-        else:
-            reward = 0.0 if info["is_success"] else -1.0
+        obs, reward, info = self._observe()
         truncated = self._t >= self.episode_length
         return obs, reward, False, truncated, info
 

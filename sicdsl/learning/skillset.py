@@ -1,0 +1,191 @@
+"""Training one skill per operator, and finding and loading trained skill sets.
+
+A skill set is a directory with one sub-directory per operator holding
+`policy.pt` (actor + normalisers) and `manifest.json` (command, seed, steps,
+spec hash, measured success). A directory of several seeds holds `seed<N>/`
+skill sets and a `manifest.json` that names the default seed.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shlex
+import sys
+import time
+from pathlib import Path
+
+from sicdsl.errors import SicError
+
+PACKAGE_SKILLS = Path(__file__).resolve().parents[1] / "skills"
+
+
+class SkillSetError(SicError):
+    pass
+
+
+def skill_metadata(checked, op_name: str) -> dict:
+    from compilers.dmc.tasks import SkillView, skill_starts
+    from compilers.dmc.encoding import GoalEncoding
+    from compilers.dmc.tasks import SceneRuntime, effect_literals
+
+    op = checked.domain.operators[op_name]
+    view = SkillView(op)
+    st = skill_starts(checked, op_name)[0]
+    rt = SceneRuntime(checked, st.task)
+    enc = GoalEncoding(checked.domain, effect_literals(op, st.binding), rt.idx)
+    return {"spec_hash": checked.spec_hash(), "operator": op_name, "signature": op.signature(), "obs_dim": view.obs_dim,
+            "goal_dim": enc.dim, "goal_encoding": [{k: v for k, v in d.items() if k != "literal"} for d in enc.describe()]}
+
+
+def parse_overrides(items: list[str], base) -> object:
+    """Apply `key=value` strings to a config dataclass, with a clear error for unknown keys or bad values."""
+    fields = {f.name: f for f in dataclasses.fields(base)}
+    changes = {}
+    for it in items:
+        if "=" not in it:
+            raise SkillSetError(f"config override `{it}` is not of the form key=value")
+        k, v = it.split("=", 1)
+        changes[k.strip()] = v.strip()
+    return apply_config(base, changes, "the command line")
+
+
+def apply_config(base, changes: dict, where: str):
+    import ast
+
+    fields = {f.name: f for f in dataclasses.fields(base)}
+    out = {}
+    for k, v in changes.items():
+        if k == "episode_steps":
+            continue  # read by the env, not the trainer
+        if k not in fields:
+            from sicdsl.diagnostics import did_you_mean
+
+            raise SkillSetError(f"unknown training config field `{k}` in {where}{did_you_mean(k, fields)}")
+        cur = getattr(base, k)
+        try:
+            if isinstance(v, str):
+                if isinstance(cur, bool):
+                    val = v.lower() in ("1", "true", "yes")
+                elif isinstance(cur, (int, float)) and not isinstance(cur, bool):
+                    val = type(cur)(float(v)) if isinstance(cur, int) and float(v).is_integer() else float(v)
+                elif isinstance(cur, tuple):
+                    val = tuple(int(x) for x in ast.literal_eval(v if v.startswith("(") else f"({v},)"))
+                else:
+                    val = v
+            else:
+                val = type(cur)(v) if cur is not None and not isinstance(cur, tuple) else v
+        except (ValueError, SyntaxError):
+            raise SkillSetError(f"bad value `{v}` for training config field `{k}` in {where}") from None
+        out[k] = val
+    return dataclasses.replace(base, **out)
+
+
+def spec_config(checked, op_name: str, base):
+    """The operator's `config { ... }` block applied to `base`."""
+    from sicdsl.language import groundings as G
+
+    op = checked.domain.operators[op_name]
+    changes = {p.name: (p.value if isinstance(p.value, str) else G.const_value(p.value)) for p in op.config}
+    return apply_config(base, changes, f"operator `{op_name}`'s config")
+
+
+def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, out: Path, overrides: list[str],
+                resume: bool, progress: bool = True) -> dict:
+    from sicdsl.learning.ddpg_her import DDPGHERConfig, Trainer
+    from sicdsl.runtime.env import make_env
+
+    cfg = spec_config(checked, op_name, DDPGHERConfig(seed=seed))
+    cfg = parse_overrides(overrides, cfg)
+    meta = skill_metadata(checked, op_name)
+    env_seeds = iter(range(seed * 1000, seed * 1000 + 10_000))
+
+    def env_fn():
+        return make_env(spec_path, skill=op_name, seed=next(env_seeds), fluents_in_info=False, checked=checked)
+
+    t0 = time.time()
+    trainer = Trainer(env_fn, cfg, out / op_name, meta, resume=resume, progress=progress, name=op_name)
+    summary = trainer.train(steps)
+    manifest = {
+        "operator": op_name, "signature": meta["signature"], "spec": str(spec_path), "spec_hash": meta["spec_hash"],
+        "command": " ".join(shlex.quote(a) for a in ["sicdsl"] + sys.argv[1:]) if sys.argv and "sicdsl" in sys.argv[0] else None,
+        "seed": seed, "steps": summary.get("env_steps"), "t80": summary.get("t80"),
+        "final_success": summary.get("final_success"), "wall_s": summary.get("wall_s", time.time() - t0),
+        "config": dataclasses.asdict(cfg), "obs_dim": meta["obs_dim"], "goal_dim": meta["goal_dim"],
+    }
+    (out / op_name / "manifest.json").write_text(json.dumps(manifest, indent=1, default=str))
+    return manifest
+
+
+# ---- loading -------------------------------------------------------------------
+
+def default_skills_dir(spec_path: str | Path) -> Path:
+    d = PACKAGE_SKILLS / Path(spec_path).stem
+    if not d.exists():
+        raise SkillSetError(f"no shipped skills for spec `{Path(spec_path).name}` (looked in {d}); "
+                            "train them with `sicdsl train` and pass --skills DIR")
+    return d
+
+
+def seed_dirs(root: Path) -> list[Path]:
+    """The skill sets under `root`: its seed<N>/ sub-directories, or `root` itself."""
+    if not root.exists():
+        raise SkillSetError(f"skills directory {root} does not exist")
+    seeds = sorted((p for p in root.iterdir() if p.is_dir() and p.name.startswith("seed")), key=lambda p: p.name)
+    return seeds or [root]
+
+
+def default_seed_dir(root: Path) -> Path:
+    m = root / "manifest.json"
+    if m.exists():
+        try:
+            name = json.loads(m.read_text()).get("default_seed")
+        except json.JSONDecodeError:
+            raise SkillSetError(f"{m} is not valid JSON") from None
+        if name and (root / name).exists():
+            return root / name
+    return seed_dirs(root)[0]
+
+
+def load_skill_set(directory: Path, checked, operators: list[str] | None = None) -> dict:
+    """{operator: Policy} for the operators of `checked` (or those given), validated against the spec."""
+    from sicdsl.learning.checkpoint import CheckpointError
+    from sicdsl.learning.ddpg_her import Policy
+
+    ops = operators or list(checked.domain.operators)
+    out = {}
+    for op in ops:
+        p = directory / op / "policy.pt"
+        if not p.exists():
+            raise SkillSetError(f"no trained skill for operator `{op}` in {directory} (missing {p})")
+        try:
+            pol = Policy.load(p)
+        except CheckpointError as e:
+            raise SkillSetError(str(e)) from None
+        meta = pol.metadata
+        want = skill_metadata_dims(checked, op)
+        for k in ("obs_dim", "goal_dim"):
+            if meta.get(k) is not None and meta[k] != want[k]:
+                raise SkillSetError(f"skill {p} was trained with {k} {meta[k]}, but `{op}` in {checked.path} has {want[k]}")
+        if meta.get("signature") and meta["signature"] != checked.domain.operators[op].signature():
+            raise SkillSetError(f"skill {p} is for `{meta['signature']}`, not `{checked.domain.operators[op].signature()}`")
+        out[op] = pol
+    return out
+
+
+def skill_metadata_dims(checked, op_name: str) -> dict:
+    from compilers.dmc.tasks import SkillView
+
+    view = SkillView(checked.domain.operators[op_name])
+    enc_dim = None
+    meta_cache = getattr(checked, "_dims_cache", {})
+    if op_name in meta_cache:
+        return meta_cache[op_name]
+    enc_dim = skill_metadata(checked, op_name)["goal_dim"]
+    meta_cache[op_name] = {"obs_dim": view.obs_dim, "goal_dim": enc_dim}
+    checked._dims_cache = meta_cache
+    return meta_cache[op_name]
+
+
+os.environ.setdefault("MUJOCO_GL", "egl")

@@ -60,6 +60,73 @@ def _lit(lit: F.GroundLiteral) -> str:
     return F.literal_str(lit)
 
 
+class SkillRunner:
+    """Runs ground actions' skills on one scene, judging effects after the settle window."""
+
+    def __init__(self, checked, rt, settle_window: int | None = None, frame_hook: Callable[[object], None] | None = None):
+        self.checked, self.domain, self.rt = checked, checked.domain, rt
+        self.settle_window = settle_window if settle_window is not None else int(checked.setting("settle_steps", 10))
+        self.frame_hook = frame_hook
+        self.views = {name: SkillView(op) for name, op in self.domain.operators.items()}
+        self.env_steps = 0
+
+    def _step(self, action: np.ndarray) -> None:
+        self.rt.apply_action(action)
+        self.rt.step_physics()
+        self.env_steps += 1
+        if self.frame_hook is not None:
+            self.frame_hook(self.rt.physics)
+
+    def missing(self, lits: list[F.GroundLiteral]) -> list[F.GroundLiteral]:
+        """The literals of `lits` that do not hold now."""
+        state = self.rt.state()
+        return [lit for lit in lits if ((lit[0], lit[1]) in state) != lit[2]]
+
+    def settle(self, grip_cmd: float) -> None:
+        hold = np.array([0.0, 0.0, 0.0, grip_cmd])
+        for _ in range(3 * self.settle_window):
+            self._step(hold)
+            if np.abs(self.rt.physics.data.ptr.qvel).max() < 0.05:
+                break
+
+    def settled_hold(self, lits: list[F.GroundLiteral], grip_cmd: float) -> list[F.GroundLiteral]:
+        """Hold still until the scene settles, then require `lits` over the settle window; returns what failed."""
+        self.settle(grip_cmd)
+        hold = np.array([0.0, 0.0, 0.0, grip_cmd])
+        for _ in range(self.settle_window):
+            self._step(hold)
+            missing = self.missing(lits)
+            if missing:
+                return missing
+        return []
+
+    def run_skill(self, action: tuple[str, ...], policy: Skill, max_steps: int | None = None) -> SkillOutcome:
+        """Run `action`'s skill for at most its budget T, stopping once its effects hold after settling."""
+        op = self.domain.operators[action[0]]
+        binding = F.binding_of(op, action)
+        lits = effect_literals(op, binding)
+        view = self.views[op.name]
+        enc = GoalEncoding(self.domain, lits, self.rt.idx)
+        desired = enc.nominal_desired(self.rt.snap())
+        budget = episode_steps(self.checked, op)
+        if max_steps is not None:
+            budget = min(budget, max_steps)
+        grip_cmd, steps, missing = 1.0, 0, lits
+        while steps < budget:
+            s = self.rt.snap()
+            obs = {"observation": view.observation(self.rt, binding, s), "achieved_goal": enc.achieved(s), "desired_goal": desired}
+            a = np.asarray(policy.act(obs), dtype=np.float64)
+            grip_cmd = float(np.clip(a[3], -1, 1))
+            self._step(a)
+            steps += 1
+            missing = self.missing(lits)
+            if not missing:
+                missing = self.settled_hold(lits, grip_cmd)
+                if not missing:
+                    return SkillOutcome(list(action), True, steps)
+        return SkillOutcome(list(action), False, steps, [_lit(m) for m in missing])
+
+
 class Executor:
     """Runs one task with a skill per operator."""
 
@@ -73,66 +140,18 @@ class Executor:
         self.skills = skills
         self.mode = mode
         self.max_replans = max_replans
-        self.settle_window = settle_window if settle_window is not None else int(checked.setting("settle_steps", 10))
+        self.runner = SkillRunner(checked, self.rt, settle_window, frame_hook)
         n_bodies = len(self.task.bodies)
         self.step_budget = step_budget or 3 * episode_steps(checked) * 3 * n_bodies
         self.frame_hook = frame_hook
         self.log = log or (lambda s: None)
-        self.views = {name: SkillView(op) for name, op in self.domain.operators.items()}
 
-    # ---- low level ---------------------------------------------------------
-    def _step(self, action: np.ndarray) -> None:
-        self.rt.apply_action(action)
-        self.rt.step_physics()
-        self.env_steps += 1
-        if self.frame_hook is not None:
-            self.frame_hook(self.rt.physics)
-
-    def _holds(self, lits: list[F.GroundLiteral]) -> list[F.GroundLiteral]:
-        """The literals of `lits` that do not hold now."""
-        state = self.rt.state()
-        return [lit for lit in lits if ((lit[0], lit[1]) in state) != lit[2]]
-
-    def _settled_hold(self, lits: list[F.GroundLiteral], grip_cmd: float) -> list[F.GroundLiteral]:
-        """Hold still until the scene settles, then require `lits` over the settle window; returns what failed."""
-        hold = np.array([0.0, 0.0, 0.0, grip_cmd])
-        for _ in range(3 * self.settle_window):
-            self._step(hold)
-            if np.abs(self.rt.physics.data.ptr.qvel).max() < 0.05:
-                break
-        for _ in range(self.settle_window):
-            self._step(hold)
-            missing = self._holds(lits)
-            if missing:
-                return missing
-        return []
+    @property
+    def env_steps(self) -> int:
+        return self.runner.env_steps
 
     def run_skill(self, action: tuple[str, ...]) -> SkillOutcome:
-        op = self.domain.operators[action[0]]
-        binding = F.binding_of(op, action)
-        lits = effect_literals(op, binding)
-        view = self.views[op.name]
-        enc = GoalEncoding(self.domain, lits, self.rt.idx)
-        s = self.rt.snap()
-        desired = enc.nominal_desired(s)
-        policy = self.skills[op.name]
-        budget = episode_steps(self.checked, op)
-        grip_cmd = 1.0
-        steps = 0
-        missing = lits
-        while steps < budget and self.env_steps < self.step_budget:
-            s = self.rt.snap()
-            obs = {"observation": view.observation(self.rt, binding, s), "achieved_goal": enc.achieved(s), "desired_goal": desired}
-            a = np.asarray(policy.act(obs), dtype=np.float64)
-            grip_cmd = float(np.clip(a[3], -1, 1))
-            self._step(a)
-            steps += 1
-            missing = self._holds(lits)
-            if not missing:
-                missing = self._settled_hold(lits, grip_cmd)
-                if not missing:
-                    return SkillOutcome(list(action), True, steps)
-        return SkillOutcome(list(action), False, steps, [_lit(m) for m in missing])
+        return self.runner.run_skill(action, self.skills[action[0]], max_steps=self.step_budget - self.env_steps)
 
     # ---- plans -----------------------------------------------------------------
     def _plan(self, state: set[F.Fact]) -> list[tuple[str, ...]]:
@@ -155,7 +174,7 @@ class Executor:
     def run(self, seed: int) -> EpisodeResult:
         self.task._random = np.random.RandomState(seed)
         self.task.initialize_episode()
-        self.env_steps = 0
+        self.runner.env_steps = 0
         if self.frame_hook is not None:
             self.frame_hook(self.rt.physics)
         state = self.rt.state()
@@ -231,13 +250,11 @@ class Executor:
         return {(p, a) for p, a, _ in lits}
 
     def _goal_missing_after_settle(self) -> list[str]:
+        r = self.runner
+        r.settle(1.0)
         hold = np.array([0.0, 0.0, 0.0, 1.0])
-        for _ in range(3 * self.settle_window):
-            self._step(hold)
-            if np.abs(self.rt.physics.data.ptr.qvel).max() < 0.05:
-                break
-        for _ in range(self.settle_window):
-            self._step(hold)
+        for _ in range(r.settle_window):
+            r._step(hold)
             state = self.rt.state()
             if not self.rt.goal_holds(state):
                 return [format_formula(f) for f in self.rt.task.goal if not F.holds(f, state, {}, self.rt.objs)]

@@ -21,7 +21,7 @@ Negative effects implied by a positive one (close_to excludes away_from) get no 
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
@@ -50,6 +50,7 @@ class GoalSlice:
     hi: float = 0.0
     rows: tuple[int, ...] = ()  # point rows read (a, b) or (p,)
     mask: int = -1         # contact mask index
+    sub: dict[str, str] = field(default_factory=dict)  # the literal's binding (scalar terms are evaluated under it)
 
 
 def _prop(pred: ir.Predicate, name: str):
@@ -89,6 +90,7 @@ class GoalEncoding:
             tol_o, frame_o, span_o = _prop(pred, "tol"), _prop(pred, "frame"), _prop(pred, "span")
             for c in cs:
                 sl = self._slice(text, c, start, row, tol_o, frame_o, span_o)
+                sl.sub = {p.name: a for p, a in zip(pred.params, args)}
                 self.slices.append(sl)
                 start += sl.dim
         self.dim = start
@@ -140,7 +142,7 @@ class GoalEncoding:
             elif sl.kind == "height":
                 out[k] = s.points[sl.rows[0], 2]
             elif sl.kind == "scalar":
-                out[k] = float(evaluate(sl.constraint.expr, {}, s, self.idx))
+                out[k] = float(evaluate(sl.constraint.expr, sl.sub, s, self.idx))
             else:
                 touching = bool((self._contact_masks[sl.mask] & s.contacts).any())
                 out[k] = float(touching)

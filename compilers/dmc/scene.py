@@ -29,7 +29,7 @@ MAX_DISPLACEMENT = 0.05   # m per control step at |action| = 1
 FINGER_RANGE = 0.05       # m, travel of each finger from the centre line
 FINGER_HALF = (0.012, 0.005, 0.025)  # finger pad half extents (x, thickness, height)
 PALM_HALF = (0.02, 0.065, 0.01)
-GRIP_KP, GRIP_DAMPING = 800.0, 60.0
+GRIP_KP, GRIP_DAMPING = 3000.0, 60.0  # reaches ~4.7 cm of a 5 cm step in one control step, no overshoot
 FINGER_KP, FINGER_DAMPING = 200.0, 4.0
 
 
@@ -103,7 +103,7 @@ def build_scene(domain: ir.Domain, task: ir.Task) -> mjcf.RootElement:
     root.asset.add("material", name="grid", texture="grid", texrepeat=(8, 8), reflectance=0.1)
     wb = root.worldbody
     wb.add("light", name="top", pos=(0, 0, 1.5), dir=(0, 0, -1), diffuse=(0.7, 0.7, 0.7))
-    wb.add("camera", name="overview", pos=(0.0, -0.55, 0.45), xyaxes=(1, 0, 0, 0, 0.63, 0.78))
+    wb.add("camera", name="overview", pos=(0.0, -0.62, 0.62), xyaxes=(1, 0, 0, 0, 0.72, 0.69))
     wb.add("camera", name="side", pos=(0.75, 0.0, 0.35), xyaxes=(0, 1, 0, -0.35, 0, 0.94))
     wb.add("geom", name="floor", type="plane", pos=(0, 0, -0.6), size=(2, 2, 0.1), material="grid")
     wb.add("geom", name="table", type="box", pos=(0, 0, -TABLE_HALF[2]), size=TABLE_HALF, rgba=(0.55, 0.45, 0.35, 1),

@@ -14,24 +14,30 @@ from __future__ import annotations
 import collections
 from dataclasses import dataclass
 
+import mujoco
 import numpy as np
 from dm_control import mjcf
 from dm_control.rl import control
 from dm_control.suite import base
+from dm_env import specs
 
 from compilers.dmc.encoding import GoalEncoding
 from compilers.dmc.labelling import Labeller, fluent_str
 from compilers.dmc.sampler import Placement, SamplerError, SceneSampler
 from compilers.dmc.scene import (FINGER_RANGE, MAX_DISPLACEMENT, N_SUBSTEPS, TIMESTEP, WORKSPACE_HI, WORKSPACE_LO,
                                  build_scene)
-from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS, SceneIndex, gripper_obs, objects_obs, snapshot
+from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS, SceneIndex, snapshot, write_obs
 from sicdsl import ir
 from sicdsl.language import formulas as F
 from sicdsl.language import groundings as G
 from sicdsl.language.nominal import nominal_facts
 
 CONTROL_DT = TIMESTEP * N_SUBSTEPS
+_LO, _HI = np.array(WORKSPACE_LO), np.array(WORKSPACE_HI)
 DEFAULT_EPISODE_STEPS = 50
+# The 4 numbers of the action (pinch-point displacement in units of 5 cm, grip command), not the 5 actuators
+# that base.Task.action_spec would report.
+ACTION_SPEC = specs.BoundedArray(shape=(4,), dtype=np.float64, minimum=-1.0, maximum=1.0, name="action")
 
 
 class SceneRuntime:
@@ -67,12 +73,21 @@ class SceneRuntime:
 
     def apply_action(self, action: np.ndarray) -> None:
         """Fetch-like: move the pinch point's target by at most 5 cm per step; grip command -1 closed .. 1 open."""
-        a = np.clip(np.asarray(action, dtype=np.float64), -1.0, 1.0)
+        a = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)  # np.clip costs more here
         d = self.physics.data.ptr
         idx = self.idx
-        target = np.clip(d.qpos[idx.grip_qpos] + MAX_DISPLACEMENT * a[:3], WORKSPACE_LO, WORKSPACE_HI)
+        target = np.minimum(np.maximum(d.qpos[idx.grip_qpos] + MAX_DISPLACEMENT * a[:3], _LO), _HI)
         d.ctrl[idx.ctrl_xyz] = target
         d.ctrl[idx.ctrl_fingers] = 0.5 * (a[3] + 1.0) * FINGER_RANGE
+
+    def step_physics(self) -> None:
+        """One control step: N_SUBSTEPS physics steps, called the way dm-control's Physics.step calls them
+        (mj_step2, mj_step x (n-1), mj_step1, so positions, contacts and sensors match the new state),
+        without its per-call Python checks."""
+        m, d = self.physics.model.ptr, self.physics.data.ptr
+        mujoco.mj_step2(m, d)
+        mujoco.mj_step(m, d, N_SUBSTEPS - 1)
+        mujoco.mj_step1(m, d)
 
     def goal_holds(self, state: set[F.Fact]) -> bool:
         return all(F.holds(f, state, {}, self.objs) for f in self.task.goal)
@@ -180,7 +195,7 @@ class SkillView:
         return out
 
     def observation(self, rt: SceneRuntime, binding: dict[str, str], s) -> np.ndarray:
-        return np.concatenate([gripper_obs(s), objects_obs(s, self.entities(rt, binding, s))]).astype(np.float64)
+        return write_obs(s, self.entities(rt, binding, s), np.empty(self.obs_dim))
 
 
 class SkillTask(base.Task):
@@ -205,6 +220,9 @@ class SkillTask(base.Task):
         self.desired = np.zeros(self.encoding.dim)
         self.goal_dim = self.encoding.dim
 
+    def action_spec(self, physics=None):
+        return ACTION_SPEC
+
     @property
     def physics(self):
         return self.rt.physics
@@ -225,8 +243,8 @@ class SkillTask(base.Task):
     def before_step(self, action, physics=None) -> None:
         self.rt.apply_action(action)
 
-    def get_observation(self, physics=None) -> collections.OrderedDict:
-        s = self.rt.snap()
+    def get_observation(self, physics=None, s=None) -> collections.OrderedDict:
+        s = s if s is not None else self.rt.snap()
         return collections.OrderedDict(
             observation=self.view.observation(self.rt, self.start.binding, s),
             achieved_goal=self.encoding.achieved(s),
@@ -266,6 +284,9 @@ class EvalTask(base.Task):
         self.episode_steps = episode_steps(checked) * max(1, len(self.bodies)) * 3
         self.desired = np.zeros(self.goal_dim)
 
+    def action_spec(self, physics=None):
+        return ACTION_SPEC
+
     @property
     def physics(self):
         return self.rt.physics
@@ -281,24 +302,34 @@ class EvalTask(base.Task):
     def before_step(self, action, physics=None) -> None:
         self.rt.apply_action(action)
 
-    def get_observation(self, physics=None) -> collections.OrderedDict:
-        s = self.rt.snap()
+    def get_observation(self, physics=None, s=None) -> collections.OrderedDict:
+        s = s if s is not None else self.rt.snap()
         ents = [self.rt.idx.entity[n] for n in self.bodies]
         return collections.OrderedDict(
-            observation=np.concatenate([gripper_obs(s), objects_obs(s, ents)]),
+            observation=write_obs(s, ents, np.empty(self.obs_dim)),
             achieved_goal=self.encoding.achieved(s), desired_goal=self.desired.copy())
 
-    def get_reward(self, physics=None) -> float:
-        return 0.0 if self.rt.goal_holds(self.rt.state()) else -1.0
+    def get_reward(self, physics=None, s=None) -> float:
+        return 0.0 if self.rt.goal_holds(self.rt.state(s)) else -1.0
 
     def compute_reward(self, achieved, desired, info=None):
         return self.encoding.compute_reward(achieved, desired, info)
 
 
+class _Environment(control.Environment):
+    """control.Environment whose physics follows the task's: a skill trained on several tasks switches
+    scenes (and so Physics objects) in `initialize_episode`, and the episode must step the scene it observes."""
+
+    def reset(self):
+        ts = super().reset()
+        self._physics = self._task.physics
+        return ts
+
+
 def environment(task: base.Task, time_limit_steps: int) -> control.Environment:
     """A dm_env environment running `task` (25 Hz control, 20 physics steps per control step)."""
-    return control.Environment(task.physics, task, time_limit=time_limit_steps * CONTROL_DT, n_sub_steps=N_SUBSTEPS,
-                               flat_observation=False)
+    return _Environment(task.physics, task, time_limit=time_limit_steps * CONTROL_DT, n_sub_steps=N_SUBSTEPS,
+                        flat_observation=False)
 
 
 def task_classes(checked) -> dict[str, type]:

@@ -50,6 +50,11 @@ class Fluents(Sequence):
     def __repr__(self) -> str:
         return repr(self._get())
 
+    def __reduce__(self):
+        # pickled or deep-copied (SubprocVecEnv pipes, SB3's HER buffer copying infos) as the plain sorted
+        # list, not as the labeller and snapshot behind it
+        return (list, (list(self._get()),))
+
 
 def _space(dim: int) -> spaces.Box:
     return spaces.Box(-np.inf, np.inf, shape=(dim,), dtype=np.float64)

@@ -1,0 +1,1 @@
+"""pytest plugin: collects the `test` blocks of .sic spec files (filled in by sicdsl.spectest)."""

@@ -1,0 +1,442 @@
+"""Running the checks of spec tests: plans, groundings, sampling, composability, skills.
+
+Each check returns a `CheckResult` whose message says what was measured and,
+on failure, which literal failed and how often.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from sicdsl import ir
+from sicdsl.language import formulas as F
+from sicdsl.language import groundings as G
+from sicdsl.language.nominal import nominal_facts
+from sicdsl.spectest import model as M
+
+
+@dataclass
+class CheckResult:
+    passed: bool
+    message: str
+    span: ir.Span
+    skipped: bool = False
+    details: dict = field(default_factory=dict)
+
+
+def _act(a: ir.Atom) -> tuple[str, ...]:
+    return (a.pred,) + tuple(a.args)
+
+
+def _act_str(a) -> str:
+    return f"{a[0]}({', '.join(a[1:])})"
+
+
+class Context:
+    """Shared state of one spec's test run: the checked spec, scene runtimes, skills."""
+
+    def __init__(self, checked, skills_dir=None, seed: int = 0):
+        self.checked = checked
+        self.domain = checked.domain
+        self.skills_dir = skills_dir
+        self.seed = seed
+        self._runtimes: dict = {}
+        self._skills = None
+        self._plans: dict = {}
+
+    def runtime(self, task: str):
+        from compilers.dmc.tasks import SceneRuntime
+
+        if task not in self._runtimes:
+            self._runtimes[task] = SceneRuntime(self.checked, task)
+        return self._runtimes[task]
+
+    def plan(self, task: str, optimal: bool = False):
+        from sicdsl.planning import plan_task
+
+        key = (task, optimal)
+        if key not in self._plans:
+            self._plans[key] = plan_task(self.domain, task, mode="optimal" if optimal else "satisficing").plan
+        return self._plans[key]
+
+    def trained_skills(self):
+        """{op: Policy} from --skills or the spec's shipped skills (default seed); None if there are none."""
+        if self._skills is None:
+            from sicdsl.learning.skillset import SkillSetError, default_seed_dir, default_skills_dir, load_skill_set
+
+            try:
+                root = self.skills_dir or default_skills_dir(self.checked.path)
+                d = default_seed_dir(root) if any(p.name.startswith("seed") for p in root.iterdir()) else root
+                self._skills = load_skill_set(d, self.checked)
+            except SkillSetError as e:
+                self._skills = e
+        return None if isinstance(self._skills, Exception) else self._skills
+
+    def skills_error(self) -> str:
+        self.trained_skills()
+        return str(self._skills) if isinstance(self._skills, Exception) else ""
+
+
+# ---- plan --------------------------------------------------------------------
+
+def check_plan(ctx: Context, c: M.PlanCheck) -> CheckResult:
+    from sicdsl.planning import PlanningError
+
+    try:
+        plan = ctx.plan(c.task, optimal=c.optimal or c.length is not None)
+    except PlanningError as e:
+        if c.none:
+            return CheckResult(True, f"{c.task} has no plan, as expected", c.span)
+        return CheckResult(False, str(e), c.span)
+    text = ", ".join(_act_str(a) for a in plan)
+    if c.none:
+        return CheckResult(False, f"{c.task} was expected to have no plan, but has one of {len(plan)} actions: {text}", c.span)
+    if c.length is not None and len(plan) != c.length:
+        return CheckResult(False, f"the optimal plan of {c.task} has {len(plan)} actions, expected {c.length}: {text}", c.span)
+    want = [_act(a) for a in c.starts]
+    if want and [tuple(a) for a in plan[: len(want)]] != want:
+        return CheckResult(False, f"the plan of {c.task} starts with {', '.join(_act_str(a) for a in plan[:len(want)])}, "
+                                  f"expected {', '.join(_act_str(a) for a in want)}", c.span)
+    for a in c.contains:
+        if _act(a) not in [tuple(x) for x in plan]:
+            return CheckResult(False, f"the plan of {c.task} does not contain {_act_str(_act(a))}: {text}", c.span)
+    return CheckResult(True, f"{c.task}: {len(plan)} actions", c.span)
+
+
+# ---- grounding -------------------------------------------------------------------
+
+def configured_snapshot(ctx: Context, block: M.SceneBlock):
+    """A Snapshot of the written configuration: positions, goals, opening, and exactly the declared contacts."""
+    from compilers.dmc.state import Snapshot
+
+    rt = ctx.runtime(block.task)
+    idx = rt.idx
+    E = len(idx.names)
+    pos = np.zeros((E, 3))
+    for k in range(E):  # unplaced objects are parked far from everything
+        pos[k] = (2.0 + k, 2.0, idx.half[k])
+    goals = np.full((E, 3), np.nan)
+    opening = 0.1
+    C = np.zeros((idx.n_parts, idx.n_parts), dtype=bool)
+    for s in block.config:
+        if isinstance(s, (M.Place, M.GoalAt)):
+            v = np.array([G.const_value(x) for x in s.pos.items], dtype=float)
+            (pos if isinstance(s, M.Place) else goals)[idx.entity[s.obj]] = v
+        elif isinstance(s, M.Opening):
+            opening = float(G.const_value(s.value))
+        else:
+            for i in idx.parts_of(s.a, s.a_part):
+                for j in ([0] if s.b == "table" else idx.parts_of(s.b, s.b_part)):
+                    C[i, j] = C[j, i] = True
+    points = np.concatenate((pos, goals, pos - idx.half_up, pos + idx.half_up))
+    quat = np.zeros((E, 4))
+    quat[:, 0] = 1
+    return rt, Snapshot(points, np.zeros((E, 3)), np.zeros((E, 3)), quat, np.full(2, opening / 2), np.zeros(2), C, E)
+
+
+def check_scene(ctx: Context, block: M.SceneBlock) -> list[CheckResult]:
+    rt, s = configured_snapshot(ctx, block)
+    true = rt.labeller.true_fluents(s) | rt.facts
+    out = []
+    for h in block.checks:
+        lit = h.literal
+        fact = (lit.atom.pred, tuple(lit.atom.args))
+        ok = (fact in true) == lit.positive
+        why = ""
+        if not ok:
+            why = "; " + _explain(ctx, rt, s, fact)
+        out.append(CheckResult(ok, f"`{lit}` {'holds' if ok else 'does not hold'} in this configuration{why}", h.span))
+    return out
+
+
+def _explain(ctx: Context, rt, s, fact) -> str:
+    """The measured values of the fluent's grounding constraints."""
+    pred = ctx.domain.predicates.get(fact[0])
+    if pred is None or pred.grounding is None:
+        return "symbolic predicates come from the task's facts"
+    cs = G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, fact[1])}) or []
+    idx = rt.idx
+    parts = []
+    for c in cs:
+        if isinstance(c, G.Distance):
+            d = np.linalg.norm(s.point(idx.entity[c.a.var], c.a.attr) - s.point(idx.entity[c.b.var], c.b.attr))
+            parts.append(f"distance({c.a}, {c.b}) = {d:.4f} m, needs {c.range}")
+        elif isinstance(c, G.Height):
+            parts.append(f"height({c.p}) = {s.point(idx.entity[c.p.var], c.p.attr)[2]:.4f} m, needs {c.range}")
+        elif isinstance(c, G.Contact):
+            from compilers.dmc.labelling import contact_mask
+
+            touching = bool((contact_mask(idx, G.Contact(c.a, c.b)) & s.contacts).any())
+            parts.append(f"contact({c.a}, {c.b}) is {touching}, needs {c.positive}")
+    return "; ".join(parts)
+
+
+# ---- sampling ---------------------------------------------------------------------
+
+def check_sampling(ctx: Context, c: M.SamplingCheck) -> CheckResult:
+    from compilers.dmc.sampler import SamplerError
+    from compilers.dmc.tasks import SkillTask
+
+    op = ctx.domain.operators[c.operator]
+    task = SkillTask(ctx.checked, c.operator, random=np.random.RandomState(ctx.seed))
+    bad = {}
+    errors = 0
+    for _ in range(c.episodes):
+        try:
+            task.initialize_episode()
+        except SamplerError:
+            errors += 1
+            continue
+        state = task.rt.state()
+        for f in op.pre:
+            if not F.holds(f, state, task.start.binding, task.rt.objs):
+                key = f"{_fmt(f)} for {_act_str(task.start.action)}"
+                bad[key] = bad.get(key, 0) + 1
+    attempts = sum(rt.sampler.stats["attempts"] for rt in task.runtimes.values())
+    accepted = sum(rt.sampler.stats["accepted"] for rt in task.runtimes.values())
+    rate = accepted / max(1, attempts)
+    msg = f"{c.operator}: acceptance {rate * 100:.1f}% ({accepted} of {attempts} attempts), {c.episodes} states"
+    if errors:
+        msg += f", {errors} states never realised"
+    if bad:
+        worst = max(bad, key=bad.get)
+        return CheckResult(False, msg + f"; precondition `{worst}` failed in {bad[worst]} of {c.episodes} realised states", c.span)
+    ok = rate >= c.rate and not errors
+    return CheckResult(ok, msg + ("" if ok else f"; expected at least {c.rate * 100:g}%"), c.span)
+
+
+def _fmt(f) -> str:
+    from sicdsl.language.formatter import format_formula
+
+    return format_formula(f)
+
+
+# ---- composability -------------------------------------------------------------------
+
+def _goal_region(ctx: Context, op: ir.Operator, lit_binding) -> dict:
+    """Constraint key -> interval that T1's goal encoding guarantees when its reward is 0."""
+    from compilers.dmc.encoding import GoalEncoding  # noqa: F401 - the encoding's rules are mirrored below
+
+    out = {}
+    for lit in op.eff:
+        pred = ctx.domain.predicates[lit.atom.pred]
+        if pred.grounding is None or not lit.positive:
+            continue
+        sub = {p.name: lit_binding[a] for p, a in zip(pred.params, lit.atom.args)}
+        for c in G.constraints(pred.grounding, sub) or []:
+            if not isinstance(c, G.Contact):
+                out[c.key()] = c.range
+            else:
+                out[c.key()] = c.positive
+    return out
+
+
+def static_handoffs(ctx: Context, task: str) -> list[tuple[str, str, str]]:
+    """(from, to, literal and why) for every precondition literal of a plan step that is not guaranteed."""
+    d = ctx.domain
+    t = d.tasks[task]
+    plan = ctx.plan(task)
+    init = nominal_facts(d, t)
+    states = F.progress(d, t, init, plan)
+    objs = F.objects_by_type(t)
+    problems = []
+    prev_name = "the initial scene"
+    for i, a in enumerate(plan):
+        op = d.operators[a[0]]
+        b = F.binding_of(op, a)
+        needed = [lit for f in op.pre for lit in F.needed_literals(f, states[i], b, objs, d)]
+        prev = plan[i - 1] if i else None
+        prev_op = d.operators[prev[0]] if prev else None
+        region = _goal_region(ctx, prev_op, F.binding_of(prev_op, prev)) if prev_op else {}
+        for pred_name, args, positive in needed:
+            pred = d.predicates[pred_name]
+            cs = G.constraints(pred.grounding, {p.name: x for p, x in zip(pred.params, args)})
+            if cs is None:
+                continue
+            if prev_op is None:
+                # the init scene must guarantee it: nominal_facts holds only guaranteed fluents
+                if positive and (pred_name, args) not in init:
+                    problems.append((prev_name, _act_str(a), f"`{pred_name}({', '.join(args)})` is not guaranteed by the init scene"))
+                elif not positive:
+                    neg = [G.negate(c) for c in cs] if len(cs) == 1 else [None]
+                    if neg[0] is None or not _holds_nominally(d, t, neg[0]):
+                        problems.append((prev_name, _act_str(a), f"`not {pred_name}({', '.join(args)})` is not guaranteed by the init scene: "
+                                                                    f"its grounding {cs[0]} may hold there"))
+                continue
+            want = cs if positive else ([G.negate(cs[0])] if len(cs) == 1 else [])
+            for c in want:
+                if c is None or c.key() not in region:
+                    continue  # persisting or untouched by T1: checked empirically
+                got = region[c.key()]
+                if isinstance(c, G.Contact):
+                    if got != c.positive:
+                        problems.append((_act_str(prev), _act_str(a), f"`{'' if positive else 'not '}{pred_name}({', '.join(args)})`: "
+                                         f"{_act_str(prev)} ends with {c.a}/{c.b} contact {got}"))
+                elif not _nested(got, c.range):
+                    problems.append((_act_str(prev), _act_str(a), f"`{'' if positive else 'not '}{pred_name}({', '.join(args)})`: "
+                                     f"{_act_str(prev)}'s goal set gives {c.key()[0]} {got}, not inside {c.range}"))
+    return problems
+
+
+def _nested(inner: G.Interval, outer: G.Interval) -> bool:
+    return inner.intersect(outer) == inner
+
+
+def _holds_nominally(d, t, c) -> bool:
+    """Does the init scene guarantee constraint `c` (the clearance of the gripper, no contact)?"""
+    from sicdsl.language import nominal
+
+    types, on_table, sep, clearance, zrange = nominal._bounds(d, t)
+    if isinstance(c, G.Distance) and c.a.attr == "pos" and c.b.attr == "pos":
+        for x, y in ((c.a.var, c.b.var), (c.b.var, c.a.var)):
+            if x in clearance and y in on_table:
+                iv = G.Interval(lo=clearance[x])
+                return iv.intersect(c.range) == iv
+    if isinstance(c, G.Contact) and not c.positive:
+        return any(v in clearance for v in (c.a.var, c.b.var))
+    return False
+
+
+def check_compose(ctx: Context, c: M.ComposeCheck) -> CheckResult:
+    if not c.handoff:
+        problems = static_handoffs(ctx, c.task)
+        if problems:
+            f, t, why = problems[0]
+            more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+            return CheckResult(False, f"{f} -> {t}: {why}{more}", c.span, details={"problems": problems})
+        return CheckResult(True, f"{c.task}: every hand-off along the plan is guaranteed where the groundings decide it", c.span)
+    return handoff_rates(ctx, c)
+
+
+def _controllers(ctx: Context, which: str):
+    if which in ("auto", "trained"):
+        sk = ctx.trained_skills()
+        if sk is not None:
+            return sk, "trained skills"
+        if which == "trained":
+            return None, ctx.skills_error()
+    from sicdsl.chaining.scripted import blocks_skills
+
+    sk = blocks_skills()
+    if all(op in sk for op in ctx.domain.operators):
+        return sk, "scripted controllers"
+    return None, "no trained skills and no scripted controllers for these operators"
+
+
+def handoff_rates(ctx: Context, c: M.ComposeCheck) -> CheckResult:
+    """Run each plan step's controller from its realised initial state; rate at which the next step's precondition holds."""
+    from compilers.dmc.tasks import SceneRuntime
+    from sicdsl.chaining.executor import SkillRunner
+
+    skills, what = _controllers(ctx, c.skills)
+    if skills is None:
+        return CheckResult(False, f"cannot measure hand-offs: {what}", c.span, skipped=True)
+    d = ctx.domain
+    t = d.tasks[c.task]
+    plan = ctx.plan(c.task)
+    states = F.progress(d, t, nominal_facts(d, t), plan)
+    objs = F.objects_by_type(t)
+    rt = SceneRuntime(ctx.checked, c.task)
+    runner = SkillRunner(ctx.checked, rt)
+    rng = np.random.default_rng(ctx.seed)
+    rates = []
+    worst = None
+    for i in range(len(plan) - 1):
+        a, nxt = plan[i], plan[i + 1]
+        op, op2 = d.operators[a[0]], d.operators[nxt[0]]
+        need_now = [lit for f in op.pre for lit in F.needed_literals(f, states[i], F.binding_of(op, a), objs, d)]
+        need_now += F.goal_literals(t, d, states[i])
+        need_next = [lit for f in op2.pre for lit in F.needed_literals(f, states[i + 1], F.binding_of(op2, nxt), objs, d)]
+        ok = 0
+        fails: dict[str, int] = {}
+        for _ in range(c.episodes):
+            pl = rt.sampler.realise(rt.physics, list(dict.fromkeys(need_now)), rng)
+            rt.set_goals(pl)
+            runner.run_skill(a, skills[a[0]])
+            miss = runner.missing(need_next)
+            if not miss:
+                ok += 1
+            for m in miss:
+                fails[F.literal_str(m)] = fails.get(F.literal_str(m), 0) + 1
+        rate = ok / c.episodes
+        rates.append((_act_str(a), _act_str(nxt), rate, fails))
+        if rate < c.rate and (worst is None or rate < worst[2]):
+            worst = rates[-1]
+    details = {"rates": [(f, t2, r) for f, t2, r, _ in rates], "controllers": what}
+    if worst:
+        f, t2, r, fails = worst
+        lit = max(fails, key=fails.get) if fails else "?"
+        return CheckResult(False, f"{f} -> {t2}: hand-off {r * 100:.0f}% < {c.rate * 100:g}% with {what}; `{lit}` failed in "
+                                  f"{fails.get(lit, 0)} of {c.episodes}", c.span, details=details)
+    lo = min((r for _, _, r, _ in rates), default=1.0)
+    return CheckResult(True, f"{c.task}: every hand-off >= {lo * 100:.0f}% with {what}", c.span, details=details)
+
+
+# ---- skills ---------------------------------------------------------------------------
+
+def check_skill(ctx: Context, c: M.SkillCheck) -> CheckResult:
+    from compilers.dmc.tasks import SkillTask
+    from sicdsl.chaining.executor import SkillRunner
+
+    skills = ctx.trained_skills()
+    if skills is None:
+        return CheckResult(False, f"skill check needs trained skills: {ctx.skills_error()}", c.span, skipped=True)
+    task = SkillTask(ctx.checked, c.operator, random=np.random.RandomState(ctx.seed))
+    ok = 0
+    fails: dict[str, int] = {}
+    for _ in range(c.episodes):
+        task.initialize_episode()
+        out = SkillRunner(ctx.checked, task.rt).run_skill(task.start.action, skills[c.operator])
+        ok += out.success
+        for m in out.missing:
+            fails[m] = fails.get(m, 0) + 1
+    rate = ok / c.episodes
+    msg = f"{c.operator}: {rate * 100:.0f}% of {c.episodes} episodes reach its effects"
+    if rate < c.rate:
+        lit = max(fails, key=fails.get) if fails else "?"
+        return CheckResult(False, msg + f" (< {c.rate * 100:g}%); `{lit}` missing in {fails.get(lit, 0)}", c.span)
+    return CheckResult(True, msg, c.span)
+
+
+def check_handoff(ctx: Context, c: M.HandoffCheck) -> CheckResult:
+    """Hand-off between two consecutive operators along the training tasks' plans, with trained skills."""
+    skills = ctx.trained_skills()
+    if skills is None:
+        return CheckResult(False, f"hand-off check needs trained skills: {ctx.skills_error()}", c.span, skipped=True)
+    for t in ctx.domain.training_tasks() or list(ctx.domain.tasks):
+        plan = ctx.plan(t)
+        for a, b in zip(plan, plan[1:]):
+            if a[0] == c.first and b[0] == c.second:
+                r = handoff_rates(ctx, M.ComposeCheck(task=t, handoff=True, rate=c.rate, episodes=c.episodes, skills="trained",
+                                                      span=c.span))
+                pair = [x for x in r.details.get("rates", []) if x[0].startswith(c.first) and x[1].startswith(c.second)]
+                if pair:
+                    rate = min(x[2] for x in pair)
+                    return CheckResult(rate >= c.rate, f"{c.first} -> {c.second} on {t}: hand-off {rate * 100:.0f}%"
+                                       + ("" if rate >= c.rate else f" < {c.rate * 100:g}%"), c.span)
+    return CheckResult(False, f"{c.first} is never followed by {c.second} in the training tasks' plans", c.span)
+
+
+def run_check(ctx: Context, c) -> list[CheckResult]:
+    try:
+        if isinstance(c, M.PlanCheck):
+            return [check_plan(ctx, c)]
+        if isinstance(c, M.SceneBlock):
+            return check_scene(ctx, c)
+        if isinstance(c, M.SamplingCheck):
+            return [check_sampling(ctx, c)]
+        if isinstance(c, M.ComposeCheck):
+            return [check_compose(ctx, c)]
+        if isinstance(c, M.SkillCheck):
+            return [check_skill(ctx, c)]
+        if isinstance(c, M.HandoffCheck):
+            return [check_handoff(ctx, c)]
+    except Exception as e:  # noqa: BLE001 - a check that crashes fails with its reason, the run goes on
+        from sicdsl.errors import SicError
+
+        if not isinstance(e, SicError):
+            raise
+        return [CheckResult(False, str(e), c.span)]
+    raise AssertionError(c)

@@ -94,32 +94,35 @@ def plan(spec: Path, /, task: str, json_out: Annotated[bool, tyro.conf.arg(name=
     return 0
 
 
-def fmt(spec: Path, /, check: bool = False, write: bool = False) -> int:
-    """Print the spec in the canonical layout, comments kept.
+def fmt(specs: tuple[Path, ...], /, check: bool = False, write: bool = False) -> int:
+    """Print the spec(s) in the canonical layout, comments kept.
 
     Args:
-        spec: The .sic file.
-        check: Print nothing; exit 1 if the file is not in canonical layout.
-        write: Rewrite the file in place.
+        specs: One or more .sic files.
+        check: Print nothing; exit 1 if a file is not in canonical layout.
+        write: Rewrite the files in place.
     """
     from sicdsl.language.formatter import format_spec
     from sicdsl.language.parser import parse_file
 
-    parsed = parse_file(spec)
-    text = spec.read_text()
-    out = format_spec(parsed, text)
-    if check:
-        if out != text:
-            print(f"{spec}: not in canonical layout (run `sicdsl fmt --write {spec}`)", file=sys.stderr)
-            return 1
-        return 0
-    if write:
-        if out != text:
-            spec.write_text(out)
-            print(f"reformatted {spec}")
-        return 0
-    sys.stdout.write(out)
-    return 0
+    if not specs:
+        raise UserError("fmt needs at least one .sic file")
+    rc = 0
+    for spec in specs:
+        parsed = parse_file(spec)
+        text = spec.read_text()
+        out = format_spec(parsed, text)
+        if check:
+            if out != text:
+                print(f"{spec}: not in canonical layout (run `sicdsl fmt --write {spec}`)", file=sys.stderr)
+                rc = 1
+        elif write:
+            if out != text:
+                spec.write_text(out)
+                print(f"reformatted {spec}")
+        else:
+            sys.stdout.write(out)
+    return rc
 
 
 SUBCOMMANDS = {"check": check, "compile": compile, "plan": plan, "fmt": fmt}

@@ -222,3 +222,19 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
             raise UserError(f"cannot write {video}: {e}; use a .gif or `pip install imageio-ffmpeg`") from None
     print(f"video: {video.resolve()}")
     return 0
+
+
+def test(spec: Path, /, k: str | None = None, skills: Path | None = None, junit: Path | None = None) -> int:
+    """Run the spec's `test` blocks: plans, grounding thresholds, samplers, composability, skills.
+
+    Args:
+        spec: The .sic file.
+        k: Run only tests whose name contains this pattern (shell wildcards allowed).
+        skills: Trained skills for `skill`/`handoff` checks (default: the spec's shipped skills, if any).
+        junit: Also write a JUnit XML report here.
+    """
+    from sicdsl.cli import _load
+    from sicdsl.spectest.runner import run_tests
+
+    checked = _load(spec, quiet=True)
+    return run_tests(checked, pattern=k, skills_dir=skills, junit=junit)

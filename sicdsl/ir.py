@@ -301,7 +301,7 @@ class Import(Node):
 
 
 class Drop(Node):
-    what: L["type", "predicate", "operator", "task"]
+    what: L["type", "predicate", "operator", "task", "test"]
     name: str
 
 
@@ -320,7 +320,7 @@ class SpecFile(BaseModel):
     path: str
     domain: str | None = None
     domain_span: Span = NOSPAN
-    items: list[Union[Import, Drop, TypeDef, Predicate, Operator, Task, "Settings"]] = []
+    items: list[Any] = []  # Import, Drop, Settings, TypeDef, Predicate, Operator, Task, spectest TestBlock
     comments: list[Comment] = []
 
 
@@ -337,6 +337,7 @@ class Domain(BaseModel):
     predicates: dict[str, Predicate] = {}
     operators: dict[str, Operator] = {}
     tasks: dict[str, Task] = {}
+    tests: dict[str, Any] = {}  # spectest.model.TestBlock by name
     settings: dict[str, Prop] = {}
     files: list[str] = []
 

@@ -1,7 +1,7 @@
 """Planning with Fast Downward, the binary shipped in the `up-fast-downward` wheel.
 
 The driver is called directly on the PDDL that compilers/pddl writes (no
-network, no build). `mode="satisficing"` runs LAMA's first iteration;
+network, no build). `mode="satisficing"` runs LAMA's first iteration (see LAMA_FIRST);
 `mode="optimal"` runs A* with the blind heuristic, which is admissible and,
 unlike LM-cut, accepts the axioms the translator makes of quantified
 preconditions.
@@ -9,7 +9,7 @@ preconditions.
 
 from __future__ import annotations
 
-import importlib.resources
+import importlib.util
 import re
 import subprocess
 import sys
@@ -41,14 +41,31 @@ class PlanResult:
         return {"task": self.task, "plan": [list(a) for a in self.plan], "planner": self.planner, "seconds": round(self.seconds, 4)}
 
 
+# LAMA's first iteration (the driver's `lama-first` alias) with one change: the
+# heuristics over-approximate negated derived variables (`axioms=approximate_negative`).
+# The translator turns a quantified precondition such as
+# `forall c: cube. (close_to(g, c) -> in_goal(c))` into axioms, and the default
+# (`approximate_negative_cycles`) negates them exactly, which multiplies out into
+# 2^n rules for n cubes: a 20-cube tower never got past the heuristic's setup.
+LAMA_FIRST = (
+    "let(hlm, eval_modify_costs(landmark_sum(lm_factory=lm_reasonable_orders_hps(lm_rhw()),pref=false,"
+    "axioms=approximate_negative),cost_type=one),"
+    "let(hff, eval_modify_costs(ff(axioms=approximate_negative),cost_type=one),"
+    "lazy_greedy([hff,hlm],preferred=[hff,hlm],cost_type=one,reopen_closed=false)))"
+)
 CONFIGS = {
-    "satisficing": ("fast-downward lama-first", ["--alias", "lama-first"]),
+    "satisficing": ("fast-downward lama-first", ["--search", LAMA_FIRST]),
     "optimal": ("fast-downward astar(blind())", ["--search", "astar(blind())"]),
 }
 
 
 def driver() -> Path:
-    return Path(str(importlib.resources.files("up_fast_downward").joinpath("downward/fast-downward.py")))
+    # find_spec locates the package without importing it: importing up_fast_downward
+    # imports unified_planning, which takes about 2 s
+    spec = importlib.util.find_spec("up_fast_downward")
+    if spec is None or not spec.submodule_search_locations:
+        raise PlanningError("Fast Downward is not installed (pip install up-fast-downward)")
+    return Path(list(spec.submodule_search_locations)[0], "downward", "fast-downward.py")
 
 
 def run_fast_downward(domain_text: str, problem_text: str, mode: Literal["satisficing", "optimal"] = "satisficing",

@@ -109,7 +109,8 @@ class SceneSampler:
                 for _k in range(200):
                     xy = _box_sample(rng, s.box)
                     g = np.array([xy[0], xy[1], self.half[s.obj]])
-                    clash = [m for m, q in pos.items() if m != s.obj and np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m])]
+                    # kept clear of every start, its own too: a task does not begin solved
+                    clash = [m for m, q in pos.items() if np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m])]
                     if not clash:
                         goals[s.obj] = g
                         break
@@ -118,7 +119,7 @@ class SceneSampler:
             elif isinstance(s, ir.LayoutOffset):
                 g = goals[s.base] + np.array([_c(x) for x in s.offset.items])
                 if abs(g[2] - self.half[s.obj]) < 1e-6:  # on the table: keep it clear of other bodies' start
-                    if any(m != s.obj and np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m]) for m, q in pos.items()):
+                    if any(np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m]) for m, q in pos.items()):
                         return f"the goal of `{s.obj}` lands on another body's start"
                 goals[s.obj] = g
         return goals

@@ -46,8 +46,12 @@ class CheckedSpec:
         return self.domain.path
 
     def spec_hash(self) -> str:
-        """Hash of the resolved domain's structure (spans and comments excluded)."""
-        h = hashlib.sha256(repr(ir.structure(self.domain)).encode())
+        """Hash of the resolved domain's structure (spans, comments and file paths excluded:
+        the same spec checked from another directory or copied elsewhere hashes the same)."""
+        s = ir.structure(self.domain)
+        s.pop("path", None)
+        s.pop("files", None)
+        h = hashlib.sha256(repr(s).encode())
         return h.hexdigest()[:16]
 
     def setting(self, name: str, default: float) -> float:
@@ -486,6 +490,67 @@ class Checker:
         if v is None or v < 0:
             self.err(f"`{what}` must be a non-negative length", e.span)
 
+    # ---- spec tests ------------------------------------------------------------
+    def check_tests(self):
+        from sicdsl.spectest import model as M
+
+        d = self.d
+        ops, tasks = d.operators, d.tasks
+
+        def need(table, name, what, span) -> bool:
+            if name not in table:
+                self.err(f"unknown {what} `{name}`{did_you_mean(name, table)}", span)
+                return False
+            return True
+
+        for t in d.tests.values():
+            for c in t.checks:
+                if isinstance(c, M.PlanCheck):
+                    if need(tasks, c.task, "task", c.span):
+                        objs = {o.name for o in tasks[c.task].objects}
+                        for a in c.starts + c.contains:
+                            if need(ops, a.pred, "operator", a.span):
+                                if len(a.args) != len(ops[a.pred].params):
+                                    self.err(f"`{a.pred}` takes {len(ops[a.pred].params)} arguments, got {len(a.args)}", a.span)
+                                for x, sp in zip(a.args, a.arg_spans):
+                                    if x not in objs:
+                                        self.err(f"`{x}` is not an object of task `{c.task}`{did_you_mean(x, objs)}", sp)
+                    if c.none and (c.length is not None or c.starts or c.contains):
+                        self.err("`none` (no plan) cannot be combined with length, starts or contains", c.span)
+                elif isinstance(c, M.SceneBlock):
+                    if not need(tasks, c.task, "task", c.span):
+                        continue
+                    env = {o.name: o.type for o in tasks[c.task].objects}
+                    for s in c.config:
+                        if isinstance(s, (M.Place, M.GoalAt)):
+                            need(env, s.obj, f"object of task `{c.task}`", s.span)
+                            if len(s.pos.items) != 3 or any(G.const_value(x) is None for x in s.pos.items):
+                                self.err("a position is a vector of three numbers", s.pos.span)
+                        elif isinstance(s, M.Opening):
+                            v = G.const_value(s.value)
+                            if v is None or v < 0:
+                                self.err("`opening` is a non-negative length", s.span)
+                        else:
+                            for obj, part in ((s.a, s.a_part), (s.b, s.b_part)):
+                                if obj == "table" and part is None:
+                                    continue
+                                if need(env, obj, f"object of task `{c.task}`", s.span) and part is not None:
+                                    if env[obj] != "gripper" or part not in ("palm", "left_finger", "right_finger"):
+                                        self.err(f"`{obj}.{part}` is not a body part; the gripper has palm, left_finger, right_finger", s.span)
+                    for h in c.checks:
+                        self.check_atom(h.literal.atom, env, f"in task `{c.task}` (objects: {', '.join(env)})")
+                elif isinstance(c, (M.SamplingCheck, M.SkillCheck)):
+                    need(ops, c.operator, "operator", c.span)
+                elif isinstance(c, M.ComposeCheck):
+                    need(tasks, c.task, "task", c.span)
+                    if c.skills not in ("auto", "trained", "scripted"):
+                        self.err(f"`skills {c.skills}`: choose trained, scripted or auto", c.span)
+                elif isinstance(c, M.HandoffCheck):
+                    need(ops, c.first, "operator", c.span)
+                    need(ops, c.second, "operator", c.span)
+                if getattr(c, "episodes", 1) < 1:
+                    self.err("`episodes` must be at least 1", c.span)
+
     def errors(self) -> list[Diagnostic]:
         return [d for d in self.diags if d.severity == "error"]
 
@@ -496,6 +561,7 @@ class Checker:
         self.check_operators()
         self.check_reachability()
         self.check_tasks()
+        self.check_tests()
         return self.diags
 
 

@@ -1,9 +1,13 @@
 """`sicdsl fmt`: one canonical layout for a spec, comments kept.
 
 Every output line is anchored to the source lines of the node it prints. A
-comment that trails code stays at the end of that code's line; a comment on
-a line of its own is printed before the first output line anchored after it,
-with that line's indentation.
+comment that trails code stays at the end of the last output line printed from
+that source line (several trailing comments of code joined onto one line go on
+their own lines above it); a comment on a line of its own is printed before the
+first output line anchored after it, with that line's indentation (a block's
+body indentation before its closing brace). A `pre:`, `eff:` or `goal:` list
+stays on one line if it fits, has no comments and was written on one line;
+otherwise it is printed one item per line.
 """
 
 from __future__ import annotations
@@ -101,7 +105,9 @@ def _props(out: _Out, ind: int, props: list[ir.Prop]):
 def _list_clause(out: _Out, ind: int, head: str, items: list, fmt, spans: list[ir.Span]):
     one = f"{head}: " + ", ".join(fmt(it) for it in items)
     lines = {ln for sp in spans for ln in range(sp.line, sp.end_line + 1)}
-    if len(one) + 2 * ind <= 80 and not (lines & out.comment_lines):
+    # one line if it fits, has no comments inside, and was not written one item per line
+    written_on_one_line = len({sp.line for sp in spans}) <= 1
+    if len(one) + 2 * ind <= 80 and not (lines & out.comment_lines) and written_on_one_line:
         out.add(ind, one, spans[0], spans[-1].end_line)
         return
     pad = " " * (len(head) + 2)
@@ -217,12 +223,73 @@ def _emit_item(out: _Out, it):
             _props(out, 2, it.config)
             out.add(1, "}", _closer(sp) if sp else None)
         out.add(0, "}", _closer(it.span))
+    elif type(it).__name__ == "TestBlock":
+        _emit_test(out, it, mode)
     else:
         raise AssertionError(it)
 
 
+def _pct(x: float) -> str:
+    return f"{x * 100:g}%"
+
+
+def _emit_test(out: "_Out", t, mode: str) -> None:
+    from sicdsl.spectest import model as M
+
+    out.add(0, f"{mode}test {t.name} {{", ir.Span(line=t.span.line, end_line=t.span.line))
+    for c in t.checks:
+        if isinstance(c, M.PlanCheck):
+            opts = []
+            if c.none:
+                opts.append("none")
+            if c.optimal:
+                opts.append("optimal")
+            if c.length is not None:
+                opts.append(f"length {c.length}")
+            if c.starts:
+                opts.append("starts " + " ".join(str(a) for a in c.starts))
+            if c.contains:
+                opts.append("contains " + " ".join(str(a) for a in c.contains))
+            out.add(1, f"plan {c.task}: " + ", ".join(opts), c.span)
+        elif isinstance(c, M.SceneBlock):
+            out.add(1, f"scene {c.task} {{", ir.Span(line=c.span.line, end_line=c.span.line))
+            stmts = sorted(list(c.config) + list(c.checks), key=lambda x: (x.span.line, x.span.col))
+            for s in stmts:
+                if isinstance(s, M.Place):
+                    txt = f"{s.obj} at {format_expr(s.pos)}"
+                elif isinstance(s, M.GoalAt):
+                    txt = f"goal {s.obj} at {format_expr(s.pos)}"
+                elif isinstance(s, M.Opening):
+                    txt = f"opening {format_expr(s.value)}"
+                elif isinstance(s, M.Touching):
+                    a = s.a + (f".{s.a_part}" if s.a_part else "")
+                    b = s.b + (f".{s.b_part}" if s.b_part else "")
+                    txt = f"touching {a}, {b}"
+                else:
+                    txt = f"holds {s.literal}"
+                out.add(2, txt, s.span)
+            out.add(1, "}", _closer(c.span))
+        else:
+            opts = []
+            if isinstance(c, M.ComposeCheck):
+                opts.append(("handoff >= " + _pct(c.rate)) if c.handoff else "static")
+                if c.handoff:
+                    opts.append(f"episodes {c.episodes}")
+                    if c.skills != "auto":
+                        opts.append(f"skills {c.skills}")
+                head = f"compose {c.task}"
+            else:
+                word = "rate" if isinstance(c, M.SamplingCheck) else "success"
+                opts.append(f"{word} >= {_pct(c.rate)}")
+                opts.append(f"episodes {c.episodes}")
+                head = {M.SamplingCheck: "sample", M.SkillCheck: "skill"}.get(type(c))
+                head = f"{head} {c.operator}" if head else f"handoff {c.first} -> {c.second}"
+            out.add(1, f"{head}: " + ", ".join(opts), c.span)
+    out.add(0, "}", _closer(t.span))
+
+
 def _multiline(it) -> bool:
-    return isinstance(it, (ir.Settings, ir.TypeDef, ir.Operator, ir.Task))
+    return isinstance(it, (ir.Settings, ir.TypeDef, ir.Operator, ir.Task)) or type(it).__name__ == "TestBlock"
 
 
 def format_spec(spec: ir.SpecFile, source: str) -> str:
@@ -253,7 +320,9 @@ def format_spec(spec: ir.SpecFile, source: str) -> str:
         else:
             standalone.append(c)
     claimed: dict[int, list[str]] = {}
-    for i, (a, e, _, _) in enumerate(out.lines):
+    # a trailing comment goes to the last output line printed from its source line:
+    # in `init { place a ...  # why`, it explains the place statement, not the `init {`
+    for i, (a, e, _, _) in reversed(list(enumerate(out.lines))):
         if a:
             for ln in range(a, e + 1):
                 if ln in trailing:
@@ -265,11 +334,14 @@ def format_spec(spec: ir.SpecFile, source: str) -> str:
     for i, (a, _, ind, text) in enumerate(out.lines):
         if a:
             while k < len(standalone) and standalone[k].line < a:
-                result.append("  " * ind + standalone[k].text)
+                # a comment before a closing brace belongs to the block's body
+                result.append("  " * (ind + (text == "}")) + standalone[k].text)
                 k += 1
         line = "  " * ind + text if text else ""
-        if i in claimed:
-            line += TRAIL + "  ".join(claimed[i])
+        if i in claimed and len(claimed[i]) == 1:
+            line += TRAIL + claimed[i][0]
+        elif i in claimed:  # code from several commented lines printed as one: the comments go above it
+            result.extend("  " * ind + c for c in claimed[i])
         result.append(line)
     result.extend(c.text for c in standalone[k:])
     cleaned: list[str] = []

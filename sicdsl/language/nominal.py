@@ -2,14 +2,16 @@
 
 `sicdsl plan` and the PDDL problems need an initial state without running
 physics. For each ground fluent this module bounds the terms of its grounding
-from the init statements (a gripper `clearance 15 cm` from every body, bodies
-resting on the table `separation` apart) and says the fluent holds only when
-every constraint is guaranteed. What cannot be decided (a cube's distance to
-its own goal) counts as false. The executor plans from L(s0) instead.
+from the init and layout statements (a gripper `clearance 15 cm` from every
+body, bodies resting on the table `separation` apart, goals on the table kept
+`separation` from every start) and says the fluent holds only when every
+constraint is guaranteed. What cannot be decided counts as false. The
+executor plans from L(s0) instead.
 """
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from itertools import product
 
 from sicdsl import ir
@@ -24,92 +26,116 @@ def _half_size(domain: ir.Domain, typ: str) -> float:
     return 0.0
 
 
-def _bounds(domain: ir.Domain, task: ir.Task):
-    """Known intervals: distance between objects, heights of points, contacts."""
-    types = {o.name: o.type for o in task.objects}
-    on_table: dict[str, float] = {}
-    sep: dict[str, float] = {}
-    clearance: dict[str, float] = {}
-    zrange: dict[str, tuple[float, float]] = {}
-    for s in task.init:
-        if isinstance(s, ir.PlaceTable):
-            for n in s.objects:
-                on_table[n] = _half_size(domain, types.get(n, ""))
-                sep[n] = float(G.const_value(s.separation)) if s.separation is not None else 0.0
-        else:
-            clearance[s.obj] = float(G.const_value(s.clearance)) if s.clearance is not None else 0.0
-            if len(s.box.ranges) == 3:
-                c, h = G.const_value(s.box.ranges[2].center), G.const_value(s.box.ranges[2].half)
-                zrange[s.obj] = (c - h, c + h)
-    return types, on_table, sep, clearance, zrange
+@dataclass
+class SceneBounds:
+    """What the init and layout statements guarantee about the start."""
 
+    on_table: dict[str, float]      # body -> half size (resting on the table at the start)
+    sep: dict[str, float]           # body -> separation from the other bodies' start
+    clearance: dict[str, float]     # gripper -> clearance from every body
+    zrange: dict[str, tuple[float, float]]
+    goal_clear: dict[str, float]    # body -> lower bound of the horizontal distance from any start to its goal
 
-def nominal_facts(domain: ir.Domain, task: ir.Task) -> set[tuple[str, tuple[str, ...]]]:
-    """Ground fluents guaranteed by the init scene, plus the task's facts."""
-    types, on_table, sep, clearance, zrange = _bounds(domain, task)
+    @classmethod
+    def of(cls, domain: ir.Domain, task: ir.Task) -> "SceneBounds":
+        types = {o.name: o.type for o in task.objects}
+        b = cls({}, {}, {}, {}, {})
+        for s in task.init:
+            if isinstance(s, ir.PlaceTable):
+                for n in s.objects:
+                    b.on_table[n] = _half_size(domain, types.get(n, ""))
+                    b.sep[n] = float(G.const_value(s.separation)) if s.separation is not None else 0.0
+            else:
+                b.clearance[s.obj] = float(G.const_value(s.clearance)) if s.clearance is not None else 0.0
+                if len(s.box.ranges) == 3:
+                    c, h = G.const_value(s.box.ranges[2].center), G.const_value(s.box.ranges[2].half)
+                    b.zrange[s.obj] = (c - h, c + h)
+        sep = next((float(G.const_value(s.value)) for s in task.layout if isinstance(s, ir.LayoutSeparation)), 0.0)
+        shift: dict[str, float] = {}
+        for s in task.layout:
+            if isinstance(s, ir.LayoutTable):
+                shift[s.obj] = 0.0
+            elif isinstance(s, ir.LayoutOffset) and s.base in shift:
+                v = [G.const_value(x) or 0.0 for x in s.offset.items]
+                shift[s.obj] = shift[s.base] + (v[0] ** 2 + v[1] ** 2) ** 0.5
+        for o, d in shift.items():
+            b.goal_clear[o] = max(0.0, sep - d)
+        return b
 
-    def distance_iv(p: G.Point, q: G.Point) -> G.Interval:
+    def distance(self, p: G.Point, q: G.Point) -> G.Interval:
+        if {p.attr, q.attr} == {"pos", "goal"} and p.var == q.var and p.var in self.on_table:
+            return G.Interval(lo=self.goal_clear.get(p.var, 0.0))
         if p.attr != "pos" or q.attr != "pos":
             return G.Interval(lo=0.0)
         for x, y in ((p.var, q.var), (q.var, p.var)):
-            if x in clearance and y in on_table:
-                return G.Interval(lo=clearance[x])
-        if p.var in on_table and q.var in on_table and p.var != q.var:
-            return G.Interval(lo=min(sep[p.var], sep[q.var]))
+            if x in self.clearance and y in self.on_table:
+                return G.Interval(lo=self.clearance[x])
+        if p.var in self.on_table and q.var in self.on_table and p.var != q.var:
+            return G.Interval(lo=min(self.sep[p.var], self.sep[q.var]))
         if p.var == q.var:
             return G.Interval(0.0, 0.0)
         return G.Interval(lo=0.0)
 
-    def height_iv(p: G.Point) -> G.Interval:
-        if p.var in on_table:
-            h = on_table[p.var]
+    def height(self, p: G.Point) -> G.Interval:
+        if p.var in self.on_table:
+            h = self.on_table[p.var]
             z = {"pos": h, "bottom": 0.0, "top": 2 * h}.get(p.attr)
             if z is not None:
                 return G.Interval(z, z)
-        if p.var in zrange and p.attr == "pos":
-            return G.Interval(*zrange[p.var])
+        if p.var in self.zrange and p.attr == "pos":
+            return G.Interval(*self.zrange[p.var])
         return G.Interval()
 
-    def contact(c: G.Contact) -> bool | None:
-        a, b = c.a, c.b
-        if b == G.TABLE or a == G.TABLE:
-            other = a if b == G.TABLE else b
-            if other.var in on_table:
+    def contact(self, a: G.Body, b: G.Body) -> bool | None:
+        """Known truth of contact(a, b) at the start, or None."""
+        if G.TABLE in (a, b):
+            other = b if a == G.TABLE else a
+            if other.var in self.on_table:
                 return True
-            if other.var in clearance:
-                return False if zrange.get(other.var, (0, 0))[0] > 0 else None
+            if other.var in self.clearance and self.zrange.get(other.var, (0.0, 0.0))[0] > 0.05:
+                return False
             return None
-        grip = [x for x in (a, b) if x.var in clearance]
-        if grip:
-            rest = b if grip[0] is a else a
-            far = clearance[grip[0].var] > max(on_table.values(), default=0.0) * 2
-            return False if (rest == G.ANY or rest.var in on_table) and far else None
-        if a.var in on_table and (b == G.ANY or b.var in on_table):
-            if b == G.ANY:
-                return False if all(sep[a.var] > 2 * on_table[a.var] for _ in [0]) else None
-            return False if sep[a.var] > on_table[a.var] + on_table[b.var] else None
+        biggest = 2 * max(self.on_table.values(), default=0.0)
+        for x, y in ((a, b), (b, a)):
+            if x.var in self.clearance and self.clearance[x.var] > biggest and (y == G.ANY or y.var in self.on_table):
+                return False
+        if a.var in self.on_table and b.var in self.on_table and a.var != b.var:
+            return False if self.sep[a.var] > self.on_table[a.var] + self.on_table[b.var] else None
         return None
 
-    def holds(c: G.Constraint) -> bool:
+    def guaranteed(self, c: G.Constraint) -> bool:
+        """Does every start the init scene can produce satisfy `c`?"""
         if isinstance(c, G.Contact):
-            v = contact(G.Contact(c.a, c.b))
+            v = self.contact(c.a, c.b)
             return v is not None and v == c.positive
         if isinstance(c, G.Distance):
-            iv = distance_iv(c.a, c.b)
+            iv = self.distance(c.a, c.b)
         elif isinstance(c, G.Height):
-            iv = height_iv(c.p)
+            iv = self.height(c.p)
         else:
             return False
-        inter = iv.intersect(c.range)
-        return not inter.empty() and inter == iv  # iv lies inside the range
+        return iv.intersect(c.range) == iv  # the start's interval lies inside the range
 
+
+def literal_guaranteed(domain: ir.Domain, bounds: SceneBounds, pred: ir.Predicate, args: tuple[str, ...], positive: bool) -> bool:
+    cs = G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, args)}) if pred.grounding else None
+    if not cs:
+        return False
+    if positive:
+        return all(bounds.guaranteed(c) for c in cs)
+    return any((n := G.negate(c)) is not None and bounds.guaranteed(n) for c in cs)
+
+
+def nominal_facts(domain: ir.Domain, task: ir.Task) -> set[tuple[str, tuple[str, ...]]]:
+    """Ground fluents guaranteed by the init scene, plus the task's facts."""
+    bounds = SceneBounds.of(domain, task)
+    types = {o.name: o.type for o in task.objects}
     facts: set[tuple[str, tuple[str, ...]]] = {(a.pred, tuple(a.args)) for a in task.facts}
     for pred in domain.predicates.values():
         if pred.grounding is None:
             continue
         choices = [[n for n, t in types.items() if t == p.type] for p in pred.params]
         for args in product(*choices):
-            cs = G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, args)})
-            if cs and all(holds(c) for c in cs):
+            if literal_guaranteed(domain, bounds, pred, tuple(args), True):
                 facts.add((pred.name, tuple(args)))
     return facts

@@ -20,7 +20,7 @@ from sicdsl.diagnostics import Diagnostic, SpecError
 GRAMMAR = Path(__file__).with_name("sic.lark")
 
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "kg": 1.0, "deg": 3.141592653589793 / 180.0, "rad": 1.0}
-ITEM_START = re.compile(r"^(domain|import|drop|settings|type|predicate|operator|task|replace|extend)\b", re.M)
+ITEM_START = re.compile(r"^(domain|import|drop|settings|type|predicate|operator|task|test|replace|extend)\b", re.M)
 
 # Readable names for the terminals Lark reports in "expected ..." lists.
 TERMINAL_NAMES = {
@@ -58,6 +58,14 @@ def parse_number(text: str) -> tuple[float, str | None]:
     assert m, text
     unit = m.group(2)
     return float(m.group(1)) * UNITS.get(unit or "m", 1.0), unit
+
+
+class SpannedError(ValueError):
+    """A value the grammar accepts but the language does not, with where it is."""
+
+    def __init__(self, message: str, span: ir.Span):
+        super().__init__(message)
+        self.span = span
 
 
 @v_args(meta=True)
@@ -286,6 +294,124 @@ class ToIR(Transformer):
                 fields[key] = fields[key] + value
         return ir.Task(mode=mode or "define", name=str(name), training=training, span=self.sp(meta), clause_spans=spans, **fields)
 
+    # -- spec tests
+    def plan_length(self, meta, c):
+        return ("length", int(c[0]))
+
+    def plan_starts(self, meta, c):
+        return ("starts", list(c))
+
+    def plan_contains(self, meta, c):
+        return ("contains", list(c))
+
+    def plan_none(self, meta, c):
+        return ("none", True)
+
+    def plan_optimal(self, meta, c):
+        return ("optimal", True)
+
+    def plan_check(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        fields: dict = {"starts": [], "contains": []}
+        for k, v in c[1:]:
+            fields[k] = fields[k] + v if k in ("starts", "contains") else v
+        return M.PlanCheck(task=str(c[0]), span=self.sp(meta), **fields)
+
+    def body_ref(self, meta, c):
+        return (str(c[0]), None if c[1] is None else str(c[1]))
+
+    def cfg_at(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        return M.Place(obj=str(c[0]), pos=c[1], span=self.sp(meta))
+
+    def cfg_goal(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        return M.GoalAt(obj=str(c[0]), pos=c[1], span=self.sp(meta))
+
+    def cfg_opening(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        return M.Opening(value=c[0], span=self.sp(meta))
+
+    def cfg_touching(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        (a, ap), (b, bp) = c
+        return M.Touching(a=a, a_part=ap, b=b, b_part=bp, span=self.sp(meta))
+
+    def holds(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        return M.GroundingCheck(literal=c[0], span=self.sp(meta))
+
+    def scene_block(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        stmts = list(c[1:])
+        return M.SceneBlock(task=str(c[0]), config=[x for x in stmts if not isinstance(x, M.GroundingCheck)],
+                            checks=[x for x in stmts if isinstance(x, M.GroundingCheck)], span=self.sp(meta))
+
+    def _percent(self, comp, pct, meta):
+        if str(comp) not in (">=", ">"):
+            raise SpannedError(f"a threshold is written `>= N%`, not `{comp} N%`", self.tsp(comp))
+        v = float(str(pct)[:-1]) / 100.0
+        if v > 1.0:
+            raise SpannedError(f"a rate of {pct} is more than 100%", self.tsp(pct))
+        return v
+
+    def opt_rate(self, meta, c):
+        return ("rate", self._percent(c[0], c[1], meta))
+
+    def opt_episodes(self, meta, c):
+        return ("episodes", int(c[0]))
+
+    def opt_skills(self, meta, c):
+        return ("skills", str(c[0]))
+
+    def opt_static(self, meta, c):
+        return ("handoff", False)
+
+    def opt_handoff(self, meta, c):
+        out = [("handoff", True)]
+        if c[0] is not None:
+            out.append(("rate", self._percent(c[0], c[1], meta)))
+        return out
+
+    def _opts(self, items) -> dict:
+        out: dict = {}
+        for it in items:
+            for k, v in (it if isinstance(it, list) else [it]):
+                out[k] = v
+        return out
+
+    def sample_check(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        return M.SamplingCheck(operator=str(c[0]), span=self.sp(meta), **self._opts(c[1:]))
+
+    def compose_check(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        return M.ComposeCheck(task=str(c[0]), span=self.sp(meta), **self._opts(c[1:]))
+
+    def skill_check(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        return M.SkillCheck(operator=str(c[0]), span=self.sp(meta), **self._opts(c[1:]))
+
+    def handoff_check(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        return M.HandoffCheck(first=str(c[0]), second=str(c[1]), span=self.sp(meta), **self._opts(c[2:]))
+
+    def test_def(self, meta, c):
+        from sicdsl.spectest import model as M
+
+        return M.TestBlock(mode=c[0] or "define", name=str(c[1]), checks=list(c[2:]), span=self.sp(meta))
+
     def start(self, meta, c):
         return list(c)
 
@@ -311,17 +437,32 @@ def _syntax_diagnostic(path: str, e: UnexpectedInput, text: str) -> Diagnostic:
         span = ir.Span(path=path, line=e.line, col=e.column, end_line=e.line, end_col=e.column + 1)
         return Diagnostic("error", msg, span)
     if isinstance(e, UnexpectedEOF) or (isinstance(e, UnexpectedToken) and e.token.type == "$END"):
-        lines = text.rstrip().splitlines() or [""]
-        line = len(lines)
-        col = len(lines[-1]) + 1
-        exp = getattr(e, "expected", None) or getattr(e, "accepts", None) or []
+        # point just after the last code, not after a trailing comment
+        code = [re.sub(r'^((?:[^#"\n]|"[^"\n]*")*)#.*$', r"\1", ln).rstrip() for ln in text.splitlines()]
+        line = max((i + 1 for i, ln in enumerate(code) if ln), default=1)
+        col = len(code[line - 1]) + 1 if code else 1
+        # `accepts` is what the parser can really take here; LALR's `expected` lists the
+        # lookaheads of merged states too (`facts` inside an operator)
+        exp = getattr(e, "accepts", None) or getattr(e, "expected", None) or []
         msg = "unexpected end of file" + (f"; expected {_expected(exp)}" if exp else "")
         return Diagnostic("error", msg, ir.Span(path=path, line=line, col=col, end_line=line, end_col=col + 1))
     assert isinstance(e, UnexpectedToken)
     tok = e.token
+    before = text[: tok.start_pos] if tok.start_pos is not None else ""
+    if tok.type == "NUMBER" and re.search(r"\d\.$", before):  # `1.2.3`: the lexer split one bad number in two
+        start = len(before) - len(re.search(r"[\d.]*$", before).group(0))
+        line_start = text.rfind("\n", 0, start) + 1
+        bad = text[start: tok.end_pos]
+        span = ir.Span(path=path, line=tok.line, col=start - line_start + 1, end_line=tok.line, end_col=tok.end_column)
+        return Diagnostic("error", f"malformed number `{bad}`", span)
     exp = e.accepts or e.expected
     msg = f"unexpected {_describe(tok)}; expected {_expected(exp)}"
-    return Diagnostic("error", msg, _span(path, tok))
+    notes = []
+    line_before = before[before.rfind("\n") + 1:]
+    m = re.search(r"(?<![\w.])\d+(?:\.\d+)?\s*([A-Za-z]+)\s*$", line_before)
+    if m and m.group(1) not in UNITS and tok.value != "=" and len(m.group(1)) <= 5:
+        notes.append(f"`{m.group(1)}` after a number is not a unit; units: {', '.join(UNITS)}")
+    return Diagnostic("error", msg, _span(path, tok), notes)
 
 
 def _chunks(text: str) -> list[tuple[int, str]]:
@@ -358,16 +499,17 @@ def parse_text(text: str, path: str = "<spec>") -> ir.SpecFile:
             except UnexpectedInput as e:
                 diags.append(_syntax_diagnostic(path, e, text))
         raise SpecError(diags, {path: text}) from None
-    for m in re.finditer(r"#[^\n]*", text):
-        # a '#' inside a string literal is not a comment
-        line_start = text.rfind("\n", 0, m.start()) + 1
-        if text.count('"', line_start, m.start()) % 2:
+    for m in re.finditer(r'"[^"\n]*"|#[^\n]*', text):
+        if m.group(0).startswith('"'):  # a '#' inside a string literal is not a comment
             continue
+        line_start = text.rfind("\n", 0, m.start()) + 1
         comments.append(ir.Comment(line=text.count("\n", 0, m.start()) + 1, col=m.start() - line_start + 1, text=m.group(0)))
     try:
         items = ToIR(path).transform(tree)
     except VisitError as e:  # a malformed literal the grammar let through
-        raise SpecError([Diagnostic("error", f"cannot read this spec: {e.orig_exc}", ir.Span(path=path))], {path: text}) from None
+        span = getattr(e.orig_exc, "span", None) or ir.Span(path=path)
+        raise SpecError([Diagnostic("error", f"cannot read this spec: {e.orig_exc}" if not hasattr(e.orig_exc, "span")
+                                    else str(e.orig_exc), span)], {path: text}) from None
     spec = ir.SpecFile(path=path, comments=comments)
     out = []
     for it in items:

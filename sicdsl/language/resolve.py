@@ -13,23 +13,29 @@ from pathlib import Path
 from sicdsl import ir
 from sicdsl.diagnostics import Diagnostic, SpecError, did_you_mean
 from sicdsl.language.parser import parse_file
+from sicdsl.spectest.model import TestBlock
 
-KIND_OF = {ir.TypeDef: "type", ir.Predicate: "predicate", ir.Operator: "operator", ir.Task: "task"}
-TABLE = {"type": "types", "predicate": "predicates", "operator": "operators", "task": "tasks"}
+KIND_OF = {ir.TypeDef: "type", ir.Predicate: "predicate", ir.Operator: "operator", ir.Task: "task", TestBlock: "test"}
+TABLE = {"type": "types", "predicate": "predicates", "operator": "operators", "task": "tasks", "test": "tests"}
 
 
 def _extend(old: ir.Node, new: ir.Node) -> ir.Node:
+    # a clause the extension adds points at the extension (e.g. an unknown task in its `train_on`)
     if isinstance(old, ir.Operator):
         return old.model_copy(update={
             "pre": old.pre + new.pre, "eff": old.eff + new.eff, "train_on": old.train_on + new.train_on,
             "context": old.context + new.context, "config": old.config + new.config,
+            "clause_spans": {**old.clause_spans, **new.clause_spans},
         })
     if isinstance(old, ir.Task):
         return old.model_copy(update={
             "training": old.training or new.training, "objects": old.objects + new.objects,
             "init": old.init + new.init, "layout": old.layout + new.layout, "facts": old.facts + new.facts,
             "goal": old.goal + new.goal, "config": old.config + new.config,
+            "clause_spans": {**old.clause_spans, **new.clause_spans},
         })
+    if isinstance(old, TestBlock):
+        return old.model_copy(update={"checks": old.checks + new.checks})
     if isinstance(old, ir.TypeDef):
         names = {p.name for p in new.props}
         return old.model_copy(update={"props": [p for p in old.props if p.name not in names] + new.props})
@@ -68,7 +74,8 @@ def resolve(path: str | Path, _stack: tuple[str, ...] = (), _sources: dict[str, 
             diags.extend(sub)
             domain.files = domain.files + [f for f in base.files if f not in domain.files]
             for k in TABLE.values():
-                tables[k].update(getattr(base, k))
+                if k != "tests":  # an imported spec's tests test that spec; they are not inherited
+                    tables[k].update(getattr(base, k))
             domain.settings.update(base.settings)
             if spec.domain is None:
                 domain.name = base.name
@@ -100,10 +107,31 @@ def resolve(path: str | Path, _stack: tuple[str, ...] = (), _sources: dict[str, 
             elif item.mode == "replace":
                 table[name] = item.model_copy(update={"mode": "define"})
             else:
+                problem = _extension_problem(table[name], item)
+                if problem:
+                    diags.append(Diagnostic("error", problem, item.span))
+                    continue
                 table[name] = _extend(table[name], item)
     for k, v in tables.items():
         setattr(domain, k, v)
     return domain, diags, sources
+
+
+def _signature(params: list[ir.Param]) -> str:
+    return ", ".join(f"{p.name}: {p.type}" for p in params)
+
+
+def _extension_problem(old: ir.Node, new: ir.Node) -> str | None:
+    """Why `extend` cannot apply `new` to `old`, or None."""
+    if isinstance(old, (ir.Operator, ir.Predicate)):
+        kind = "operator" if isinstance(old, ir.Operator) else "predicate"
+        if [(p.name, p.type) for p in new.params] != [(p.name, p.type) for p in old.params]:
+            return (f"`extend {kind} {old.name}` must repeat its parameters as defined: "
+                    f"`{old.name}({_signature(old.params)})`, not `{old.name}({_signature(new.params)})`")
+        if isinstance(old, ir.Predicate) and new.grounding is not None:
+            return (f"`extend predicate {old.name}` may add goal-encoding fields only; "
+                    f"to change its grounding write `replace predicate {old.name}`")
+    return None
 
 
 def _relpath(p: Path) -> str:

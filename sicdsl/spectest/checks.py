@@ -13,7 +13,7 @@ import numpy as np
 from sicdsl import ir
 from sicdsl.language import formulas as F
 from sicdsl.language import groundings as G
-from sicdsl.language.nominal import nominal_facts
+from sicdsl.language.nominal import SceneBounds, literal_guaranteed, nominal_facts
 from sicdsl.spectest import model as M
 
 
@@ -241,6 +241,7 @@ def static_handoffs(ctx: Context, task: str) -> list[tuple[str, str, str]]:
     init = nominal_facts(d, t)
     states = F.progress(d, t, init, plan)
     objs = F.objects_by_type(t)
+    bounds = SceneBounds.of(d, t)
     problems = []
     prev_name = "the initial scene"
     for i, a in enumerate(plan):
@@ -256,14 +257,10 @@ def static_handoffs(ctx: Context, task: str) -> list[tuple[str, str, str]]:
             if cs is None:
                 continue
             if prev_op is None:
-                # the init scene must guarantee it: nominal_facts holds only guaranteed fluents
-                if positive and (pred_name, args) not in init:
-                    problems.append((prev_name, _act_str(a), f"`{pred_name}({', '.join(args)})` is not guaranteed by the init scene"))
-                elif not positive:
-                    neg = [G.negate(c) for c in cs] if len(cs) == 1 else [None]
-                    if neg[0] is None or not _holds_nominally(d, t, neg[0]):
-                        problems.append((prev_name, _act_str(a), f"`not {pred_name}({', '.join(args)})` is not guaranteed by the init scene: "
-                                                                    f"its grounding {cs[0]} may hold there"))
+                if not literal_guaranteed(d, bounds, pred, args, positive):
+                    lit = f"{'' if positive else 'not '}{pred_name}({', '.join(args)})"
+                    problems.append((prev_name, _act_str(a), f"`{lit}` is not guaranteed by the init scene: "
+                                     f"its grounding ({', '.join(str(c) for c in cs)}) {'may fail' if positive else 'may hold'} there"))
                 continue
             want = cs if positive else ([G.negate(cs[0])] if len(cs) == 1 else [])
             for c in want:
@@ -282,21 +279,6 @@ def static_handoffs(ctx: Context, task: str) -> list[tuple[str, str, str]]:
 
 def _nested(inner: G.Interval, outer: G.Interval) -> bool:
     return inner.intersect(outer) == inner
-
-
-def _holds_nominally(d, t, c) -> bool:
-    """Does the init scene guarantee constraint `c` (the clearance of the gripper, no contact)?"""
-    from sicdsl.language import nominal
-
-    types, on_table, sep, clearance, zrange = nominal._bounds(d, t)
-    if isinstance(c, G.Distance) and c.a.attr == "pos" and c.b.attr == "pos":
-        for x, y in ((c.a.var, c.b.var), (c.b.var, c.a.var)):
-            if x in clearance and y in on_table:
-                iv = G.Interval(lo=clearance[x])
-                return iv.intersect(c.range) == iv
-    if isinstance(c, G.Contact) and not c.positive:
-        return any(v in clearance for v in (c.a.var, c.b.var))
-    return False
 
 
 def check_compose(ctx: Context, c: M.ComposeCheck) -> CheckResult:

@@ -72,13 +72,15 @@ class SceneRuntime:
         return self.labeller.true_fluents(s if s is not None else self.snap()) | self.facts
 
     def apply_action(self, action: np.ndarray) -> None:
-        """Fetch-like: move the pinch point's target by at most 5 cm per step; grip command -1 closed .. 1 open."""
+        """Fetch-like: move the pinch point's target by at most 5 cm per step; grip command -1 close .. 1 open."""
         a = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)  # np.clip costs more here
         d = self.physics.data.ptr
         idx = self.idx
         target = np.minimum(np.maximum(d.qpos[idx.grip_qpos] + MAX_DISPLACEMENT * a[:3], _LO), _HI)
         d.ctrl[idx.ctrl_xyz] = target
-        d.ctrl[idx.ctrl_fingers] = 0.5 * (a[3] + 1.0) * FINGER_RANGE
+        # The grip command moves the fingers' target (each finger's travel per unit command): 0 keeps the
+        # target, so a closed grasp keeps squeezing and an open hand stays open; -1 closes fully, +1 opens fully
+        d.ctrl[idx.ctrl_fingers] = np.minimum(np.maximum(d.ctrl[idx.ctrl_fingers] + a[3] * FINGER_RANGE, 0.0), FINGER_RANGE)
 
     def step_physics(self) -> None:
         """One control step: N_SUBSTEPS physics steps, called the way dm-control's Physics.step calls them

@@ -1,0 +1,41 @@
+#!/usr/bin/env bash
+# Train the blocks skill set for the given seeds and ship the policies under sicdsl/skills/.
+#   examples/train_blocks.sh 0 1 2        (resumable: run it again after an interruption)
+# Full runs (checkpoints + replay buffers, needed by --resume) live in $SICDSL_RUNS (default ~/sicdsl-runs);
+# only policy.pt, manifest.json, progress.csv and learning_curve.png are copied into the package.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+RUNS=${SICDSL_RUNS:-$HOME/sicdsl-runs}
+SIC=${SIC:-.venv/bin/sicdsl}
+REACH_STEPS=${REACH_STEPS:-6000}
+LIFT_STEPS=${LIFT_STEPS:-40000}
+STACK_STEPS=${STACK_STEPS:-60000}
+NOREACH_LIFT_STEPS=${NOREACH_LIFT_STEPS:-60000}
+ship() {  # ship SPEC_STEM SEED OPERATOR
+  local src="$RUNS/$1/seed$2/$3" dst="sicdsl/skills/$1/seed$2/$3"
+  mkdir -p "$dst"
+  cp "$src/policy.pt" "$src/manifest.json" "$src/progress.csv" "$dst/"
+  [ -f "$src/learning_curve.png" ] && cp "$src/learning_curve.png" "$dst/" || true
+}
+train() {  # train SPEC_STEM SEED OPERATOR STEPS
+  local out="$RUNS/$1/seed$2"
+  local resume=""
+  [ -f "$out/$3/checkpoint.pt" ] && resume="--resume"
+  if [ -f "$out/$3/manifest.json" ] && [ -z "$resume" ]; then ship "$1" "$2" "$3"; return; fi
+  $SIC train "specs/$1.sic" --skills "$3" --steps "$4" --seed "$2" --out "$out" --no-progress $resume
+  ship "$1" "$2" "$3"
+}
+for seed in "$@"; do
+  train blocks "$seed" Reach "$REACH_STEPS"
+  train blocks "$seed" LiftUp "$LIFT_STEPS"
+  train blocks "$seed" StackOn "$STACK_STEPS"
+done
+# "SIC w/o Reach": only LiftUp changes (it starts wherever the gripper is); StackOn is the same operator,
+# so the blocks StackOn skill of the same seed is shared, not retrained.
+if [ "${NOREACH:-0}" = "1" ]; then
+  for seed in "$@"; do
+    train blocks_no_reach "$seed" LiftUp "$NOREACH_LIFT_STEPS"
+    mkdir -p "sicdsl/skills/blocks_no_reach/seed$seed/StackOn"
+    cp sicdsl/skills/blocks/seed$seed/StackOn/* "sicdsl/skills/blocks_no_reach/seed$seed/StackOn/"
+  done
+fi

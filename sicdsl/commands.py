@@ -106,15 +106,17 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
     import numpy as np
 
     from sicdsl.chaining.executor import Executor, summarize
-    from sicdsl.cli import _load, _task
+    from sicdsl.cli import UserError, _load, _task
     from sicdsl.learning.skillset import load_skill_set, seed_dirs
 
+    if episodes < 1:
+        raise UserError(f"--episodes must be at least 1, not {episodes}")
     checked = _load(spec)
     _task(checked, task)
     root = _resolve_skills(spec, skills)
+    skill_sets = {d: load_skill_set(d, checked) for d in seed_dirs(root)}  # every seed's skills valid before running
     per_seed = {}
-    for d in seed_dirs(root):
-        policies = load_skill_set(d, checked)
+    for d, policies in skill_sets.items():
         ex = Executor(checked, task, policies, mode="open" if open_loop else "closed", max_replans=max_replans)
         results = [ex.run(seed + k) for k in range(episodes)]
         per_seed[d.name] = {"summary": summarize(results), "episodes": [r.to_json() for r in results]}
@@ -170,7 +172,7 @@ def _plot_progressive(result: dict, path: Path) -> Path:
 
 
 def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, video: Path | None = None,
-        open_loop: bool = False, fps: int = 25, width: int = 320, height: int = 240) -> int:
+        open_loop: bool = False, fps: int = 10, width: int = 320, height: int = 240) -> int:
     """Plan a task, chain the (shipped) skills, print each skill's outcome, and write a video of the episode.
 
     Args:
@@ -186,6 +188,7 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
     """
     import imageio.v3 as iio
 
+    from compilers.dmc.tasks import CONTROL_DT
     from sicdsl.chaining.executor import Executor
     from sicdsl.cli import UserError, _load, _task
     from sicdsl.learning.skillset import default_seed_dir, load_skill_set
@@ -198,8 +201,11 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
     video = video or Path(f"{task}.gif")
     if video.suffix.lower() not in (".gif", ".mp4"):
         raise UserError(f"video {video} must end in .gif or .mp4")
+    if fps < 1:
+        raise UserError(f"--fps must be at least 1, not {fps}")
     frames = []
-    every = max(1, round(25 / fps))
+    every = max(1, round(1 / (CONTROL_DT * fps)))  # control steps per frame
+    frame_s = every * CONTROL_DT  # simulated time per frame: the video plays in real time
     count = [0]
 
     def grab(physics):
@@ -214,10 +220,10 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
           f", {r.env_steps} env steps, {len(r.replans)} re-plans")
     video.parent.mkdir(parents=True, exist_ok=True)
     if video.suffix.lower() == ".gif":
-        iio.imwrite(video, frames, duration=1000 / fps * every, loop=0)
+        iio.imwrite(video, frames, duration=1000 * frame_s, loop=0)
     else:
         try:
-            iio.imwrite(video, frames, fps=fps / every)
+            iio.imwrite(video, frames, fps=1 / frame_s)
         except Exception as e:  # noqa: BLE001 - imageio raises several kinds when no ffmpeg plugin is installed
             raise UserError(f"cannot write {video}: {e}; use a .gif or `pip install imageio-ffmpeg`") from None
     print(f"video: {video.resolve()}")

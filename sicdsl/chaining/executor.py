@@ -188,7 +188,9 @@ class Executor:
         first_plan = [list(a) for a in plan]
         self.log("plan: " + ", ".join(f"{a[0]}({', '.join(a[1:])})" for a in plan))
         completed = 0
-        achieved_goals: set[F.Fact] = set()
+        goal_settled = False
+        goal_facts = self._goal_facts()
+        achieved_goals: set[F.Fact] = goal_facts & state  # goals that hold: undoing one is a reason to re-plan
         i = 0
         while i < len(plan):
             a = plan[i]
@@ -208,9 +210,12 @@ class Executor:
                 continue
             # closed loop: compare what is observed with what the plan expects
             state = self.rt.state()
-            goal_now = {f for f in state if f[0] in {g[0] for g in self._goal_facts()}}
-            undone = sorted(achieved_goals - goal_now)
-            achieved_goals |= {f for f in goal_now if f in self._goal_facts()}
+            if out.success:  # its goal effects held after settling, whatever the state is now
+                b = F.binding_of(self.domain.operators[a[0]], a)
+                achieved_goals |= {(p, x) for p, x, pos in effect_literals(self.domain.operators[a[0]], b)
+                                   if pos and (p, x) in goal_facts}
+            undone = sorted(achieved_goals - state)
+            achieved_goals |= goal_facts & state
             why = None
             if not out.success:
                 why = f"{a[0]}({', '.join(a[1:])}) missed {', '.join(out.missing)}"
@@ -218,31 +223,40 @@ class Executor:
                 why = "goal undone: " + ", ".join(f"{p}({', '.join(x)})" for p, x in undone)
             rest = plan[i + 1:]
             invalid = self._still_valid(rest, state)
-            if why is None and invalid is None:
+            if not rest and self.rt.goal_holds(state):
+                # the plan is done and the goal holds now: judge it after settling, re-plan if it does not last
+                missing = self._goal_missing_after_settle()
+                if not missing:
+                    goal_settled = True
+                    break
+                state = self.rt.state()
+                why, invalid = "task goal not held after settling: " + ", ".join(missing), None
+            elif why is None and invalid is None:
                 i += 1
                 continue
-            if self.rt.goal_holds(state) and not rest:
-                break
             if len(replans) >= self.max_replans:
                 failure = f"re-plan budget ({self.max_replans}) exhausted; last reason: {why or invalid}"
                 break
             try:
                 plan = self._plan(state)
             except PlanningError:
+                observed = sorted(f"{p}({', '.join(x)})" for p, x in state
+                                  if p in self.domain.predicates and not self.domain.predicates[p].symbolic)
                 failure = (f"no plan from the observed state after {a[0]}({', '.join(a[1:])})"
-                           f" ({why or invalid}); observed: {', '.join(sorted(f'{p}({chr(44).join(x)})' for p, x in state if p in self.domain.predicates and not self.domain.predicates[p].symbolic))}")
+                           f" ({why or invalid}); observed: {', '.join(observed)}")
                 break
             replans.append({"after": list(a), "reason": why or invalid, "env_steps": self.env_steps,
                             "new_plan": [list(x) for x in plan]})
             self.log(f"  re-plan ({why or invalid}): " + ", ".join(f"{x[0]}({', '.join(x[1:])})" for x in plan))
+            achieved_goals = goal_facts & state  # the new plan starts from what is observed
             i = 0
         success = False
         if failure is None:
-            missing = self._goal_missing_after_settle()
+            missing = [] if goal_settled else self._goal_missing_after_settle()
             success = not missing
             if missing:
                 failure = "task goal not held after settling: " + ", ".join(missing)
-        completed = min(completed, len(first_plan))
+        completed = len(first_plan) if success else min(completed, len(first_plan))
         return EpisodeResult(self.rt.task.name, seed, success, first_plan, outcomes, replans, failure, self.env_steps, completed)
 
     def _goal_facts(self) -> set[F.Fact]:
@@ -265,7 +279,8 @@ def summarize(results: list[EpisodeResult]) -> dict:
     """Success rate, progressive completion per plan position, re-plans, failure census, steps."""
     n = len(results)
     longest = max((len(r.plan) for r in results), default=0)
-    progressive = [sum(r.completed_subtasks > k for r in results) / max(1, n) for k in range(longest)]
+    # a successful episode completed every subtask, also where its plan was shorter (a cube started in its goal)
+    progressive = [sum(r.success or r.completed_subtasks > k for r in results) / max(1, n) for k in range(longest)]
     census = Counter(_reason_kind(r.failure) for r in results if r.failure)
     fluent_census = Counter(m for r in results for o in r.outcomes if not o.success for m in o.missing)
     skill_census = Counter(o.action[0] for r in results for o in r.outcomes if not o.success)

@@ -4,7 +4,8 @@ They read the same skill observation and desired goal as learned skills, so
 the executor and the spec tests can chain them where no trained skill exists
 (executor tests, hand-off rates of issue 6). Layout of the observation:
 grip pos [0:3], grip vel [3:6], fingers [6:8], finger vels [8:10], then the
-first bound object: pos [10:13], ..., position relative to the grip [22:25].
+first bound object: pos [10:13], rotation vector [13:16], velocity [16:19], ..., position relative to the
+grip [22:25].
 """
 
 from __future__ import annotations
@@ -19,14 +20,17 @@ def _move(g: np.ndarray, target: np.ndarray, grip: float) -> np.ndarray:
 
 
 class ScriptedReach:
-    """Go above the cube, then down to cube + desired offset, fingers open."""
+    """Rise clear, go above the cube, then down to cube + desired offset, fingers open."""
 
     def act(self, obs: dict) -> np.ndarray:
         o = obs["observation"]
         g, cube = o[0:3], o[10:13]
         target = cube + obs["desired_goal"][:3]
         if np.linalg.norm(target[:2] - g[:2]) > 0.015:
-            target = np.array([target[0], target[1], max(g[2], cube[2] + 0.08)])
+            clear = cube[2] + 0.08
+            if g[2] < clear - 0.01:  # e.g. just released a cube: open fingers straddle it, so rise before moving
+                return _move(g, np.array([g[0], g[1], clear]), 1.0)
+            target = np.array([target[0], target[1], max(g[2], clear)])
         return _move(g, target, 1.0)
 
 
@@ -63,7 +67,9 @@ class ScriptedStackOn:
             return _move(g, np.array([g[0], g[1], goal[2] + 0.12]), 1.0)
         if np.linalg.norm(goal[:2] - cube[:2]) > 0.006:
             return _move(g, np.array([goal[0], goal[1], max(g[2], goal[2] + 0.04)]) + (g - cube), -1.0)
-        if cube[2] - goal[2] > 0.004:
+        dz = cube[2] - goal[2]
+        resting = dz < 0.015 and abs(o[18]) < 0.005  # set down on a support a little above its goal: let go
+        if dz > 0.004 and not resting:
             return _move(g, goal + (g - cube), -1.0)
         return _move(g, g, 1.0)
 

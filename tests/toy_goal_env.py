@@ -2,7 +2,9 @@
 
 2-D point mass: ``observation`` = ``achieved_goal`` = position, ``desired_goal`` =
 target.  Each step moves the point by ``step_size * action`` (action in
-[-1, 1]^2) and clips it to the arena [-1, 1]^2.  Success: within
+[-1, 1]^2) and clips it to the arena [-1, 1]^2.  Like FetchReach, the start is
+uniform in [-start_range, start_range]^2 and the target lies within
+``goal_range`` per axis of the start (a few steps away).  Success: within
 ``distance_threshold`` (0.05) of the target.  Sparse reward as in Fetch: 0 on
 success, -1 otherwise.  Episodes are ``episode_length`` steps long and are
 ``truncated`` at the end (never ``terminated``).
@@ -19,7 +21,7 @@ class PointReachEnv(gym.Env):
     metadata = {"render_modes": []}
 
     def __init__(self, episode_length: int = 25, step_size: float = 0.1, distance_threshold: float = 0.05,
-                 goal_range: float = 0.8, start_range: float = 0.5):
+                 goal_range: float = 0.3, start_range: float = 0.5):
         self.episode_length = int(episode_length)
         self.step_size = float(step_size)
         self.distance_threshold = float(distance_threshold)
@@ -46,7 +48,8 @@ class PointReachEnv(gym.Env):
     def reset(self, *, seed=None, options=None):
         super().reset(seed=seed)
         self._pos = self.np_random.uniform(-self.start_range, self.start_range, size=2)
-        self._goal = self.np_random.uniform(-self.goal_range, self.goal_range, size=2)
+        offset = self.np_random.uniform(-self.goal_range, self.goal_range, size=2)
+        self._goal = np.clip(self._pos + offset, -1.0, 1.0)
         self._t = 0
         return self._obs(), self._info()
 

@@ -21,6 +21,11 @@ Environment contract: gymnasium goal env (dict observation with ``observation``,
 ``env.unwrapped.compute_reward(achieved, desired, info)`` vectorised over a leading
 axis, ``info["is_success"]`` at the final step defines success.  ``terminated`` is
 ignored: every episode runs exactly ``episode_length`` steps.
+
+Process-wide side effects of constructing a Trainer: ``torch.set_num_threads(torch_threads)``,
+``torch.set_flush_denormal(flush_denormal)`` and ``torch.manual_seed(seed)`` (network init).
+Evaluation uses fixed reset seeds (the same ``eval_episodes`` start states every time) and does
+not count towards ``env_steps``.
 """
 
 from __future__ import annotations
@@ -41,9 +46,11 @@ import numpy as np
 import torch
 import torch.nn as nn
 
+from .checkpoint import _normalise
 from .checkpoint import (
     METADATA_KEYS,
     CheckpointError,
+    atomic_write,
     check_metadata,
     load_arrays,
     load_torch,
@@ -116,8 +123,13 @@ class DDPGHERConfig:
     """Gradient updates per environment step (0.4 = baselines' 40 updates per 2 episodes of 50 steps)."""
     target_update: Literal["cycle", "update"] = "cycle"
     """Polyak-update targets once after each rollout batch's updates ('cycle', baselines) or after every update."""
-    torch_threads: int = 2
-    """torch.set_num_threads for this process (measured on the 2-core machine: 2 is ~10% faster than 1)."""
+    torch_threads: int = 1
+    """torch.set_num_threads for this process. 1 by default: on the 2-core machine 2 threads are only ~10%
+    faster when the machine is otherwise idle, and many times slower when another process (a second
+    trainer, an env worker) competes for a core (see bench/train_throughput.py)."""
+    flush_denormal: bool = True
+    """torch.set_flush_denormal(True): denormal floats (they appear in the networks/Adam state after a few
+    hundred updates) otherwise slow the CPU updates by ~25%; flushing them to zero is numerically harmless."""
     eval_every: int = 5_000
     """Evaluate the deterministic policy every this many training env steps (0 disables periodic eval)."""
     eval_episodes: int = 20
@@ -172,10 +184,13 @@ class Normalizer:
         """Normalise ``x`` (float32 result); writes into ``out`` (may be a strided view) when given."""
         if out is None:
             out = np.empty(np.shape(x), np.float32)
-        np.clip(x, -self.clip_obs, self.clip_obs, out=out)
+        # ufuncs directly: np.clip's Python wrapper costs more than the arithmetic at these sizes.
+        np.minimum(x, self.clip_obs, out=out)
+        np.maximum(out, -self.clip_obs, out=out)
         out -= self.mean
         out *= self.inv_std
-        np.clip(out, -self.clip, self.clip, out=out)
+        np.minimum(out, self.clip, out=out)
+        np.maximum(out, -self.clip, out=out)
         return out
 
     def state_dict(self) -> dict:
@@ -314,6 +329,7 @@ class Policy:
         self.metadata = dict(metadata or {})
         self.obs_dim, self.goal_dim = o_norm.size, g_norm.size
         self.act_dim = int(self.action_low.shape[0])
+        self._unit_box = bool(np.all(self.action_low == -1.0) and np.all(self.action_high == 1.0))
 
     def normalized_input(self, observation: np.ndarray, goal: np.ndarray) -> np.ndarray:
         x = np.empty(observation.shape[:-1] + (self.obs_dim + self.goal_dim,), np.float32)
@@ -328,7 +344,11 @@ class Policy:
             return self.actor(x).numpy()
 
     def to_env_action(self, u: np.ndarray) -> np.ndarray:
-        return self.action_low + (u + 1.0) * 0.5 * (self.action_high - self.action_low)
+        """Map actions in [-1, 1] linearly onto the env's Box bounds (identity for a [-1, 1] Box)."""
+        if self._unit_box:
+            return u
+        return np.clip(self.action_low + (u + 1.0) * 0.5 * (self.action_high - self.action_low),
+                       self.action_low, self.action_high)
 
     def act(self, obs: dict) -> np.ndarray:
         """Deterministic env action for one observation dict (or a dict of batched arrays)."""
@@ -397,6 +417,8 @@ class Trainer:
         if cfg.n_envs < 1 or cfg.batch_size < 1:
             raise ValueError("n_envs and batch_size must be >= 1")
         torch.set_num_threads(int(cfg.torch_threads))
+        if cfg.flush_denormal:
+            torch.set_flush_denormal(True)
 
         # Environments: a plain list stepped in lock-step (cheaper than a subprocess vector env on 2 cores).
         self.envs = [env_fn() for _ in range(cfg.n_envs)]
@@ -433,6 +455,7 @@ class Trainer:
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
         self.o_norm = Normalizer(self.obs_dim, cfg.norm_eps, cfg.norm_clip, cfg.clip_obs)
         self.g_norm = Normalizer(self.goal_dim, cfg.norm_eps, cfg.norm_clip, cfg.clip_obs)
+        self._refresh_norm_cache()
         self.policy = Policy(self.actor, self.o_norm, self.g_norm, low, high, hidden, self.metadata)
         self.actor.train()  # Policy() put it in eval mode; no dropout/batchnorm, so only cosmetic.
 
@@ -459,6 +482,7 @@ class Trainer:
         self._recent_success: collections.deque = collections.deque(maxlen=cfg.train_success_window)
         self._since_row = {"closs": 0.0, "aloss": 0.0, "n": 0}
         self._writer = None
+        self._saved_at: int | None = None
         self._t_start = time.perf_counter()
 
         if resume and self.ckpt_path.exists():
@@ -467,8 +491,12 @@ class Trainer:
             if resume:
                 self._log(f"resume requested but no checkpoint at {self.ckpt_path}; starting fresh")
             elif self.ckpt_path.exists():
-                self._log(f"starting fresh (resume=False): removing old checkpoint {self.ckpt_path}")
+                self._log(f"starting fresh (resume=False): removing the previous run's checkpoint, policy and "
+                          f"TensorBoard events in {self.out_dir}", level=30)
             self._remove_checkpoint_files()
+            for p in [self.policy_path, self.out_dir / "summary.json", self.out_dir / "learning_curve.png",
+                      *(self.out_dir / "tb").glob("events.out.tfevents.*")]:
+                p.unlink(missing_ok=True)
             self._write_csv()
         self._log(f"{name}: obs_dim={self.obs_dim} goal_dim={self.goal_dim} act_dim={self.act_dim} T={self.T} "
                   f"n_envs={cfg.n_envs} env_steps={self.env_steps}")
@@ -554,18 +582,36 @@ class Trainer:
         batch = relabel_batch(o, ag, g, None, ep, t, future_t, relabel)
         self.o_norm.update(batch["o"])
         self.g_norm.update(batch["g"])
+        self._refresh_norm_cache()
 
     def _fill_batch(self) -> None:
+        """Sample a relabelled batch and write it, normalised, into the preallocated update tensors."""
         b = self.buffer.sample(self.cfg.batch_size, self.rng)
         od, D = self.obs_dim, self.obs_dim + self.goal_dim
-        x, x2 = self._x_np, self._x2_np
-        self.o_norm.normalize(b["o"], out=x[:, :od])
-        self.g_norm.normalize(b["g"], out=x[:, od:])
-        self.o_norm.normalize(b["o2"], out=x2[:, :od])
+        x, x2, xa = self._x_np, self._x2_np, self._xa_np
+        # Raw [o, g] and [o2, g] rows, then one in-place normalisation over the whole matrix
+        # (same arithmetic as Normalizer.normalize with the two normalisers' statistics side by side).
+        x[:, :od], x[:, od:] = b["o"], b["g"]
+        x2[:, :od] = b["o2"]
+        lo, hi = self._norm_cache
+        for m in (x, x2[:, :od]):
+            np.minimum(m, self.cfg.clip_obs, out=m)
+            np.maximum(m, -self.cfg.clip_obs, out=m)
+        x -= lo
+        x *= hi
+        x2[:, :od] -= lo[:od]
+        x2[:, :od] *= hi[:od]
+        for m in (x, x2[:, :od]):
+            np.minimum(m, self.cfg.norm_clip, out=m)
+            np.maximum(m, -self.cfg.norm_clip, out=m)
         x2[:, od:] = x[:, od:]
-        self._xa_np[:, :D] = x
-        self._xa_np[:, D:] = b["a"]
+        xa[:, :D] = x
+        xa[:, D:] = b["a"]
         self._r_np[:, 0] = b["r"]
+
+    def _refresh_norm_cache(self) -> None:
+        self._norm_cache = (np.concatenate([self.o_norm.mean, self.g_norm.mean]),
+                            np.concatenate([self.o_norm.inv_std, self.g_norm.inv_std]))
 
     def update(self, n_updates: int = 1) -> tuple[float, float]:
         """``n_updates`` gradient updates (critic then actor), then target update(s) per ``target_update``.
@@ -607,7 +653,12 @@ class Trainer:
 
     # ---------------------------------------------------------------- main loop
     def train(self, total_env_steps: int) -> dict:
-        """Train until ``env_steps >= total_env_steps`` (an absolute count: a resumed run continues to it)."""
+        """Train until ``env_steps >= total_env_steps`` and return the summary.
+
+        ``total_env_steps`` is absolute: a resumed run continues up to it.  Steps come in whole rollout
+        batches (``n_envs * T``), so the count may overshoot by less than one batch.  Ends with an
+        evaluation (unless one was just made), a checkpoint, policy.pt, learning_curve.png and summary.json.
+        """
         from tqdm.auto import tqdm
 
         cfg = self.cfg
@@ -649,7 +700,9 @@ class Trainer:
                                 refresh=False)
             if not self.eval_history or self.eval_history[-1]["env_steps"] != self.env_steps:
                 self._evaluate_and_log(writer)
-            self.save_checkpoint()
+                self._saved_at = None
+            if self._saved_at != self.env_steps:
+                self.save_checkpoint()
         finally:
             bar.close()
             writer.flush()
@@ -659,8 +712,6 @@ class Trainer:
                        session_env_steps_per_s=(self.env_steps - start_steps) / dt if dt > 0 else float("nan"))
         self._plot_learning_curve()
         save_text = json.dumps(summary, indent=2, default=str)
-        from .checkpoint import atomic_write
-
         atomic_write(self.out_dir / "summary.json", lambda f: f.write(save_text.encode()))
         self._log(f"{self.name}: done at {self.env_steps} env steps, final success {summary['final_success']}, "
                   f"t80 {summary['t80']}")
@@ -786,6 +837,7 @@ class Trainer:
             if p.name != replay_name:
                 p.unlink(missing_ok=True)
         self.save_policy()
+        self._saved_at = self.env_steps
         return self.ckpt_path
 
     def _restore(self) -> None:
@@ -797,7 +849,7 @@ class Trainer:
         check_metadata(state.get("dims", {}), self._dims(), path, ("obs_dim", "goal_dim", "act_dim", "episode_length"))
         old_cfg, new_cfg = state.get("config", {}), dataclasses.asdict(self.cfg)
         check_metadata(old_cfg, new_cfg, path, ("hidden_sizes", "buffer_size"))
-        changed = [k for k in new_cfg if k in old_cfg and list(np.atleast_1d(old_cfg[k])) != list(np.atleast_1d(new_cfg[k]))]
+        changed = [k for k in new_cfg if k in old_cfg and _normalise(old_cfg[k]) != _normalise(new_cfg[k])]
         if changed:
             self._log(f"resuming with changed config fields: " +
                       ", ".join(f"{k}: {old_cfg[k]!r} -> {new_cfg[k]!r}" for k in changed), level=30)
@@ -814,6 +866,7 @@ class Trainer:
             self.critic_opt.load_state_dict(state["critic_opt"])
             self.o_norm.load_state_dict(state["o_norm"])
             self.g_norm.load_state_dict(state["g_norm"])
+            self._refresh_norm_cache()
             self.buffer.load_state_arrays(arrays)
             c = state["counters"]
             self.env_steps, self.episodes, self.updates = int(c["env_steps"]), int(c["episodes"]), int(c["updates"])
@@ -827,6 +880,7 @@ class Trainer:
         except (KeyError, ValueError, RuntimeError, TypeError) as exc:
             raise CheckpointError(f"checkpoint {path} is corrupt or truncated: {type(exc).__name__}: {exc}") from exc
         self._t_start = time.perf_counter()
+        self._saved_at = self.env_steps
         self._write_csv()  # drop rows an interrupted run logged after this checkpoint
         self._log(f"resumed from {path} at {self.env_steps} env steps, {self.episodes} episodes, {self.updates} updates")
 

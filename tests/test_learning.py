@@ -1,0 +1,389 @@
+"""Tests of the learning layer: HER relabelling, normaliser, checkpoints/resume, and a learning smoke test."""
+
+from __future__ import annotations
+
+import copy
+import os
+import pathlib
+import signal
+import subprocess
+import sys
+import time
+
+import numpy as np
+import pytest
+
+torch = pytest.importorskip("torch")
+
+_TESTS = pathlib.Path(__file__).resolve().parent
+_ROOT = _TESTS.parent
+for _p in (str(_TESTS), str(_ROOT)):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+
+from toy_goal_env import PointReachEnv  # noqa: E402
+
+from sicdsl.learning.checkpoint import CheckpointError  # noqa: E402
+from sicdsl.learning.ddpg_her import (  # noqa: E402
+    DDPGHERConfig,
+    HerReplayBuffer,
+    Normalizer,
+    Policy,
+    Trainer,
+    her_indices,
+)
+
+T = 25
+META = {"spec_hash": "abc123", "operator": "Reach", "signature": "reach(grip,obj)", "obs_dim": 2, "goal_dim": 2}
+
+
+def small_config(**overrides) -> DDPGHERConfig:
+    kw = dict(hidden_sizes=(64, 64), torch_threads=1, eval_every=500, eval_episodes=20, checkpoint_every=0)
+    kw.update(overrides)
+    return DDPGHERConfig(**kw)
+
+
+def make_env():
+    return PointReachEnv(episode_length=T)
+
+
+def make_trainer(out_dir, resume=False, metadata=META, env_fn=make_env, **cfg):
+    return Trainer(env_fn, small_config(**cfg), out_dir, dict(metadata), resume=resume, progress=False)
+
+
+# ------------------------------------------------------------------------------------------ HER
+def _filled_buffer(n_episodes=40, rng_seed=0):
+    env = make_env()
+    rng = np.random.default_rng(rng_seed)
+    buf = HerReplayBuffer(2, 2, 2, T, 10_000, lambda ag, g: env.compute_reward(ag, g, {}), future_p=0.8)
+    # Distinct achieved goals everywhere so that a goal identifies the (episode, step) it came from.
+    ag = rng.uniform(-1, 1, size=(n_episodes, T + 1, 2)).astype(np.float32)
+    o = ag + 5.0  # observations differ from achieved goals
+    g = np.repeat(rng.uniform(-1, 1, size=(n_episodes, 1, 2)).astype(np.float32), T, axis=1)
+    a = rng.uniform(-1, 1, size=(n_episodes, T, 2)).astype(np.float32)
+    buf.store(o, ag, g, a)
+    return env, buf, (o, ag, g, a)
+
+
+def test_her_relabelled_goals_are_future_achieved_goals_and_rewards_recomputed():
+    env, buf, (o, ag, g, a) = _filled_buffer()
+    batch = buf.sample(20_000, np.random.default_rng(1), return_indices=True)
+    ep, t, relabel = batch["ep"], batch["t"], batch["relabel"]
+
+    # Rewards are compute_reward(achieved_goal at t+1, the (relabelled) goal).
+    np.testing.assert_array_equal(batch["ag2"], ag[ep, t + 1])
+    np.testing.assert_array_equal(batch["r"], env.compute_reward(ag[ep, t + 1], batch["g"], None))
+    assert set(np.unique(batch["r"]).tolist()) == {-1.0, 0.0}
+    np.testing.assert_array_equal(batch["o"], o[ep, t])
+    np.testing.assert_array_equal(batch["o2"], o[ep, t + 1])
+    np.testing.assert_array_equal(batch["a"], a[ep, t])
+
+    # Original goals kept where not relabelled.
+    np.testing.assert_array_equal(batch["g"][~relabel], g[ep[~relabel], t[~relabel]])
+    # Relabelled goals: found (by value, independently of the returned indices) among the achieved
+    # goals of the same episode, only at steps t' >= t + 1.
+    for i in np.flatnonzero(relabel)[:3000]:
+        matches = np.flatnonzero(np.all(ag[ep[i]] == batch["g"][i], axis=1))
+        assert matches.size == 1, "relabelled goal is not an achieved goal of the same episode"
+        assert t[i] + 1 <= matches[0] <= T
+    # The final achieved goal (index T) and the next one (t + 1) are both reachable.
+    ft = batch["future_t"][relabel]
+    assert ft.max() == T and np.any(ft == t[relabel] + 1)
+
+    assert abs(relabel.mean() - 0.8) < 0.02
+
+
+def test_her_future_index_distribution_uniform_over_remaining_steps():
+    rng = np.random.default_rng(0)
+    ep, t, future_t, relabel = her_indices(3, 4, 200_000, 0.8, rng)
+    assert ep.min() == 0 and ep.max() == 2
+    for step in range(4):
+        sel = future_t[t == step]
+        values, counts = np.unique(sel, return_counts=True)
+        assert values.tolist() == list(range(step + 1, 5))
+        assert counts.min() / counts.max() > 0.9  # uniform over t+1..T
+
+
+def test_no_relabelling_strategy_keeps_goals():
+    env, buf, (o, ag, g, a) = _filled_buffer()
+    buf.future_p = 0.0
+    batch = buf.sample(2000, np.random.default_rng(2), return_indices=True)
+    assert not batch["relabel"].any()
+    np.testing.assert_array_equal(batch["g"], g[batch["ep"], batch["t"]])
+
+
+# ------------------------------------------------------------------------------------------ normaliser
+def test_normalizer_matches_numpy_on_streamed_data():
+    rng = np.random.default_rng(0)
+    norm = Normalizer(3, eps=0.01, clip=5.0, clip_obs=200.0)
+    chunks = [rng.normal([1.0, -3.0, 50.0], [0.5, 2.0, 10.0], size=(n, 3)) for n in (1, 7, 100, 3, 1000, 2)]
+    for c in chunks:
+        norm.update(c)
+    data = np.concatenate(chunks)
+    assert norm.count == len(data)
+    np.testing.assert_allclose(norm.mean64, data.mean(axis=0), rtol=1e-10)
+    np.testing.assert_allclose(norm.std, data.std(axis=0), rtol=1e-10)
+    x = rng.normal(size=(5, 3))
+    expected = np.clip((x - data.mean(0)) / data.std(0), -5, 5)
+    np.testing.assert_allclose(norm.normalize(x), expected, rtol=1e-5, atol=1e-5)
+
+
+def test_normalizer_clipping_and_std_floor():
+    norm = Normalizer(2, eps=0.01, clip=5.0, clip_obs=200.0)
+    norm.update(np.array([[1e6, 0.0], [-1e6, 0.0]]))  # raw values are clipped to +-200 before the statistics
+    np.testing.assert_allclose(norm.mean64, [0.0, 0.0])
+    np.testing.assert_allclose(norm.std, [200.0, 0.01])  # constant column: std floored at eps
+    out = norm.normalize(np.array([[1e9, 0.001], [-100.0, -1.0]]))
+    np.testing.assert_allclose(out, [[1.0, 0.1], [-0.5, -5.0]], rtol=1e-6)  # 1e9 -> 200 -> 1; -1/0.01 -> -5
+    # Writing into a strided view works (used for the preallocated update batch).
+    buf = np.zeros((2, 4), np.float32)
+    norm.normalize(np.array([[1e9, 0.001], [-100.0, -1.0]]), out=buf[:, 1:3])
+    np.testing.assert_allclose(buf[:, 1:3], out)
+    assert not buf[:, 0].any() and not buf[:, 3].any()
+
+
+def test_normalizer_state_round_trip():
+    norm = Normalizer(4)
+    norm.update(np.random.default_rng(3).normal(size=(50, 4)))
+    copy = Normalizer.from_state_dict(norm.state_dict())
+    x = np.random.default_rng(4).normal(size=(6, 4))
+    np.testing.assert_array_equal(copy.normalize(x), norm.normalize(x))
+
+
+# ------------------------------------------------------------------------------------------ checkpoints
+def _state_equal(a: dict, b: dict) -> None:
+    assert a.keys() == b.keys()
+    for k in a:
+        torch.testing.assert_close(a[k], b[k], rtol=0, atol=0)
+
+
+def test_checkpoint_round_trip_restores_everything(tmp_path):
+    tr = make_trainer(tmp_path)
+    tr.train(500)
+    obs, _ = make_env().reset(seed=123)
+    action = tr.act(obs)
+    tr.close()
+    assert (tmp_path / "checkpoint.pt").exists() and (tmp_path / "policy.pt").exists()
+    assert len(list(tmp_path.glob("replay_*.npz"))) == 1
+
+    tr2 = make_trainer(tmp_path, resume=True)
+    for key in ("actor", "critic", "actor_targ", "critic_targ"):
+        _state_equal(getattr(tr, key).state_dict(), getattr(tr2, key).state_dict())
+    assert tr2.critic_opt.state_dict()["state"].keys() == tr.critic_opt.state_dict()["state"].keys()
+    for sa, sb in zip(tr.actor_opt.state_dict()["state"].values(), tr2.actor_opt.state_dict()["state"].values()):
+        _state_equal(sa, sb)
+    np.testing.assert_array_equal(tr2.o_norm.mean64, tr.o_norm.mean64)
+    np.testing.assert_array_equal(tr2.g_norm.m2, tr.g_norm.m2)
+    assert tr2.buffer.n_stored == tr.buffer.n_stored == 500 // T
+    np.testing.assert_array_equal(tr2.buffer.o[: tr.buffer.n_stored], tr.buffer.o[: tr.buffer.n_stored])
+    assert (tr2.env_steps, tr2.episodes, tr2.updates) == (tr.env_steps, tr.episodes, tr.updates) == (500, 20, 200)
+    assert tr2.rng.bit_generator.state == tr.rng.bit_generator.state
+    assert tr2.eval_history == tr.eval_history
+    np.testing.assert_array_equal(tr2.act(obs), action)
+
+    pol = Policy.load(tmp_path / "policy.pt")
+    assert pol.metadata == META
+    np.testing.assert_allclose(pol.act(obs), action, rtol=0, atol=0)
+    assert pol.act(obs).shape == (2,) and np.all(np.abs(pol.act(obs)) <= 1.0)
+    tr2.close()
+
+
+def test_resume_continues_counters_and_matches_uninterrupted_run(tmp_path):
+    a = make_trainer(tmp_path / "split")
+    a.train(500)
+    a.close()
+    b = make_trainer(tmp_path / "split", resume=True)
+    assert b.env_steps == 500
+    summary = b.train(1000)
+    assert (summary["env_steps"], summary["episodes"], summary["updates"]) == (1000, 40, 400)
+    rows = (tmp_path / "split" / "progress.csv").read_text().splitlines()
+    assert rows[0].startswith("env_steps,episodes,updates,eval_success")
+    assert [int(r.split(",")[0]) for r in rows[1:]] == [500, 1000]
+    b.close()
+
+    c = make_trainer(tmp_path / "whole")
+    c.train(1000)
+    c.close()
+    # Faithful resume: buffer, normalisers, optimiser and RNG states restored -> identical weights.
+    _state_equal(b.actor.state_dict(), c.actor.state_dict())
+    _state_equal(b.critic_targ.state_dict(), c.critic_targ.state_dict())
+    assert [r["success"] for r in b.eval_history] == [r["success"] for r in c.eval_history]
+
+
+@pytest.mark.parametrize("field,new_value", [("spec_hash", "zzz999"), ("operator", "LiftUp"), ("obs_dim", 7)])
+def test_resume_with_different_metadata_raises_naming_the_field(tmp_path, field, new_value):
+    tr = make_trainer(tmp_path)
+    tr.train(50)
+    tr.close()
+    with pytest.raises(CheckpointError) as info:
+        make_trainer(tmp_path, resume=True, metadata={**META, field: new_value})
+    msg = str(info.value)
+    assert repr(field) in msg and repr(META[field]) in msg and repr(new_value) in msg
+
+
+def test_resume_without_checkpoint_starts_fresh_and_logs_it(tmp_path):
+    tr = make_trainer(tmp_path, resume=True)
+    assert (tr.env_steps, tr.episodes, tr.updates) == (0, 0, 0)
+    tr.close()
+    assert "no checkpoint" in (tmp_path / "train.log").read_text()
+
+
+@pytest.mark.parametrize("damage", ["truncate", "garbage", "replay"])
+def test_corrupt_checkpoint_raises(tmp_path, damage):
+    tr = make_trainer(tmp_path)
+    tr.train(100)
+    tr.close()
+    if damage == "replay":
+        target = next(tmp_path.glob("replay_*.npz"))
+    else:
+        target = tmp_path / "checkpoint.pt"
+    data = target.read_bytes()
+    target.write_bytes(data[: len(data) // 2] if damage != "garbage" else b"\x00not a checkpoint" * 50)
+    with pytest.raises(CheckpointError, match=r"checkpoint .* is corrupt or truncated"):
+        make_trainer(tmp_path, resume=True)
+    if damage != "replay":
+        with pytest.raises(CheckpointError, match="corrupt or truncated"):
+            Policy.load(target)
+    assert Policy.load(tmp_path / "policy.pt").act_dim == 2  # policy.pt is a separate, intact file
+
+
+_KILL_SCRIPT = """
+import sys
+sys.path[:0] = [{tests!r}, {root!r}]
+from toy_goal_env import PointReachEnv
+from sicdsl.learning.ddpg_her import Trainer, DDPGHERConfig
+cfg = DDPGHERConfig(hidden_sizes=(32,), torch_threads=1, eval_every=0, checkpoint_every=100, eval_episodes=2)
+Trainer(lambda: PointReachEnv(episode_length=25), cfg, {out!r}, {meta!r}, progress=False).train(10**9)
+"""
+
+
+def test_resume_after_kill_9(tmp_path):
+    out = tmp_path / "run"
+    script = _KILL_SCRIPT.format(tests=str(_TESTS), root=str(_ROOT), out=str(out), meta=META)
+    proc = subprocess.Popen([sys.executable, "-c", script], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and proc.poll() is None and not (out / "checkpoint.pt").exists():
+            time.sleep(0.05)
+        time.sleep(1.0)  # let it run on through more checkpoints, so the kill lands mid-run
+        assert proc.poll() is None, proc.stderr.read().decode()
+        assert (out / "checkpoint.pt").exists()
+        os.kill(proc.pid, signal.SIGKILL)
+    finally:
+        proc.kill()
+        proc.wait()
+    tr = Trainer(make_env, DDPGHERConfig(hidden_sizes=(32,), torch_threads=1, eval_every=0, eval_episodes=2),
+                 out, dict(META), resume=True, progress=False)
+    start = tr.env_steps
+    assert start >= 100 and start % 100 == 0 and tr.buffer.n_stored == start // T
+    assert tr.updates == int(0.4 * start)
+    assert len(list(out.glob("replay_*.npz"))) >= 1
+    summary = tr.train(start + 100)
+    assert summary["env_steps"] == start + 100 and summary["episodes"] == (start + 100) // T
+    tr.close()
+
+
+# ------------------------------------------------------------------------------------------ evaluation
+class _SuccessPattern:
+    """Wraps the toy env so that is_success follows a fixed pattern over the steps of an episode."""
+
+    def __init__(self, final: bool):
+        self.env, self.final = make_env(), final
+        self.observation_space, self.action_space = self.env.observation_space, self.env.action_space
+        self.unwrapped, self.spec = self.env, None
+
+    def reset(self, seed=None):
+        self.t = 0
+        return self.env.reset(seed=seed)
+
+    def step(self, action):
+        obs, r, term, trunc, info = self.env.step(action)
+        self.t += 1
+        last = self.t == T
+        return obs, r, term, trunc, {"is_success": float(self.final if last else not self.final)}
+
+    def close(self):
+        pass
+
+
+@pytest.mark.parametrize("final", [False, True])
+def test_evaluation_counts_success_at_final_step_only(tmp_path, final):
+    tr = make_trainer(tmp_path, env_fn=lambda: _SuccessPattern(final))
+    assert tr.evaluate(5) == float(final)
+    tr.close()
+
+
+def test_actions_rescaled_to_env_bounds(tmp_path):
+    import gymnasium as gym
+
+    seen = []
+
+    class Wide(PointReachEnv):
+        def __init__(self):
+            super().__init__(episode_length=T)
+            self.action_space = gym.spaces.Box(-3.0, 3.0, shape=(2,), dtype=np.float32)
+
+        def step(self, action):
+            seen.append(np.asarray(action).copy())
+            return super().step(np.asarray(action) / 3.0)
+
+    tr = make_trainer(tmp_path, env_fn=Wide)
+    tr.train(100)
+    tr.close()
+    acts = np.array(seen)
+    assert np.all(np.abs(acts) <= 3.0 + 1e-6) and np.abs(acts).max() > 1.5
+    assert np.all(np.abs(tr.buffer.a[: tr.buffer.n_stored]) <= 1.0)
+
+
+# ------------------------------------------------------------------------------------------ learning
+def test_learns_point_reach(tmp_path):
+    tr = make_trainer(tmp_path, seed=0)
+    summary = tr.train(3000)
+    tr.close()
+    assert summary["final_success"] >= 0.8, summary["eval_history"]
+    assert summary["t80"] is not None and summary["t80"] <= 3000
+    # A random policy almost never succeeds on this env: the success is learnt, not luck.
+    env, rng, random_wins = make_env(), np.random.default_rng(0), 0
+    for i in range(20):
+        env.reset(seed=i)
+        for _ in range(T):
+            info = env.step(rng.uniform(-1, 1, 2))[4]
+        random_wins += info["is_success"]
+    assert random_wins <= 4
+    for name in ("progress.csv", "learning_curve.png", "policy.pt", "checkpoint.pt", "summary.json"):
+        assert (tmp_path / name).stat().st_size > 0
+    assert any((tmp_path / "tb").iterdir())
+    pol = Policy.load(tmp_path / "policy.pt")
+    env = make_env()
+    wins = 0
+    for i in range(20):
+        obs, _ = env.reset(seed=10_000 + i)
+        for _ in range(T):
+            obs, _, _, _, info = env.step(pol.act(obs))
+        wins += info["is_success"]
+    assert wins >= 16
+
+
+def test_update_batch_is_normalised_relabelled_sample(tmp_path):
+    tr = make_trainer(tmp_path)
+    tr.train(200)
+    state = copy.deepcopy(tr.rng.bit_generator.state)
+    tr._fill_batch()
+    rng = np.random.default_rng()
+    rng.bit_generator.state = state
+    b = tr.buffer.sample(tr.cfg.batch_size, rng)
+    x = np.concatenate([tr.o_norm.normalize(b["o"]), tr.g_norm.normalize(b["g"])], axis=1)
+    x2 = np.concatenate([tr.o_norm.normalize(b["o2"]), tr.g_norm.normalize(b["g"])], axis=1)
+    np.testing.assert_allclose(tr._x.numpy(), x, rtol=1e-6, atol=1e-6)
+    np.testing.assert_allclose(tr._x2.numpy(), x2, rtol=1e-6, atol=1e-6)
+    np.testing.assert_array_equal(tr._xa.numpy()[:, 4:], b["a"])
+    np.testing.assert_array_equal(tr._r.numpy()[:, 0], b["r"])
+    assert np.abs(x).max() <= 5.0 and x.std() > 0.1
+    tr.close()
+
+
+def test_config_is_tyro_compatible():
+    tyro = pytest.importorskip("tyro")
+    cfg = tyro.cli(DDPGHERConfig, args=["--seed", "3", "--hidden-sizes", "64", "64", "--target-update", "update"])
+    assert cfg.seed == 3 and cfg.hidden_sizes == (64, 64) and cfg.target_update == "update"
+    assert cfg.updates_per_step == 0.4 and cfg.polyak == 0.95 and cfg.replay_k == 4

@@ -8,6 +8,9 @@ from __future__ import annotations
 import os
 import sys
 from pathlib import Path
+from typing import Annotated
+
+import tyro
 
 os.environ.setdefault("MUJOCO_GL", "egl")
 
@@ -230,7 +233,7 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
     return 0
 
 
-def test(spec: Path, /, k: str | None = None, skills: Path | None = None, junit: Path | None = None) -> int:
+def test(spec: Path, /, k: Annotated[str | None, tyro.conf.arg(aliases=("-k",))] = None, skills: Path | None = None, junit: Path | None = None) -> int:
     """Run the spec's `test` blocks: plans, grounding thresholds, samplers, composability, skills.
 
     Args:

@@ -497,9 +497,9 @@ class Checker:
         d = self.d
         ops, tasks = d.operators, d.tasks
 
-        def need(table, name, what, span) -> bool:
+        def need(table, name, what, span, where: str = "") -> bool:
             if name not in table:
-                self.err(f"unknown {what} `{name}`{did_you_mean(name, table)}", span)
+                self.err(f"unknown {what} `{name}`{where}{did_you_mean(name, table)}", span)
                 return False
             return True
 
@@ -523,7 +523,7 @@ class Checker:
                     env = {o.name: o.type for o in tasks[c.task].objects}
                     for s in c.config:
                         if isinstance(s, (M.Place, M.GoalAt)):
-                            need(env, s.obj, f"object of task `{c.task}`", s.span)
+                            need(env, s.obj, "object", s.span, f" in task `{c.task}`")
                             if len(s.pos.items) != 3 or any(G.const_value(x) is None for x in s.pos.items):
                                 self.err("a position is a vector of three numbers", s.pos.span)
                         elif isinstance(s, M.Opening):
@@ -534,7 +534,7 @@ class Checker:
                             for obj, part in ((s.a, s.a_part), (s.b, s.b_part)):
                                 if obj == "table" and part is None:
                                     continue
-                                if need(env, obj, f"object of task `{c.task}`", s.span) and part is not None:
+                                if need(env, obj, "object", s.span, f" in task `{c.task}`") and part is not None:
                                     if env[obj] != "gripper" or part not in ("palm", "left_finger", "right_finger"):
                                         self.err(f"`{obj}.{part}` is not a body part; the gripper has palm, left_finger, right_finger", s.span)
                     for h in c.checks:

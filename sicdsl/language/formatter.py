@@ -273,10 +273,10 @@ def _emit_test(out: "_Out", t, mode: str) -> None:
             opts = []
             if isinstance(c, M.ComposeCheck):
                 opts.append(("handoff >= " + _pct(c.rate)) if c.handoff else "static")
-                if c.handoff:
+                if c.handoff or c.episodes != M.ComposeCheck.model_fields["episodes"].default:
                     opts.append(f"episodes {c.episodes}")
-                    if c.skills != "auto":
-                        opts.append(f"skills {c.skills}")
+                if c.skills != "auto":
+                    opts.append(f"skills {c.skills}")
                 head = f"compose {c.task}"
             else:
                 word = "rate" if isinstance(c, M.SamplingCheck) else "success"

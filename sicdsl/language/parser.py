@@ -369,6 +369,8 @@ class ToIR(Transformer):
         return ("episodes", int(c[0]))
 
     def opt_skills(self, meta, c):
+        if str(c[0]) not in ("auto", "trained", "scripted"):
+            raise SpannedError(f"`skills {c[0]}`: choose trained, scripted or auto", self.tsp(c[0]))
         return ("skills", str(c[0]))
 
     def opt_static(self, meta, c):
@@ -380,17 +382,20 @@ class ToIR(Transformer):
             out.append(("rate", self._percent(c[0], c[1], meta)))
         return out
 
-    def _opts(self, items) -> dict:
+    def _opts(self, items, meta=None, what: str = "") -> dict:
         out: dict = {}
         for it in items:
             for k, v in (it if isinstance(it, list) else [it]):
                 out[k] = v
+        if what and "skills" in out:  # only compose checks choose their controllers
+            raise SpannedError(f"a {what} check takes no `skills` option (compose checks do; "
+                               "skill and hand-off checks use the skills given with --skills)", self.sp(meta))
         return out
 
     def sample_check(self, meta, c):
         from sicdsl.spectest import model as M
 
-        return M.SamplingCheck(operator=str(c[0]), span=self.sp(meta), **self._opts(c[1:]))
+        return M.SamplingCheck(operator=str(c[0]), span=self.sp(meta), **self._opts(c[1:], meta, "sample"))
 
     def compose_check(self, meta, c):
         from sicdsl.spectest import model as M
@@ -400,12 +405,12 @@ class ToIR(Transformer):
     def skill_check(self, meta, c):
         from sicdsl.spectest import model as M
 
-        return M.SkillCheck(operator=str(c[0]), span=self.sp(meta), **self._opts(c[1:]))
+        return M.SkillCheck(operator=str(c[0]), span=self.sp(meta), **self._opts(c[1:], meta, "skill"))
 
     def handoff_check(self, meta, c):
         from sicdsl.spectest import model as M
 
-        return M.HandoffCheck(first=str(c[0]), second=str(c[1]), span=self.sp(meta), **self._opts(c[2:]))
+        return M.HandoffCheck(first=str(c[0]), second=str(c[1]), span=self.sp(meta), **self._opts(c[2:], meta, "handoff"))
 
     def test_def(self, meta, c):
         from sicdsl.spectest import model as M

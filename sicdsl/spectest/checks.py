@@ -7,6 +7,7 @@ on failure, which literal failed and how often.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from pathlib import Path
 
 import numpy as np
 
@@ -56,9 +57,16 @@ class Context:
     def plan(self, task: str, optimal: bool = False):
         from sicdsl.planning import plan_task
 
+        from sicdsl.planning import PlanningError
+
         key = (task, optimal)
         if key not in self._plans:
-            self._plans[key] = plan_task(self.domain, task, mode="optimal" if optimal else "satisficing").plan
+            try:
+                self._plans[key] = plan_task(self.domain, task, mode="optimal" if optimal else "satisficing").plan
+            except PlanningError as e:
+                if "has no plan" not in str(e):
+                    raise
+                raise PlanningError(str(e) + why_no_plan(self.domain, task)) from None
         return self._plans[key]
 
     def trained_skills(self):
@@ -67,7 +75,9 @@ class Context:
             from sicdsl.learning.skillset import SkillSetError, default_seed_dir, default_skills_dir, load_skill_set
 
             try:
-                root = self.skills_dir or default_skills_dir(self.checked.path)
+                root = Path(self.skills_dir) if self.skills_dir else default_skills_dir(self.checked.path)
+                if not root.is_dir():
+                    raise SkillSetError(f"skills directory {root} does not exist")
                 d = default_seed_dir(root) if any(p.name.startswith("seed") for p in root.iterdir()) else root
                 self._skills = load_skill_set(d, self.checked)
             except SkillSetError as e:
@@ -103,6 +113,58 @@ def check_plan(ctx: Context, c: M.PlanCheck) -> CheckResult:
         if _act(a) not in [tuple(x) for x in plan]:
             return CheckResult(False, f"the plan of {c.task} does not contain {_act_str(_act(a))}: {text}", c.span)
     return CheckResult(True, f"{c.task}: {len(plan)} actions", c.span)
+
+
+def _relaxed(f, reached: set, env: dict, objs: dict, positive: bool = True) -> bool:
+    """Can `f` (or its negation) become true when no fact is ever deleted? Negated atoms always can."""
+    if isinstance(f, ir.Atom):
+        return not positive or (f.pred, tuple(env.get(a, a) for a in f.args)) in reached
+    if isinstance(f, ir.FNot):
+        return _relaxed(f.operand, reached, env, objs, not positive)
+    if isinstance(f, (ir.FAnd, ir.FOr, ir.FImplies)):
+        left_pos = positive if not isinstance(f, ir.FImplies) else not positive
+        left, right = _relaxed(f.left, reached, env, objs, left_pos), _relaxed(f.right, reached, env, objs, positive)
+        both = isinstance(f, ir.FAnd) == positive  # and / not-or / not-implies need both sides
+        return (left and right) if both else (left or right)
+    if isinstance(f, ir.FQuant):
+        vals = [_relaxed(f.body, reached, {**env, f.var: o}, objs, positive) for o in objs.get(f.type, [])]
+        return all(vals) if (f.quant == "forall") == positive else any(vals)
+    raise AssertionError(f)
+
+
+def why_no_plan(domain: ir.Domain, task_name: str) -> str:
+    """The preconditions that can never hold in `task_name` (delete-relaxed reachability from its nominal state)."""
+    from itertools import product
+
+    t = domain.tasks[task_name]
+    objs = F.objects_by_type(t)
+    reached = set(nominal_facts(domain, t))
+    ground = [(op, dict(zip((p.name for p in op.params), args)), (op.name,) + args)
+              for op in domain.operators.values() for args in product(*(objs.get(p.type, []) for p in op.params))]
+    grew = True
+    while grew:
+        grew = False
+        for op, b, _ in ground:
+            if all(_relaxed(f, reached, b, objs) for f in op.pre):
+                new = {(lit.atom.pred, tuple(b[a] for a in lit.atom.args)) for lit in op.eff if lit.positive} - reached
+                reached |= new
+                grew = grew or bool(new)
+    added = {lit.atom.pred for op in domain.operators.values() for lit in op.eff if lit.positive}
+    never, blocked = [], []
+    for op, b, act in ground:
+        for f in op.pre:
+            if _relaxed(f, reached, b, objs):
+                continue
+            if isinstance(f, ir.Atom) and f.pred not in added:
+                lit = f"{f.pred}({', '.join(b.get(a, a) for a in f.args)})"
+                never.append(f"`{lit}` (needed by {_act_str(act)}) never holds: it is false in the initial state "
+                             "and no operator makes it true")
+            else:
+                blocked.append(f"{_act_str(act)} can never apply: its precondition `{_fmt(f)}` is never reached")
+    found = list(dict.fromkeys(never or blocked))
+    if not found:
+        return ""
+    return "; " + found[0] + (f" (and {len(found) - 1} more)" if len(found) > 1 else "")
 
 
 # ---- grounding -------------------------------------------------------------------
@@ -180,14 +242,18 @@ def check_sampling(ctx: Context, c: M.SamplingCheck) -> CheckResult:
     from compilers.dmc.tasks import SkillTask
 
     op = ctx.domain.operators[c.operator]
+    for t in op.train_on or ctx.domain.training_tasks():
+        ctx.plan(t)  # a task without a plan fails here, with the precondition that never holds
     task = SkillTask(ctx.checked, c.operator, random=np.random.RandomState(ctx.seed))
     bad = {}
     errors = 0
+    first_error = ""
     for _ in range(c.episodes):
         try:
             task.initialize_episode()
-        except SamplerError:
+        except SamplerError as e:
             errors += 1
+            first_error = first_error or str(e)
             continue
         state = task.rt.state()
         for f in op.pre:
@@ -199,7 +265,7 @@ def check_sampling(ctx: Context, c: M.SamplingCheck) -> CheckResult:
     rate = accepted / max(1, attempts)
     msg = f"{c.operator}: acceptance {rate * 100:.1f}% ({accepted} of {attempts} attempts), {c.episodes} states"
     if errors:
-        msg += f", {errors} states never realised"
+        msg += f", {errors} states never realised ({first_error})"
     if bad:
         worst = max(bad, key=bad.get)
         return CheckResult(False, msg + f"; precondition `{worst}` failed in {bad[worst]} of {c.episodes} realised states", c.span)

@@ -23,14 +23,14 @@ class TestOutcome:
 
     @property
     def passed(self) -> bool:
-        return all(r.passed for r in self.results)
+        return all(r.passed or r.skipped for r in self.results)  # a skipped check does not fail its block
 
     @property
     def skipped(self) -> bool:
         return bool(self.results) and all(r.skipped for r in self.results)
 
     def failures(self) -> list[CheckResult]:
-        return [r for r in self.results if not r.passed]
+        return [r for r in self.results if not r.passed and not r.skipped]
 
 
 def select(checked, pattern: str | None) -> list:

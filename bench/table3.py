@@ -1,0 +1,75 @@
+"""Table III of the paper with the shipped skills: success per task for SIC open-loop, SIC w/o Reach
+open-loop and closed-loop with re-planning; mean ± std over training seeds, 20 episodes each.
+
+    .venv/bin/python bench/table3.py [--episodes 20] [--out bench/results/table3.json]
+
+Runs `sicdsl eval` for each row and task and prints one JSON object (also written to --out).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ["InTowerOfTwo", "InPyramid", "InTowerOfThree", "InTwoTower"]
+ROWS = {
+    "SIC (open loop)": ("specs/blocks.sic", "sicdsl/skills/blocks", ["--open-loop"]),
+    "SIC w/o Reach (open loop)": ("specs/blocks_no_reach.sic", "sicdsl/skills/blocks_no_reach", ["--open-loop"]),
+    "closed loop with re-planning": ("specs/blocks.sic", "sicdsl/skills/blocks", []),
+}
+PAPER = {"SIC (open loop)": [90.0, 68.0, 64.0, 54.0], "SIC w/o Reach (open loop)": [95.0, 85.0, 77.0, 63.0]}
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser()
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "table3.json")
+    ap.add_argument("--rows", nargs="*", default=list(ROWS))
+    a = ap.parse_args()
+    table = {}
+    tmp = Path(tempfile.mkdtemp(prefix="table3-"))
+    for row in a.rows:
+        spec, skills, flags = ROWS[row]
+        if not (ROOT / skills).exists():
+            table[row] = {"skipped": f"no skills in {skills}"}
+            continue
+        table[row] = {}
+        for task in TASKS:
+            out = tmp / f"{row[:12].replace(' ', '_')}_{task}.json"
+            cmd = [sys.executable, "-m", "sicdsl.cli", "eval", spec, "--task", task, "--skills", skills,
+                   "--episodes", str(a.episodes), "--json-out", str(out), "--no-plot", *flags]
+            subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True)
+            r = json.loads(out.read_text())
+            seeds = {k: v["summary"] for k, v in r["per_seed"].items()}
+            table[row][task] = {
+                "success_mean": round(100 * r["success_mean"], 1), "success_std": round(100 * r["success_std"], 1),
+                "seeds": list(seeds), "progressive_completion_mean": [round(x, 3) for x in r["progressive_completion_mean"]],
+                "replans_per_episode": round(sum(s["replans_per_episode"] for s in seeds.values()) / len(seeds), 2),
+                "failure_census": _merge(s["failure_census"] for s in seeds.values()),
+                "failed_skills": _merge(s["failed_skills"] for s in seeds.values()),
+                "failed_fluents": _merge(s["failed_fluents"] for s in seeds.values()),
+                "env_steps_per_episode": round(sum(s["env_steps_per_episode"] for s in seeds.values()) / len(seeds), 1),
+            }
+            print(f"{row:32s} {task:15s} {table[row][task]['success_mean']:5.1f} ± {table[row][task]['success_std']:4.1f}",
+                  file=sys.stderr)
+    result = {"episodes_per_seed": a.episodes, "paper": PAPER, "table": table}
+    a.out.parent.mkdir(parents=True, exist_ok=True)
+    a.out.write_text(json.dumps(result, indent=1))
+    print(json.dumps(result))
+
+
+def _merge(dicts) -> dict:
+    out: dict = {}
+    for d in dicts:
+        for k, v in d.items():
+            out[k] = out.get(k, 0) + v
+    return dict(sorted(out.items(), key=lambda kv: -kv[1]))
+
+
+if __name__ == "__main__":
+    main()

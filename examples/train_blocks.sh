@@ -26,6 +26,7 @@ train() {  # train SPEC_STEM SEED OPERATOR STEPS
   ship "$1" "$2" "$3"
 }
 for seed in "$@"; do
+  [ "${NOREACH:-0}" = "1" ] && break  # only the no-Reach LiftUp below
   train blocks "$seed" Reach "$REACH_STEPS"
   train blocks "$seed" LiftUp "$LIFT_STEPS"
   train blocks "$seed" StackOn "$STACK_STEPS"

@@ -14,6 +14,8 @@ import contextlib
 import os
 import pathlib
 import tempfile
+
+from sicdsl.errors import SicError
 import zipfile
 from typing import Any, Callable, Mapping
 
@@ -34,7 +36,7 @@ __all__ = [
 METADATA_KEYS = ("spec_hash", "operator", "signature", "obs_dim", "goal_dim")
 
 
-class CheckpointError(RuntimeError):
+class CheckpointError(SicError, RuntimeError):
     """A checkpoint cannot be used: it is corrupt, truncated or from another run."""
 
 

@@ -5,12 +5,14 @@
 Prints one JSON object:
   check_compile_ms: parse + resolve + check + domain/problem PDDL of specs/blocks.sic
       cold   the first call in a fresh process (imports done; Lark loads its cached tables here)
-      median / min / max of --reps warm calls
+      median / min / max of --reps warm calls; cpu_median the median CPU time
+      (time.process_time), which another process on the machine disturbs less
   import_ms: importing the language layer and the PDDL compiler (not part of the above)
   towers: for each N, a spec that imports blocks.sic and adds task TowerN (N cubes stacked,
       goal_on facts), written to a temp dir beside a copy of blocks.sic; plan_ms is the
       median wall time of --plan-reps satisficing plan_task calls (PDDL + Fast Downward
-      translate + search), with the plan length.
+      translate + search), cpu_ms the median CPU time of this process and the planner
+      processes together, with the plan length.
 Targets (issue 2): check+compile < 50 ms in-process; a 20-cube tower planned in < 2 s.
 """
 
@@ -20,6 +22,7 @@ import argparse
 import json
 import os
 import platform
+import resource
 import shutil
 import statistics
 import sys
@@ -71,11 +74,16 @@ def main() -> None:
     t = time.perf_counter()
     check_compile()
     cold = (time.perf_counter() - t) * 1e3
-    warm = []
+    warm, warm_cpu = [], []
     for _ in range(args.reps):
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.process_time()
         check_compile()
         warm.append((time.perf_counter() - t) * 1e3)
+        warm_cpu.append((time.process_time() - c) * 1e3)
+
+    def cpu_all() -> float:  # this process and its finished children (the planner)
+        me, kids = resource.getrusage(resource.RUSAGE_SELF), resource.getrusage(resource.RUSAGE_CHILDREN)
+        return me.ru_utime + me.ru_stime + kids.ru_utime + kids.ru_stime
 
     towers = {}
     with tempfile.TemporaryDirectory(prefix="sicdsl-bench-") as tmp:
@@ -84,21 +92,23 @@ def main() -> None:
             spec = Path(tmp, f"tower{n}.sic")
             spec.write_text(tower_spec(n))
             domain = check_spec(spec).domain
-            times, length = [], None
+            times, cpus, length = [], [], None
             for _ in range(args.plan_reps):
-                t = time.perf_counter()
+                t, c = time.perf_counter(), cpu_all()
                 r = plan_task(domain, f"Tower{n}", mode="satisficing")
                 times.append((time.perf_counter() - t) * 1e3)
+                cpus.append((cpu_all() - c) * 1e3)
                 length = len(r.plan)
             assert length == 3 * n, (n, length)
             towers[str(n)] = {"plan_ms": round(statistics.median(times), 1), "min_ms": round(min(times), 1),
-                              "plan_length": length, "planner": r.planner}
+                              "cpu_ms": round(statistics.median(cpus), 1), "plan_length": length, "planner": r.planner}
 
     print(json.dumps({
         "spec": str(BLOCKS.relative_to(ROOT)),
         "import_ms": round(import_ms, 1),
         "check_compile_ms": {"cold": round(cold, 2), "median": round(statistics.median(warm), 2),
-                             "min": round(min(warm), 2), "max": round(max(warm), 2), "reps": args.reps},
+                             "min": round(min(warm), 2), "max": round(max(warm), 2),
+                             "cpu_median": round(statistics.median(warm_cpu), 2), "reps": args.reps},
         "towers": towers,
         "python": platform.python_version(),
         "cpus": os.cpu_count(),

@@ -11,7 +11,7 @@ import re
 from functools import lru_cache
 from pathlib import Path
 
-from lark import Lark, Token, Transformer, v_args
+from lark import Lark, Token, Transformer, Tree
 from lark.exceptions import UnexpectedCharacters, UnexpectedEOF, UnexpectedInput, UnexpectedToken, VisitError
 
 from sicdsl import ir
@@ -68,13 +68,27 @@ class SpannedError(ValueError):
         self.span = span
 
 
-@v_args(meta=True)
 class ToIR(Transformer):
-    """Parse tree -> IR nodes. Rule names follow sic.lark."""
+    """Parse tree -> IR nodes. Rule names follow sic.lark; each rule method takes (meta, children)."""
 
     def __init__(self, path: str):
         super().__init__()
         self.path = path
+
+    def transform(self, tree: Tree):
+        """Bottom-up, calling `rule(meta, children)` directly: Lark's `v_args(meta=True)` builds
+        a wrapper on every method lookup, about a tenth of the time of a whole check."""
+        return self._node(tree)
+
+    def _node(self, t: Tree):
+        kids = [self._node(c) if isinstance(c, Tree) else c for c in t.children]
+        f = getattr(self, t.data, None)
+        if f is None:
+            return Tree(t.data, kids, t.meta)
+        try:
+            return f(t.meta, kids)
+        except Exception as e:  # reported by parse_text, as Lark's own transform would
+            raise VisitError(t.data, t, e) from e
 
     def sp(self, meta) -> ir.Span:
         return _span(self.path, meta)

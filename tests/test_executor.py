@@ -328,7 +328,7 @@ def test_dead_end_ends_the_episode_with_its_reason(checked):
 
 
 def test_replan_budget_is_bounded(checked):
-    ex = Executor(checked, TASK, {**blocks_skills(), "Reach": Null()}, max_replans=2)
+    ex = Executor(checked, TASK, {**blocks_skills(), "Reach": Null()}, max_replans=2, stop_on_repeat=False)
     r = ex.run(SEEDS[0])
     assert not r.success
     assert len(r.replans) == 2
@@ -337,8 +337,16 @@ def test_replan_budget_is_bounded(checked):
     assert len(r.outcomes) == 3
 
 
+def test_a_skill_failing_twice_from_the_same_state_ends_the_episode(checked):
+    ex = Executor(checked, TASK, {**blocks_skills(), "Reach": Null()}, max_replans=100)
+    r = ex.run(SEEDS[0])
+    assert not r.success
+    assert len(r.replans) == 1 and len(r.outcomes) == 2
+    assert "twice from the same observed state" in r.failure and "Reach(grip, a)" in r.failure
+
+
 def test_step_budget_is_bounded(checked):
-    ex = Executor(checked, TASK, {**blocks_skills(), "Reach": Null()}, max_replans=100, step_budget=120)
+    ex = Executor(checked, TASK, {**blocks_skills(), "Reach": Null()}, max_replans=100, step_budget=120, stop_on_repeat=False)
     r = ex.run(SEEDS[0])
     assert not r.success
     assert "step budget" in r.failure

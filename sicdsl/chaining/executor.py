@@ -132,9 +132,11 @@ class Executor:
 
     def __init__(self, checked, task_name: str, skills: dict[str, Skill], mode: Literal["open", "closed"] = "closed",
                  max_replans: int = 6, step_budget: int | None = None, settle_window: int | None = None,
-                 frame_hook: Callable[[object], None] | None = None, log: Callable[[str], None] | None = None):
+                 frame_hook: Callable[[object], None] | None = None, log: Callable[[str], None] | None = None,
+                 stop_on_repeat: bool = True):
         self.checked = checked
         self.domain = checked.domain
+        self.stop_on_repeat = stop_on_repeat  # end an episode when a skill fails twice from the same symbolic state
         self.task = EvalTask(checked, task_name)
         self.rt = self.task.rt
         self.skills = skills
@@ -190,6 +192,7 @@ class Executor:
         completed = 0
         goal_settled = False
         goal_facts = self._goal_facts()
+        failed_from: set = set()
         achieved_goals: set[F.Fact] = goal_facts & state  # goals that hold: undoing one is a reason to re-plan
         i = 0
         while i < len(plan):
@@ -237,6 +240,12 @@ class Executor:
             if len(replans) >= self.max_replans:
                 failure = f"re-plan budget ({self.max_replans}) exhausted; last reason: {why or invalid}"
                 break
+            if not out.success and self.stop_on_repeat:
+                key = (tuple(a), frozenset(state))
+                if key in failed_from:  # the same skill from the same symbolic state: it would fail again
+                    failure = f"skill {a[0]}({', '.join(a[1:])}) did not achieve {', '.join(out.missing)}, twice from the same observed state"
+                    break
+                failed_from.add(key)
             try:
                 plan = self._plan(state)
             except PlanningError:

@@ -4,9 +4,11 @@ Prints one JSON object. Run on an otherwise idle machine (no training in the bac
 
     .venv/bin/python bench/env_throughput.py [--steps 3000] [--fetch]
 
-- `env`: for the LiftUp skill env and the InTowerOfThree task env, random actions, measured in
+- `env`: for the LiftUp skill env and the InTowerOfThree task env, random actions (drawn before the
+  timed loop), measured in
   interleaved rounds with raw `mujoco.mj_step(model, data, 20)` on the env's own model and data,
-  so both see the same machine state; `ratio` = env / raw (target >= 0.8). `with_resets` also
+  so both see the same machine state; `ratio` = env / raw (target >= 0.8); `reading_fluents_every_step`
+  repeats it with info["fluents"] read (L run) every step. `with_resets` also
   counts a reset every 50 steps (what the Fetch script below does).
 - `sampler`: realised initial states per second and acceptance rate per operator.
 - `--fetch`: runs ../shared/peers/fetch_throughput.sh in the same run (gymnasium-robotics Fetch
@@ -34,18 +36,23 @@ ROOT = Path(__file__).resolve().parents[1]
 SPEC = ROOT / "specs" / "blocks.sic"
 
 
-def interleaved(env, steps: int, rounds: int = 10) -> dict:
-    """Env step rate vs raw mj_step(20) rate, alternating rounds of `steps // rounds` each."""
+def interleaved(env, steps: int, rounds: int = 10, read_fluents: bool = False) -> dict:
+    """Env step rate vs raw mj_step(20) rate, alternating rounds of `steps // rounds` each.
+
+    info["fluents"] is labelled when read: with `read_fluents` every step pays for L."""
     env.reset(seed=0)
     env.action_space.seed(0)
     m, d = env.physics.model.ptr, env.physics.data.ptr
     per = max(1, steps // rounds)
     t_env = t_raw = 0.0
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(per, 4))  # drawn outside the timed loops
     for _ in range(rounds):
         env.reset()
         t = time.perf_counter()
-        for _ in range(per):
-            env.step(env.action_space.sample())
+        for k in range(per):
+            info = env.step(actions[k])[4]
+            if read_fluents:
+                len(info["fluents"])
         t_env += time.perf_counter() - t
         t = time.perf_counter()
         for _ in range(per):
@@ -92,9 +99,8 @@ def main() -> None:
     for name, kw in (("LiftUp skill", dict(skill="LiftUp")), ("InTowerOfThree task", dict(task="InTowerOfThree"))):
         env = sicdsl.make_env(SPEC, seed=0, **kw)
         r = interleaved(env, a.steps)
+        r["reading_fluents_every_step"] = interleaved(env, a.steps, read_fluents=True)
         r["with_resets_steps_per_s"] = with_resets(env, a.steps)
-        env.fluents_in_info = False
-        r["env_steps_per_s_without_fluents"] = interleaved(env, a.steps)["env_steps_per_s"]
         out["env"][name] = r
     out["sampler"] = {op: sampler(op, a.sampler_states) for op in ("Reach", "LiftUp", "StackOn")}
     if a.fetch:

@@ -6,7 +6,6 @@ Kept apart from cli.py so that `sicdsl check` never imports them.
 from __future__ import annotations
 
 import os
-import sys
 from pathlib import Path
 from typing import Annotated
 

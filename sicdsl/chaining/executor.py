@@ -21,7 +21,6 @@ from typing import Callable, Literal, Protocol
 import numpy as np
 
 from compilers.dmc.encoding import GoalEncoding
-from compilers.dmc.scene import N_SUBSTEPS
 from compilers.dmc.tasks import EvalTask, SkillView, effect_literals, episode_steps
 from sicdsl.language import formulas as F
 from sicdsl.language.formatter import format_formula

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import os
 import shlex
 import sys
 import time
@@ -41,7 +40,6 @@ def skill_metadata(checked, op_name: str) -> dict:
 
 def parse_overrides(items: list[str], base) -> object:
     """Apply `key=value` strings to a config dataclass, with a clear error for unknown keys or bad values."""
-    fields = {f.name: f for f in dataclasses.fields(base)}
     changes = {}
     for it in items:
         if "=" not in it:
@@ -164,7 +162,7 @@ def load_skill_set(directory: Path, checked, operators: list[str] | None = None)
         except CheckpointError as e:
             raise SkillSetError(str(e)) from None
         meta = pol.metadata
-        want = skill_metadata_dims(checked, op)
+        want = skill_metadata(checked, op)
         for k in ("obs_dim", "goal_dim"):
             if meta.get(k) is not None and meta[k] != want[k]:
                 raise SkillSetError(f"skill {p} was trained with {k} {meta[k]}, but `{op}` in {checked.path} has {want[k]}")
@@ -172,20 +170,3 @@ def load_skill_set(directory: Path, checked, operators: list[str] | None = None)
             raise SkillSetError(f"skill {p} is for `{meta['signature']}`, not `{checked.domain.operators[op].signature()}`")
         out[op] = pol
     return out
-
-
-def skill_metadata_dims(checked, op_name: str) -> dict:
-    from compilers.dmc.tasks import SkillView
-
-    view = SkillView(checked.domain.operators[op_name])
-    enc_dim = None
-    meta_cache = getattr(checked, "_dims_cache", {})
-    if op_name in meta_cache:
-        return meta_cache[op_name]
-    enc_dim = skill_metadata(checked, op_name)["goal_dim"]
-    meta_cache[op_name] = {"obs_dim": view.obs_dim, "goal_dim": enc_dim}
-    checked._dims_cache = meta_cache
-    return meta_cache[op_name]
-
-
-os.environ.setdefault("MUJOCO_GL", "egl")

@@ -283,8 +283,6 @@ def _fmt(f) -> str:
 
 def _goal_region(ctx: Context, op: ir.Operator, lit_binding) -> dict:
     """Constraint key -> interval that T1's goal encoding guarantees when its reward is 0."""
-    from compilers.dmc.encoding import GoalEncoding  # noqa: F401 - the encoding's rules are mirrored below
-
     out = {}
     for lit in op.eff:
         pred = ctx.domain.predicates[lit.atom.pred]

@@ -132,10 +132,6 @@ def rotation_vectors(quat: np.ndarray) -> np.ndarray:
     return q[:, 1:] * scale[:, None]
 
 
-def gripper_obs(s: Snapshot) -> np.ndarray:
-    return np.concatenate([s.points[0], s.vel[0], s.fingers, s.finger_vel])
-
-
 def write_obs(s: Snapshot, entities: list[int], out: np.ndarray) -> np.ndarray:
     """Gripper (10) then 15 numbers per entity into `out`; an entity of -1 is an empty slot (zeros).
 
@@ -161,15 +157,5 @@ def write_obs(s: Snapshot, entities: list[int], out: np.ndarray) -> np.ndarray:
     return out
 
 
-def objects_obs(s: Snapshot, entities: list[int]) -> np.ndarray:
-    """15 numbers per entity; an entity of -1 is an empty slot (zeros)."""
-    out = np.empty(GRIPPER_OBS + OBJECT_OBS * len(entities))
-    return write_obs(s, entities, out)[GRIPPER_OBS:]
-
-
-def finger_opening(s: Snapshot) -> float:
-    return float(s.fingers.sum())
-
-
-__all__ = ["SceneIndex", "Snapshot", "snapshot", "gripper_obs", "objects_obs", "rotation_vectors",
-           "GRIPPER_OBS", "OBJECT_OBS", "FINGER_RANGE"]
+__all__ = ["SceneIndex", "Snapshot", "snapshot", "write_obs", "rotation_vectors", "GRIPPER_OBS", "OBJECT_OBS",
+           "FINGER_RANGE"]

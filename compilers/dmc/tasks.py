@@ -214,7 +214,6 @@ class SkillTask(base.Task):
                 self.runtimes[st.task] = SceneRuntime(checked, st.task)
         self.view = SkillView(self.op)
         self.episode_steps = episode_steps(checked, self.op)
-        self.encodings = {t: None for t in self.runtimes}
         first = self.starts[0]
         self.rt = self.runtimes[first.task]
         self.start = first
@@ -256,10 +255,6 @@ class SkillTask(base.Task):
     def get_reward(self, physics=None) -> float:
         s = self.rt.snap()
         return float(self.encoding.compute_reward(self.encoding.achieved(s), self.desired))
-
-    def effects_hold(self, s=None) -> bool:
-        state = self.rt.state(s)
-        return all(((p, a) in state) == pos for p, a, pos in effect_literals(self.op, self.start.binding))
 
     def compute_reward(self, achieved, desired, info=None):
         return self.encoding.compute_reward(achieved, desired, info)

@@ -144,7 +144,6 @@ class Executor:
         self.runner = SkillRunner(checked, self.rt, settle_window, frame_hook)
         n_bodies = len(self.task.bodies)
         self.step_budget = step_budget or 3 * episode_steps(checked) * 3 * n_bodies
-        self.frame_hook = frame_hook
         self.log = log or (lambda s: None)
 
     @property
@@ -176,8 +175,8 @@ class Executor:
         self.task._random = np.random.RandomState(seed)
         self.task.initialize_episode()
         self.runner.env_steps = 0
-        if self.frame_hook is not None:
-            self.frame_hook(self.rt.physics)
+        if self.runner.frame_hook is not None:
+            self.runner.frame_hook(self.rt.physics)
         state = self.rt.state()
         outcomes: list[SkillOutcome] = []
         replans: list[dict] = []

@@ -42,8 +42,9 @@ def test_slices_per_grounding_form(skill_tasks):
     assert kinds["LiftUp"] == [(f"in_air({o['LiftUp']})", "height", 1, 0.02),
                                (f"grasped(grip, {o['LiftUp']})", "contact", 1, 0.5),
                                (f"grasped(grip, {o['LiftUp']})", "contact", 1, 0.5)]
-    # in_goal: the absolute goal position; released: a contact bit; not grasped is implied by released
-    assert kinds["StackOn"] == [(f"in_goal({o['StackOn']})", "abs_ball", 3, 0.05),
+    # in_goal: the absolute goal position (blocks.sic asks for it within 2 cm); released: a contact bit;
+    # not grasped is implied by released
+    assert kinds["StackOn"] == [(f"in_goal({o['StackOn']})", "abs_ball", 3, 0.02),
                                 ("released(grip)", "contact", 1, 0.5)]
     for t in skill_tasks.values():
         assert t.goal_dim == t.encoding.dim == sum(s.dim for s in t.encoding.slices)
@@ -59,6 +60,36 @@ def test_desired_goals_lie_in_the_shrunk_goal_set(skill_tasks, op):
         assert in_shrunk_goal_set(task.encoding, s, task.desired)
         for _ in range(50):
             assert in_shrunk_goal_set(task.encoding, s, task.encoding.sample_desired(s, rng))
+
+
+def test_spread_sets_the_radius_desired_goals_are_drawn_from(checked, skill_tasks):
+    from compilers.dmc.encoding import EncodingError, GoalEncoding
+
+    task = skill_tasks["StackOn"]
+    task.initialize_episode()
+    s = task.rt.snap()
+    sl = task.encoding.slices[0]
+    goal = s.points[sl.rows[1]]
+    # blocks.sic: in_goal with { tol = 2 cm  spread = 0 cm }: every desired goal is the goal position itself
+    assert sl.radius == 0.0
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        np.testing.assert_array_equal(task.encoding.sample_desired(s, rng)[:3], goal)
+    # the default is the whole shrunk ball (r - tol), a given spread replaces it, and spread + tol > r is refused
+    pred = checked.domain.predicates["in_goal"]
+    lits = [("in_goal", ("a",), True)]
+
+    def with_fields(**fields):
+        props = [type(pred.encoding[0])(name=k, value=type(pred.encoding[0].value)(value=v, span=pred.encoding[0].span),
+                                        span=pred.encoding[0].span) for k, v in fields.items()]
+        d = checked.domain.model_copy(deep=True)
+        d.predicates["in_goal"] = pred.model_copy(update={"encoding": props})
+        return GoalEncoding(d, lits, task.rt.idx)
+
+    assert with_fields(tol=0.02).slices[0].radius == pytest.approx(0.03)
+    assert with_fields(tol=0.02, spread=0.01).slices[0].radius == pytest.approx(0.01)
+    with pytest.raises(EncodingError, match="spread 0.04 \\+ tol 0.02 exceeds the radius 0.05"):
+        with_fields(tol=0.02, spread=0.04)
 
 
 def test_close_to_goal_moves_with_the_cube(skill_tasks):

@@ -15,7 +15,9 @@ implies the literal:
 | contact(...) / not contact    | 1 or 0                   | 1 or 0                                   | 0.5       |
 | any other scalar term vs c    | the term                 | inside the interval shrunk by ε          | 1 cm      |
 
-A predicate overrides ε, frame and span with `with { tol = 3 cm  frame = "absolute"  span = 10 cm }`.
+A predicate overrides ε, frame and span with `with { tol = 3 cm  frame = "absolute"  span = 10 cm }`,
+and the radius a ball's desired offsets are drawn from with `spread` (default r - ε; `spread = 0 cm`
+asks for the centre itself, e.g. a goal position that a stack needs exactly; spread + ε must not exceed r).
 Negative effects implied by a positive one (close_to excludes away_from) get no slice.
 """
 
@@ -88,8 +90,9 @@ class GoalEncoding:
                     raise EncodingError(f"effect `{text}` has no goal encoding: only the negation of a single condition can be encoded")
                 cs = [G.negate(cs[0])]
             tol_o, frame_o, span_o = _prop(pred, "tol"), _prop(pred, "frame"), _prop(pred, "span")
+            spread_o = _prop(pred, "spread")
             for c in cs:
-                sl = self._slice(text, c, start, row, tol_o, frame_o, span_o)
+                sl = self._slice(text, c, start, row, tol_o, frame_o, span_o, spread_o)
                 sl.sub = {p.name: a for p, a in zip(pred.params, args)}
                 self.slices.append(sl)
                 start += sl.dim
@@ -97,7 +100,7 @@ class GoalEncoding:
         self.tols = np.array([s.tol for s in self.slices])
         self._contact_masks = np.array(self.masks, dtype=bool).reshape(len(self.masks), idx.n_parts, idx.n_parts)
 
-    def _slice(self, text, c, start, row, tol_o, frame_o, span_o) -> GoalSlice:
+    def _slice(self, text, c, start, row, tol_o, frame_o, span_o, spread_o=None) -> GoalSlice:
         r = c.range if not isinstance(c, G.Contact) else None
         if isinstance(c, G.Distance):
             a, b = c.a, c.b
@@ -106,8 +109,14 @@ class GoalEncoding:
             frame = frame_o or ("absolute" if b.attr == "goal" else "relative")
             if r.hi != G.INF and r.lo <= 0:
                 tol = tol_o or min(0.05, r.hi)
+                radius = max(r.hi - tol, 0.0)
+                if spread_o is not None:
+                    if spread_o + tol > r.hi + 1e-12:
+                        raise EncodingError(f"effect `{text}`: spread {spread_o:g} + tol {tol:g} exceeds the radius {r.hi:g}, "
+                                            "so reaching a desired goal would not imply the literal")
+                    radius = spread_o
                 return GoalSlice(text, c, "abs_ball" if frame == "absolute" else "rel_ball", start, 3, tol,
-                                 radius=max(r.hi - tol, 0.0), rows=(row(a), row(b)))
+                                 radius=radius, rows=(row(a), row(b)))
             if r.hi == G.INF:
                 tol = tol_o or 0.05
                 span = span_o or 0.05

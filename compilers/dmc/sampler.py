@@ -243,9 +243,10 @@ class SceneSampler:
         for o in [o for o in self.layout_order if o in at_goal] + [o for o in at_goal if o not in self.layout_order]:
             if o not in pl.goals:
                 return False
-            noise = np.zeros(3)
-            noise[:2] = rng.uniform(-1, 1, 2) * min(at_goal[o] / 4, 0.01)
-            pl.positions[o] = pl.goals[o] + noise
+            # a body "at its goal" rests where a placing skill leaves it: anywhere in a disc of 0.4 r (at most
+            # 2 cm) around the goal, so a skill that builds on it learns to cope with a base that is a little off
+            rad, ang = min(0.4 * at_goal[o], 0.02) * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+            pl.positions[o] = pl.goals[o] + np.array([rad * np.cos(ang), rad * np.sin(ang), 0.0])
         placed = set(at_goal)
         # bodies not at their goal must not sit where a placed body now is
         for o, p in pl.positions.items():

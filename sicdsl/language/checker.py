@@ -33,6 +33,9 @@ SETTINGS = {"episode_steps": NUM, "settle_steps": NUM, "settle_tolerance": NUM, 
 SHAPES = ("box",)
 
 
+ENCODING_FIELDS = ("tol", "frame", "span", "spread")
+
+
 @dataclass
 class CheckedSpec:
     """A domain that passed the checker, with its warnings and source texts."""
@@ -257,13 +260,17 @@ class Checker:
                     if why:
                         self.err(f"the grounding of `{p.name}` can never hold: {why}", p.grounding.span)
             for e in p.encoding:
-                if e.name not in ("tol", "frame", "span"):
-                    self.err(f"unknown goal-encoding field `{e.name}`{did_you_mean(e.name, ('tol', 'frame', 'span'))}", e.span,
-                             "fields: tol (tolerance), frame (relative | absolute), span (range above a height threshold)")
+                if e.name not in ENCODING_FIELDS:
+                    self.err(f"unknown goal-encoding field `{e.name}`{did_you_mean(e.name, ENCODING_FIELDS)}", e.span,
+                             "fields: tol (tolerance), frame (relative | absolute), span (range above a height threshold), "
+                             "spread (radius desired goals are drawn from inside a distance ball)")
                 elif e.name == "frame" and e.value not in ("relative", "absolute"):
                     self.err("`frame` is \"relative\" or \"absolute\"", e.span)
                 elif e.name in ("tol", "span") and (isinstance(e.value, str) or (G.const_value(e.value) or 0) <= 0):
                     self.err(f"`{e.name}` must be a positive length", e.span)
+                elif e.name == "spread" and (isinstance(e.value, str) or G.const_value(e.value) is None
+                                             or G.const_value(e.value) < 0):
+                    self.err("`spread` must be a length of zero or more", e.span)
 
     # ---- formulas -----------------------------------------------------------
     def check_atom(self, a: ir.Atom, env: dict[str, str], where: str) -> bool:

@@ -7,7 +7,7 @@ from __future__ import annotations
 
 import os
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Literal
 
 import tyro
 
@@ -89,7 +89,8 @@ def _resolve_skills(spec: Path, skills: Path | None) -> Path:
 
 
 def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 20, open_loop: bool = False,
-          json_out: Path | None = None, seed: int = 0, max_replans: int = 6, plot: bool = True) -> int:
+          json_out: Path | None = None, seed: int = 0, max_replans: int = 6, plot: bool = True,
+          stop: Literal["goal", "effects"] = "goal") -> int:
     """Evaluate chained skills on a task: success (mean ± std over training seeds), progressive completion, failures.
 
     Args:
@@ -102,6 +103,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
         seed: First episode seed; episode k uses seed + k.
         max_replans: Re-plans allowed per episode in closed loop.
         plot: Write the progressive-completion plot next to the JSON.
+        stop: When a skill stops early: `goal` once it reaches the goal it was asked for (never looser than its effects), `effects` as soon as its effect fluents hold.
     """
     import json
 
@@ -119,7 +121,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
     skill_sets = {d: load_skill_set(d, checked) for d in seed_dirs(root)}  # every seed's skills valid before running
     per_seed = {}
     for d, policies in skill_sets.items():
-        ex = Executor(checked, task, policies, mode="open" if open_loop else "closed", max_replans=max_replans)
+        ex = Executor(checked, task, policies, mode="open" if open_loop else "closed", max_replans=max_replans, stop=stop)
         results = [ex.run(seed + k) for k in range(episodes)]
         per_seed[d.name] = {"summary": summarize(results), "episodes": [r.to_json() for r in results]}
         s = per_seed[d.name]["summary"]
@@ -131,6 +133,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
     prog_m = np.array([list(p) + [np.nan] * (longest - len(p)) for p in prog], dtype=float)
     result = {
         "task": task, "spec": str(spec), "skills": str(root), "mode": "open-loop" if open_loop else "closed-loop",
+        "stop": stop,
         "episodes_per_seed": episodes, "seeds": list(per_seed), "success_mean": float(rates.mean()),
         "success_std": float(rates.std()), "progressive_completion_mean": np.nanmean(prog_m, axis=0).tolist(),
         "progressive_completion_std": np.nanstd(prog_m, axis=0).tolist(), "per_seed": per_seed,
@@ -174,7 +177,8 @@ def _plot_progressive(result: dict, path: Path) -> Path:
 
 
 def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, video: Path | None = None,
-        open_loop: bool = False, fps: int = 10, width: int = 320, height: int = 240) -> int:
+        open_loop: bool = False, fps: int = 10, width: int = 320, height: int = 240,
+        stop: Literal["goal", "effects"] = "goal") -> int:
     """Plan a task, chain the (shipped) skills, print each skill's outcome, and write a video of the episode.
 
     Args:
@@ -187,6 +191,7 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
         fps: Frames per second of the video (one frame per control step at 25).
         width: Video width.
         height: Video height.
+        stop: When a skill stops early: `goal` (reached what it was asked for) or `effects` (its fluents hold).
     """
     import imageio.v3 as iio
 
@@ -216,7 +221,7 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
         count[0] += 1
 
     print(f"skills: {d}")
-    ex = Executor(checked, task, policies, mode="open" if open_loop else "closed", frame_hook=grab, log=print)
+    ex = Executor(checked, task, policies, mode="open" if open_loop else "closed", frame_hook=grab, log=print, stop=stop)
     r = ex.run(seed)
     print(f"{task}: {'SUCCESS' if r.success else 'FAILURE'}" + (f" ({r.failure})" if r.failure else "") +
           f", {r.env_steps} env steps, {len(r.replans)} re-plans")

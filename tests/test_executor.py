@@ -433,3 +433,26 @@ def test_episode_json_schema(closed_runs, checked):
         assert (j["failure"] is None) == j["success"]
     assert knocked.to_json()["replans"]
     assert dead.to_json()["failure"]
+
+
+class SlowApproach:
+    """Glides the pinch point straight at its cube, 5 mm per step: it crosses close_to's 7.5 cm edge well
+    before the 5 cm of Reach's goal, so the two stop rules end it at different places."""
+
+    def act(self, obs: dict) -> np.ndarray:
+        o = obs["observation"]
+        d = o[10:13] - o[0:3]
+        return np.concatenate([0.1 * d / max(np.linalg.norm(d), 1e-9), [1.0]])
+
+
+@pytest.mark.parametrize("stop, lo, hi", [("effects", 0.05, 0.075), ("goal", 0.0, 0.05)])
+def test_stop_rule_goal_or_effects(checked, stop, lo, hi):
+    ex = Executor(checked, TASK, blocks_skills(), stop=stop)
+    ex.task._random = np.random.RandomState(SEEDS[0])
+    ex.task.initialize_episode()
+    rt = ex.rt
+    assert ex.runner.missing([("close_to", ("grip", "a"), True)]), "the gripper starts away from a"
+    out = ex.runner.run_skill(("Reach", "grip", "a"), SlowApproach())
+    assert out.success
+    pinch = rt.physics.data.site_xpos[rt.idx.pinch_site]
+    assert lo < np.linalg.norm(pinch - body_pos(rt, "a")) <= hi

@@ -59,11 +59,23 @@ def _lit(lit: F.GroundLiteral) -> str:
     return F.literal_str(lit)
 
 
-class SkillRunner:
-    """Runs ground actions' skills on one scene, judging effects after the settle window."""
+StopRule = Literal["goal", "effects"]
 
-    def __init__(self, checked, rt, settle_window: int | None = None, frame_hook: Callable[[object], None] | None = None):
+
+class SkillRunner:
+    """Runs ground actions' skills on one scene, judging effects after the settle window.
+
+    A skill stops early at its `stop` rule: "goal" (default) once it reaches the goal it was asked for, within
+    the tolerance its training reward used, which is never looser than its effects; "effects" as soon as
+    its effect fluents hold. The stricter rule hands the next skill the states it was trained from (a Reach
+    stopped at the 7.5 cm edge of close_to leaves LiftUp a gripper farther off than any it learned from).
+    Success is judged by the effect fluents after settling either way, also when the budget runs out.
+    """
+
+    def __init__(self, checked, rt, settle_window: int | None = None, frame_hook: Callable[[object], None] | None = None,
+                 stop: StopRule = "goal"):
         self.checked, self.domain, self.rt = checked, checked.domain, rt
+        self.stop = stop
         self.settle_window = settle_window if settle_window is not None else int(checked.setting("settle_steps", 10))
         self.frame_hook = frame_hook
         self.views = {name: SkillView(op) for name, op in self.domain.operators.items()}
@@ -118,6 +130,14 @@ class SkillRunner:
             grip_cmd = float(np.clip(a[3], -1, 1))
             self._step(a)
             steps += 1
+            if self.stop == "goal" and not bool(enc.success(enc.achieved(self.rt.snap()), desired)):
+                continue
+            missing = self.missing(lits)
+            if not missing:
+                missing = self.settled_hold(lits, grip_cmd)
+                if not missing:
+                    return SkillOutcome(list(action), True, steps)
+        if self.stop == "goal":  # out of budget short of its goal: the effects may still hold
             missing = self.missing(lits)
             if not missing:
                 missing = self.settled_hold(lits, grip_cmd)
@@ -132,7 +152,7 @@ class Executor:
     def __init__(self, checked, task_name: str, skills: dict[str, Skill], mode: Literal["open", "closed"] = "closed",
                  max_replans: int = 6, step_budget: int | None = None, settle_window: int | None = None,
                  frame_hook: Callable[[object], None] | None = None, log: Callable[[str], None] | None = None,
-                 stop_on_repeat: bool = True):
+                 stop_on_repeat: bool = True, stop: StopRule = "goal"):
         self.checked = checked
         self.domain = checked.domain
         self.stop_on_repeat = stop_on_repeat  # end an episode when a skill fails twice from the same symbolic state
@@ -141,7 +161,7 @@ class Executor:
         self.skills = skills
         self.mode = mode
         self.max_replans = max_replans
-        self.runner = SkillRunner(checked, self.rt, settle_window, frame_hook)
+        self.runner = SkillRunner(checked, self.rt, settle_window, frame_hook, stop=stop)
         n_bodies = len(self.task.bodies)
         self.step_budget = step_budget or 3 * episode_steps(checked) * 3 * n_bodies
         self.log = log or (lambda s: None)

@@ -1,6 +1,7 @@
 #!/usr/bin/env bash
 # Train the blocks skill set for the given seeds and ship the policies under sicdsl/skills/.
-#   examples/train_blocks.sh 0 1 2        (resumable: run it again after an interruption)
+#   examples/train_blocks.sh 0 1 2 3 4    (resumable: run it again after an interruption, or with larger
+#                                          *_STEPS to extend finished runs)
 # Full runs (checkpoints + replay buffers, needed by --resume) live in $SICDSL_RUNS (default ~/sicdsl-runs);
 # only policy.pt, manifest.json, progress.csv and learning_curve.png are copied into the package.
 set -euo pipefail
@@ -9,7 +10,7 @@ RUNS=${SICDSL_RUNS:-$HOME/sicdsl-runs}
 SIC=${SIC:-.venv/bin/sicdsl}
 REACH_STEPS=${REACH_STEPS:-6000}
 LIFT_STEPS=${LIFT_STEPS:-40000}
-STACK_STEPS=${STACK_STEPS:-60000}
+STACK_STEPS=${STACK_STEPS:-200000}
 NOREACH_LIFT_STEPS=${NOREACH_LIFT_STEPS:-40000}
 ship() {  # ship SPEC_STEM SEED OPERATOR
   local src="$RUNS/$1/seed$2/$3" dst="sicdsl/skills/$1/seed$2/$3"

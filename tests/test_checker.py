@@ -213,3 +213,24 @@ def test_diagnostic_rendering_without_source_and_did_you_mean():
     assert render_all([d, d2], {"x.sic": "ab cde\n"}).endswith("1 error, 1 warning generated.")
     assert did_you_mean("close", ["close_to", "in_air"]) == "; did you mean `close_to`?"
     assert did_you_mean("zzz", ["close_to"]) == ""
+
+
+def test_skill_hash_follows_the_skill_not_the_whole_spec(beside_blocks):
+    from sicdsl.learning.skillset import skill_hash
+
+    base = check_spec(BLOCKS)
+    text = BLOCKS.read_text()
+    # another operator's precondition changes and no training plan does (Reach's former "finish one cube
+    # before the next"): StackOn's and LiftUp's runs stay resumable
+    old_reach = "forall c: cube. not grasped(g, c)               # ADDITION: nothing in the hand"
+    assert old_reach in text
+    reach = check_spec(beside_blocks(text.replace(old_reach, "forall c: cube. not grasped(g, c), "
+                                                  "forall c: cube. (close_to(g, c) -> in_goal(c))"), "reach.sic"))
+    assert reach.spec_hash() != base.spec_hash()
+    assert skill_hash(reach, "StackOn") == skill_hash(base, "StackOn")
+    assert skill_hash(reach, "LiftUp") == skill_hash(base, "LiftUp")
+    assert skill_hash(reach, "Reach") != skill_hash(base, "Reach")
+    # a grounding StackOn's goal uses changes: its hash changes
+    goal = check_spec(beside_blocks(text.replace("distance(o.pos, o.goal) <= 5 cm", "distance(o.pos, o.goal) <= 4 cm"),
+                                    "goal.sic"))
+    assert skill_hash(goal, "StackOn") != skill_hash(base, "StackOn")

@@ -221,6 +221,29 @@ def test_resume_with_different_metadata_raises_naming_the_field(tmp_path, field,
     assert repr(field) in msg and repr(META[field]) in msg and repr(new_value) in msg
 
 
+def test_resume_goes_by_the_skill_hash_where_both_sides_have_one(tmp_path):
+    with_skill = {**META, "skill_hash": "s1"}
+    tr = make_trainer(tmp_path, metadata=with_skill)
+    tr.train(50)
+    tr.close()
+    # another spec (say a new operator elsewhere), the same skill: resumes
+    tr = make_trainer(tmp_path, resume=True, metadata={**with_skill, "spec_hash": "other"})
+    assert tr.env_steps >= 50
+    tr.close()
+    # the skill itself changed: refused, naming the skill hash
+    with pytest.raises(CheckpointError, match="'skill_hash' is 's1' in the checkpoint but 's2' now"):
+        make_trainer(tmp_path, resume=True, metadata={**with_skill, "skill_hash": "s2"})
+
+
+def test_resume_of_a_checkpoint_without_skill_hash_compares_spec_hashes(tmp_path):
+    tr = make_trainer(tmp_path)  # META has no skill_hash, as checkpoints written before it existed
+    tr.train(50)
+    tr.close()
+    make_trainer(tmp_path, resume=True, metadata={**META, "skill_hash": "s1"}).close()
+    with pytest.raises(CheckpointError, match="'spec_hash'"):
+        make_trainer(tmp_path, resume=True, metadata={**META, "skill_hash": "s1", "spec_hash": "other"})
+
+
 def test_resume_without_checkpoint_starts_fresh_and_logs_it(tmp_path):
     tr = make_trainer(tmp_path, resume=True)
     assert (tr.env_steps, tr.episodes, tr.updates) == (0, 0, 0)

@@ -30,10 +30,19 @@ __all__ = [
     "save_arrays",
     "load_arrays",
     "check_metadata",
+    "resume_keys",
 ]
 
 #: Metadata fields that must agree between a checkpoint and the run resuming it.
 METADATA_KEYS = ("spec_hash", "operator", "signature", "obs_dim", "goal_dim")
+
+
+def resume_keys(saved: Mapping[str, Any], current: Mapping[str, Any], keys=METADATA_KEYS) -> tuple[str, ...]:
+    """`keys`, with the skill hash standing in for the spec hash where both sides have one: a spec edit
+    that leaves this skill's MDP alone does not stop its run from resuming (older checkpoints have none)."""
+    if saved.get("skill_hash") is not None and current.get("skill_hash") is not None:
+        return tuple("skill_hash" if k == "spec_hash" else k for k in keys)
+    return tuple(keys)
 
 
 class CheckpointError(SicError, RuntimeError):

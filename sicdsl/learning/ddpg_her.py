@@ -54,6 +54,7 @@ from .checkpoint import (
     check_metadata,
     load_arrays,
     load_torch,
+    resume_keys,
     save_arrays,
     save_torch,
 )
@@ -845,7 +846,8 @@ class Trainer:
         state = load_torch(path)
         if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
             raise CheckpointError(f"checkpoint {path} is corrupt or truncated: not a sicdsl DDPG+HER checkpoint")
-        check_metadata(state.get("metadata", {}), self.metadata, path, METADATA_KEYS)
+        saved_meta = state.get("metadata", {})
+        check_metadata(saved_meta, self.metadata, path, resume_keys(saved_meta, self.metadata))
         check_metadata(state.get("dims", {}), self._dims(), path, ("obs_dim", "goal_dim", "act_dim", "episode_length"))
         old_cfg, new_cfg = state.get("config", {}), dataclasses.asdict(self.cfg)
         check_metadata(old_cfg, new_cfg, path, ("hidden_sizes", "buffer_size"))

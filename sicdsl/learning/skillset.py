@@ -9,12 +9,15 @@ skill sets and a `manifest.json` that names the default seed.
 from __future__ import annotations
 
 import dataclasses
+import hashlib
 import json
+import re
 import shlex
 import sys
 import time
 from pathlib import Path
 
+from sicdsl import ir
 from sicdsl.errors import SicError
 
 PACKAGE_SKILLS = Path(__file__).resolve().parents[1] / "skills"
@@ -24,6 +27,34 @@ class SkillSetError(SicError):
     pass
 
 
+def skill_hash(checked, op_name: str, starts=None) -> str:
+    """Hash of what defines one skill's MDP: its operator, the predicates it and its initial set use, the
+    types, the settings, its training tasks and the initial set read off their plans.
+
+    Unlike the spec hash, it survives edits that leave the skill alone (a new operator, another operator's
+    precondition that changes no training plan), so such a run can still be resumed.
+    """
+    from compilers.dmc.tasks import skill_starts
+
+    d = checked.domain
+    op = d.operators[op_name]
+    starts = starts if starts is not None else skill_starts(checked, op_name)
+    op_s = ir.structure(op)
+    tasks = sorted({st.task for st in starts})
+    used = {pr for st in starts for pr, _, _ in st.literals} | {lit.atom.pred for lit in op.eff}
+    text = repr(op_s) + "".join(repr(ir.structure(d.tasks[t])) for t in tasks)
+    used |= {n for n in d.predicates if re.search(rf"\b{re.escape(n)}\b", text)}
+    payload = {
+        "operator": op_s,
+        "predicates": {n: ir.structure(d.predicates[n]) for n in sorted(used) if n in d.predicates},
+        "types": {n: ir.structure(t) for n, t in sorted(d.types.items())},
+        "settings": {n: ir.structure(p) for n, p in sorted(d.settings.items())},
+        "tasks": {t: ir.structure(d.tasks[t]) for t in tasks},
+        "starts": [(st.task, st.step, list(st.action), sorted(map(repr, st.literals))) for st in starts],
+    }
+    return hashlib.sha256(repr(payload).encode()).hexdigest()[:16]
+
+
 def skill_metadata(checked, op_name: str) -> dict:
     from compilers.dmc.tasks import SkillView, skill_starts
     from compilers.dmc.encoding import GoalEncoding
@@ -31,11 +62,13 @@ def skill_metadata(checked, op_name: str) -> dict:
 
     op = checked.domain.operators[op_name]
     view = SkillView(op)
-    st = skill_starts(checked, op_name)[0]
+    starts = skill_starts(checked, op_name)
+    st = starts[0]
     rt = SceneRuntime(checked, st.task)
     enc = GoalEncoding(checked.domain, effect_literals(op, st.binding), rt.idx)
-    return {"spec_hash": checked.spec_hash(), "operator": op_name, "signature": op.signature(), "obs_dim": view.obs_dim,
-            "goal_dim": enc.dim, "goal_encoding": [{k: v for k, v in d.items() if k != "literal"} for d in enc.describe()]}
+    return {"spec_hash": checked.spec_hash(), "skill_hash": skill_hash(checked, op_name, starts), "operator": op_name,
+            "signature": op.signature(), "obs_dim": view.obs_dim, "goal_dim": enc.dim,
+            "goal_encoding": [{k: v for k, v in d.items() if k != "literal"} for d in enc.describe()]}
 
 
 def parse_overrides(items: list[str], base) -> object:
@@ -107,6 +140,7 @@ def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, ou
     summary = trainer.train(steps)
     manifest = {
         "operator": op_name, "signature": meta["signature"], "spec": str(spec_path), "spec_hash": meta["spec_hash"],
+        "skill_hash": meta["skill_hash"],
         "command": " ".join(shlex.quote(a) for a in ["sicdsl"] + sys.argv[1:]) if sys.argv and "sicdsl" in sys.argv[0] else None,
         "seed": seed, "steps": summary.get("env_steps"), "t80": summary.get("t80"),
         "final_success": summary.get("final_success"), "wall_s": summary.get("wall_s", time.time() - t0),

@@ -165,6 +165,7 @@ class Executor:
         n_bodies = len(self.task.bodies)
         self.step_budget = step_budget or 3 * episode_steps(checked) * 3 * n_bodies
         self.log = log or (lambda s: None)
+        self._plans: dict[frozenset, list[tuple[str, ...]] | PlanningError] = {}
 
     @property
     def env_steps(self) -> int:
@@ -175,7 +176,18 @@ class Executor:
 
     # ---- plans -----------------------------------------------------------------
     def _plan(self, state: set[F.Fact]) -> list[tuple[str, ...]]:
-        return plan_task(self.domain, self.task.rt.task.name, init=state).plan
+        """Fast Downward's plan from `state`, memoised: the planner is deterministic, episodes of one task mostly
+        start from the same symbolic state, and each call costs ~0.3 s of driver and translator start-up."""
+        key = frozenset(state)
+        if key not in self._plans:
+            try:
+                self._plans[key] = plan_task(self.domain, self.task.rt.task.name, init=state).plan
+            except PlanningError as e:
+                self._plans[key] = e
+        got = self._plans[key]
+        if isinstance(got, PlanningError):
+            raise got
+        return list(got)
 
     def _still_valid(self, plan: list[tuple[str, ...]], state: set[F.Fact]) -> str | None:
         """None if `plan` applies from `state` and reaches the goal; else why not."""

@@ -181,9 +181,18 @@ def default_seed_dir(root: Path) -> Path:
 
 
 def load_skill_set(directory: Path, checked, operators: list[str] | None = None) -> dict:
-    """{operator: Policy} for the operators of `checked` (or those given), validated against the spec."""
+    """{operator: Policy} for the operators of `checked` (or those given), validated against the spec.
+
+    Chained skills act on one observation at a time, where torch's intra-op threads only add overhead
+    (a 3x256 forward pass took 10 ms instead of 0.1 ms beside a running training), so this sets torch
+    to one thread for the process.
+    """
+    import torch
+
     from sicdsl.learning.checkpoint import CheckpointError
     from sicdsl.learning.ddpg_her import Policy
+
+    torch.set_num_threads(1)
 
     ops = operators or list(checked.domain.operators)
     out = {}

@@ -202,11 +202,13 @@ def test_scripted_open_loop_succeeds(checked):
 # ---- success after the settle window ------------------------------------------------
 
 class KnockAfterRelease:
-    """Frame hook: once StackOn(b)'s effects hold, knock b off on the next frame (inside the settle window)."""
+    """Frame hook: once StackOn(b)'s effects hold and the skill has handed over (a frame without a policy
+    call: the runner is settling passively), knock b off (inside the settle window)."""
 
     def __init__(self, ex, calls):
         self.ex, self.calls = ex, calls
         self.held_at_call = None
+        self.prev_calls = None
         self.knocked_in_settle = None
 
     def __call__(self, physics):
@@ -217,10 +219,12 @@ class KnockAfterRelease:
         if self.held_at_call is None:
             state = rt.state()
             if ("in_goal", ("b",)) in state and ("released", ("grip",)) in state and ("grasped", ("grip", "b")) not in state:
-                self.held_at_call = n_calls
+                self.held_at_call = self.prev_calls = n_calls
             return
-        # the policy was not called since the effects held: the runner is settling
-        self.knocked_in_settle = n_calls == self.held_at_call
+        if n_calls != self.prev_calls:  # the skill still acts: it keeps its effects for the hold window itself
+            self.prev_calls = n_calls
+            return
+        self.knocked_in_settle = n_calls >= self.held_at_call
         knock_off(rt, "b")
 
 
@@ -460,6 +464,7 @@ class SlowApproach:
 @pytest.mark.parametrize("stop, lo, hi", [("effects", 0.05, 0.075), ("goal", 0.0, 0.05)])
 def test_stop_rule_goal_or_effects(checked, stop, lo, hi):
     ex = Executor(checked, TASK, blocks_skills(), stop=stop)
+    ex.runner.hold_steps = 1  # hand over at once: the place where the stop rule ended the skill is measured
     ex.task._random = np.random.RandomState(SEEDS[0])
     ex.task.initialize_episode()
     rt = ex.rt
@@ -468,3 +473,36 @@ def test_stop_rule_goal_or_effects(checked, stop, lo, hi):
     assert out.success
     pinch = rt.physics.data.site_xpos[rt.idx.pinch_site]
     assert lo < np.linalg.norm(pinch - body_pos(rt, "a")) <= hi
+
+
+class ApproachThenWait:
+    """Glides to within 4 cm of its cube, then holds still; records the distance it saw at each call."""
+
+    def __init__(self):
+        self.seen: list[float] = []
+
+    def act(self, obs: dict) -> np.ndarray:
+        o = obs["observation"]
+        d = o[10:13] - o[0:3]
+        self.seen.append(float(np.linalg.norm(d)))
+        if self.seen[-1] <= 0.04:
+            return np.array([0.0, 0.0, 0.0, 1.0])
+        return np.concatenate([0.1 * d / max(np.linalg.norm(d), 1e-9), [1.0]])
+
+
+def test_skill_keeps_control_for_the_hold_window_after_its_goal(checked):
+    """Once at its goal, a skill acts `hold_steps` (default: the settle window) more steps with its effects
+    holding before the runner takes over and settles the scene (a StackOn stopped the instant it let go left
+    a gripper hovering against the cube)."""
+    ex = Executor(checked, TASK, blocks_skills())
+    assert ex.runner.hold_steps == ex.runner.settle_window == 10
+    ex.task._random = np.random.RandomState(SEEDS[0])
+    ex.task.initialize_episode()
+    skill = ApproachThenWait()
+    out = ex.runner.run_skill(("Reach", "grip", "a"), skill)
+    assert out.success
+    # the effects held over 10 consecutive steps of the skill's own actions: the step that reached the goal
+    # (5 cm) and 9 more, whose calls saw the goal reached
+    at_goal = [d for d in skill.seen if d <= 0.05]
+    assert len(at_goal) == 9
+    assert out.steps == len(skill.seen)

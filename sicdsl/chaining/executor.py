@@ -69,14 +69,20 @@ class SkillRunner:
     the tolerance its training reward used, which is never looser than its effects; "effects" as soon as
     its effect fluents hold. The stricter rule hands the next skill the states it was trained from (a Reach
     stopped at the 7.5 cm edge of close_to leaves LiftUp a gripper farther off than any it learned from).
-    Success is judged by the effect fluents after settling either way, also when the budget runs out.
+    After that the skill keeps control until its effects have held over `hold_steps` consecutive steps of
+    its own actions (default: the settle window), then the runner holds still, lets the scene settle and
+    requires the effects over the settle window. (Taking over the instant StackOn let go left the gripper
+    hovering against the cube: on InTowerOfTwo, seed 2, 20 open-loop episodes, StackOn of the top cube
+    succeeded 4 of 13 times that way and 13 of 16 with the hold window.) Success is judged by the effect
+    fluents after settling, also when the budget runs out.
     """
 
     def __init__(self, checked, rt, settle_window: int | None = None, frame_hook: Callable[[object], None] | None = None,
-                 stop: StopRule = "goal"):
+                 stop: StopRule = "goal", hold_steps: int | None = None):
         self.checked, self.domain, self.rt = checked, checked.domain, rt
         self.stop = stop
         self.settle_window = settle_window if settle_window is not None else int(checked.setting("settle_steps", 10))
+        self.hold_steps = hold_steps if hold_steps is not None else self.settle_window
         self.frame_hook = frame_hook
         self.views = {name: SkillView(op) for name, op in self.domain.operators.items()}
         self.env_steps = 0
@@ -122,7 +128,7 @@ class SkillRunner:
         budget = episode_steps(self.checked, op)
         if max_steps is not None:
             budget = min(budget, max_steps)
-        grip_cmd, steps, missing = 1.0, 0, lits
+        grip_cmd, steps, missing, held = 1.0, 0, lits, 0
         while steps < budget:
             s = self.rt.snap()
             obs = {"observation": view.observation(self.rt, binding, s), "achieved_goal": enc.achieved(s), "desired_goal": desired}
@@ -130,13 +136,15 @@ class SkillRunner:
             grip_cmd = float(np.clip(a[3], -1, 1))
             self._step(a)
             steps += 1
-            if self.stop == "goal" and not bool(enc.success(enc.achieved(self.rt.snap()), desired)):
+            if not held and self.stop == "goal" and not bool(enc.success(enc.achieved(self.rt.snap()), desired)):
                 continue
             missing = self.missing(lits)
-            if not missing:
+            held = held + 1 if not missing else 0
+            if held and held >= self.hold_steps:
                 missing = self.settled_hold(lits, grip_cmd)
                 if not missing:
                     return SkillOutcome(list(action), True, steps)
+                held = 0
         if self.stop == "goal":  # out of budget short of its goal: the effects may still hold
             missing = self.missing(lits)
             if not missing:

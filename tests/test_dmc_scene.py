@@ -112,7 +112,7 @@ def test_gripper_is_position_controlled_and_holds_still(runtimes):
     np.testing.assert_allclose(rt.snap().points[0], [0.05, -0.1, 0.2], atol=2e-3)
 
 
-@pytest.mark.parametrize("skill,n_objects", [("Reach", 3), ("LiftUp", 1), ("StackOn", 3)])
+@pytest.mark.parametrize("skill,n_objects", [("Reach", 2), ("LiftUp", 1), ("StackOn", 3)])
 def test_skill_observation_sizes(checked, skill, n_objects):
     from compilers.dmc.tasks import SkillView
 

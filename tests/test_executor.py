@@ -139,10 +139,10 @@ def test_each_skill_gets_its_bound_objects(closed_runs, checked):
         for op in ("Reach", "LiftUp", "StackOn"):
             assert sum(1 for c in calls if c[0] == op) == sum(o.steps for o in r.outcomes if o.action[0] == op)
         assert r.env_steps > sum(o.steps for o in r.outcomes)  # settling is stepped too
-        # context slots: Reach sees the nearest other cube, then an empty slot; StackOn(b) sees a below it
+        # context slots: Reach sees the nearest other cube (its one slot); StackOn(b) sees a below it
         for op, cube, o in calls:
             if op == "Reach":
-                assert np.all(o[40:55] == 0.0), "Reach's second context slot must be empty with two cubes"
+                assert o.shape == (40,), "Reach: gripper (10) + its cube and one context slot (15 each)"
                 assert np.any(o[25:40] != 0.0)
             if op == "StackOn":
                 if cube == "a":

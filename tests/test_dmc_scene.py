@@ -180,7 +180,7 @@ def test_skill_observation_hides_object_identity(checked):
 
 
 def test_context_slots(checked):
-    """Reach sees the nearest other cubes (zero-padded to 2); StackOn sees the cube its goal rests on."""
+    """Reach sees the nearest other cube (one slot); StackOn sees the cubes its goal rests on (zero-padded to 2)."""
     from compilers.dmc.tasks import SkillTask
 
     reach = SkillTask(checked, "Reach", random=np.random.RandomState(1))
@@ -193,11 +193,10 @@ def test_context_slots(checked):
             other = "b" if o == "a" else "a"
             s = rt.snap()
             obs = t.get_observation()["observation"]
-            assert obs.shape == (55,)
+            assert obs.shape == ((40,) if t is reach else (55,))
             np.testing.assert_allclose(obs[10:13], s.points[rt.idx.entity[o]])
-            if t is reach:  # slot 1: the other cube; slot 2: nobody (InTowerOfTwo has two cubes)
+            if t is reach:  # its one slot: the other cube
                 np.testing.assert_allclose(obs[25:28], s.points[rt.idx.entity[other]])
-                np.testing.assert_array_equal(obs[40:55], 0.0)
             else:  # goal_on(b, a): StackOn of b sees a; StackOn of a has nothing below
                 if o == "b":
                     np.testing.assert_allclose(obs[25:28], s.points[rt.idx.entity["a"]])

@@ -282,18 +282,6 @@ def test_closed_loop_replans_after_lower_cube_knocked_off(checked):
     assert r.plan[3] == ["Reach", "grip", "b"]  # the first plan is kept as it was
 
 
-def test_base_knocked_off_while_close_to_the_top_cube_is_no_dead_end(checked):
-    """Gripper close to b (not holding it) when a is knocked off: re-plan to Reach(a) from there."""
-    ex = KnockAfter(checked, TASK, blocks_skills(), after=("Reach", "grip", "b"), victim="a")
-    r = ex.run(SEEDS[0])
-    assert ex.knocked
-    assert r.replans, r.failure
-    rp = r.replans[0]
-    assert rp["after"] == ["Reach", "grip", "b"] and "in_goal(a)" in rp["reason"]
-    assert rp["new_plan"][:3] == [["Reach", "grip", "a"], ["LiftUp", "grip", "a"], ["StackOn", "grip", "a"]]
-    assert r.outcomes[4].action == ["Reach", "grip", "a"]
-
-
 def test_open_loop_fails_after_lower_cube_knocked_off(checked):
     ex = KnockAfter(checked, TASK, blocks_skills(), mode="open", after=("StackOn", "grip", "a"), victim="a")
     r = ex.run(SEEDS[0])

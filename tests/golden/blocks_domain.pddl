@@ -17,6 +17,7 @@
       (not (close_to ?g ?o))
       (not (in_goal ?o))
       (forall (?c - cube) (not (grasped ?g ?c)))
+      (forall (?c - cube) (imply (close_to ?g ?c) (in_goal ?c)))
     )
     :effect (and
       (close_to ?g ?o)

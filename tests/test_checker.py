@@ -114,7 +114,9 @@ def test_extend_task_type_and_predicate(beside_blocks):
     d = check_spec(p).domain
     props = {q.name: q.value.value for q in d.types["cube"].props if not isinstance(q.value, (str, ir.Vec))}
     assert props == {"half_size": pytest.approx(0.025), "mass": pytest.approx(0.2), "friction": 0.5}
-    assert [q.name for q in d.predicates["in_goal"].encoding] == ["tol"]
+    # extend replaces the fields it sets (tol) and keeps the others (blocks.sic's spread)
+    enc = {q.name: q.value.value for q in d.predicates["in_goal"].encoding}
+    assert enc == {"spread": 0.0, "tol": pytest.approx(0.01)}
     assert d.predicates["in_goal"].grounding is not None
     assert d.training_tasks() == ["InTowerOfTwo", "InTowerOfThree"]
     assert ir.structure(d.tasks["InTowerOfThree"]) == {**ir.structure(check_spec(BLOCKS).domain.tasks["InTowerOfThree"]),
@@ -220,12 +222,12 @@ def test_skill_hash_follows_the_skill_not_the_whole_spec(beside_blocks):
 
     base = check_spec(BLOCKS)
     text = BLOCKS.read_text()
-    # another operator's precondition changes and no training plan does (Reach's former "finish one cube
+    # another operator's precondition changes and no training plan does (Reach without "finish one cube
     # before the next"): StackOn's and LiftUp's runs stay resumable
-    old_reach = "forall c: cube. not grasped(g, c)               # ADDITION: nothing in the hand"
-    assert old_reach in text
-    reach = check_spec(beside_blocks(text.replace(old_reach, "forall c: cube. not grasped(g, c), "
-                                                  "forall c: cube. (close_to(g, c) -> in_goal(c))"), "reach.sic"))
+    quantifier = "forall c: cube. not grasped(g, c),  # ADDITION: nothing in the hand"
+    assert quantifier in text and "       forall c: cube. (close_to(g, c) -> in_goal(c))\n" in text
+    reach = check_spec(beside_blocks(text.replace(quantifier, "forall c: cube. not grasped(g, c)")
+                                     .replace("       forall c: cube. (close_to(g, c) -> in_goal(c))\n", ""), "reach.sic"))
     assert reach.spec_hash() != base.spec_hash()
     assert skill_hash(reach, "StackOn") == skill_hash(base, "StackOn")
     assert skill_hash(reach, "LiftUp") == skill_hash(base, "LiftUp")

@@ -264,7 +264,7 @@ def test_widened_mixture_serves_every_scene_with_one_observation_size(wide_spec)
     for seed in range(12):
         obs, info = env.reset(seed=seed)
         scenes.add(env.task.start.task)
-        assert obs["observation"].shape == (55,)
+        assert obs["observation"].shape == (40,)  # gripper + cube + one context cube, in either scene
         p0 = obs["observation"][:3].copy()
         obs, *_ = env.step(np.array([0, 0, 1.0, 1.0], dtype=np.float32))
         assert obs["observation"][2] > p0[2] + 0.005  # the scene observed is the scene stepped

@@ -494,3 +494,16 @@ def test_skill_keeps_control_for_the_hold_window_after_its_goal(checked):
     at_goal = [d for d in skill.seen if d <= 0.05]
     assert len(at_goal) == 9
     assert out.steps == len(skill.seen)
+
+
+@pytest.mark.parametrize("stop", ["goal", "effects"])
+def test_effects_holding_when_the_budget_runs_out_count_after_settling(checked, stop):
+    """A hold window longer than the budget: the skill runs out of steps with its effects holding, and is
+    judged by them after settling under either stop rule."""
+    ex = Executor(checked, TASK, blocks_skills(), stop=stop)
+    ex.runner.hold_steps = 10_000
+    ex.task._random = np.random.RandomState(SEEDS[0])
+    ex.task.initialize_episode()
+    out = ex.runner.run_skill(("Reach", "grip", "a"), ApproachThenWait())
+    assert out.success and out.missing == []
+    assert out.steps == episode_steps(checked, checked.domain.operators["Reach"])

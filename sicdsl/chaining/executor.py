@@ -94,9 +94,9 @@ class SkillRunner:
         if self.frame_hook is not None:
             self.frame_hook(self.rt.physics)
 
-    def missing(self, lits: list[F.GroundLiteral]) -> list[F.GroundLiteral]:
-        """The literals of `lits` that do not hold now."""
-        state = self.rt.state()
+    def missing(self, lits: list[F.GroundLiteral], s=None) -> list[F.GroundLiteral]:
+        """The literals of `lits` that do not hold now (in snapshot `s` when given)."""
+        state = self.rt.state(s)
         return [lit for lit in lits if ((lit[0], lit[1]) in state) != lit[2]]
 
     def settle(self, grip_cmd: float) -> None:
@@ -124,33 +124,34 @@ class SkillRunner:
         lits = effect_literals(op, binding)
         view = self.views[op.name]
         enc = GoalEncoding(self.domain, lits, self.rt.idx)
-        desired = enc.nominal_desired(self.rt.snap())
+        s = self.rt.snap()  # one snapshot per step serves the goal test, the effects and the next observation
+        desired = enc.nominal_desired(s)
         budget = episode_steps(self.checked, op)
         if max_steps is not None:
             budget = min(budget, max_steps)
         grip_cmd, steps, missing, held = 1.0, 0, lits, 0
         while steps < budget:
-            s = self.rt.snap()
             obs = {"observation": view.observation(self.rt, binding, s), "achieved_goal": enc.achieved(s), "desired_goal": desired}
             a = np.asarray(policy.act(obs), dtype=np.float64)
             grip_cmd = float(np.clip(a[3], -1, 1))
             self._step(a)
             steps += 1
-            if not held and self.stop == "goal" and not bool(enc.success(enc.achieved(self.rt.snap()), desired)):
+            s = self.rt.snap()
+            if not held and self.stop == "goal" and not bool(enc.success(enc.achieved(s), desired)):
                 continue
-            missing = self.missing(lits)
+            missing = self.missing(lits, s)
             held = held + 1 if not missing else 0
             if held and held >= self.hold_steps:
                 missing = self.settled_hold(lits, grip_cmd)
                 if not missing:
                     return SkillOutcome(list(action), True, steps)
-                held = 0
-        if self.stop == "goal":  # out of budget short of its goal: the effects may still hold
-            missing = self.missing(lits)
+                held, s = 0, self.rt.snap()
+        # out of budget, short of its goal or of the hold window: the effects may still hold
+        missing = self.missing(lits, s)
+        if not missing:
+            missing = self.settled_hold(lits, grip_cmd)
             if not missing:
-                missing = self.settled_hold(lits, grip_cmd)
-                if not missing:
-                    return SkillOutcome(list(action), True, steps)
+                return SkillOutcome(list(action), True, steps)
         return SkillOutcome(list(action), False, steps, [_lit(m) for m in missing])
 
 

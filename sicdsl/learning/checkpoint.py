@@ -14,12 +14,12 @@ import contextlib
 import os
 import pathlib
 import tempfile
-
-from sicdsl.errors import SicError
 import zipfile
 from typing import Any, Callable, Mapping
 
 import numpy as np
+
+from sicdsl.errors import SicError
 
 __all__ = [
     "CheckpointError",

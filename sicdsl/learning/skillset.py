@@ -55,20 +55,26 @@ def skill_hash(checked, op_name: str, starts=None) -> str:
     return hashlib.sha256(repr(payload).encode()).hexdigest()[:16]
 
 
-def skill_metadata(checked, op_name: str) -> dict:
-    from compilers.dmc.tasks import SkillView, skill_starts
+def skill_dims(checked, op_name: str, starts=None) -> dict:
+    """The skill's observation and goal sizes and its goal encoding (what a trained policy must match)."""
     from compilers.dmc.encoding import GoalEncoding
-    from compilers.dmc.tasks import SceneRuntime, effect_literals
+    from compilers.dmc.tasks import SceneRuntime, SkillView, effect_literals, skill_starts
 
     op = checked.domain.operators[op_name]
-    view = SkillView(op)
-    starts = skill_starts(checked, op_name)
-    st = starts[0]
-    rt = SceneRuntime(checked, st.task)
-    enc = GoalEncoding(checked.domain, effect_literals(op, st.binding), rt.idx)
-    return {"spec_hash": checked.spec_hash(), "skill_hash": skill_hash(checked, op_name, starts), "operator": op_name,
-            "signature": op.signature(), "obs_dim": view.obs_dim, "goal_dim": enc.dim,
+    st = (starts if starts is not None else skill_starts(checked, op_name))[0]
+    enc = GoalEncoding(checked.domain, effect_literals(op, st.binding), SceneRuntime(checked, st.task).idx)
+    return {"obs_dim": SkillView(op).obs_dim, "goal_dim": enc.dim,
             "goal_encoding": [{k: v for k, v in d.items() if k != "literal"} for d in enc.describe()]}
+
+
+def skill_metadata(checked, op_name: str) -> dict:
+    """What a run records and a resume compares: hashes, operator, signature and dimensions."""
+    from compilers.dmc.tasks import skill_starts
+
+    op = checked.domain.operators[op_name]
+    starts = skill_starts(checked, op_name)
+    return {"spec_hash": checked.spec_hash(), "skill_hash": skill_hash(checked, op_name, starts), "operator": op_name,
+            "signature": op.signature(), **skill_dims(checked, op_name, starts)}
 
 
 def parse_overrides(items: list[str], base) -> object:
@@ -205,7 +211,7 @@ def load_skill_set(directory: Path, checked, operators: list[str] | None = None)
         except CheckpointError as e:
             raise SkillSetError(str(e)) from None
         meta = pol.metadata
-        want = skill_metadata(checked, op)
+        want = skill_dims(checked, op)
         for k in ("obs_dim", "goal_dim"):
             if meta.get(k) is not None and meta[k] != want[k]:
                 raise SkillSetError(f"skill {p} was trained with {k} {meta[k]}, but `{op}` in {checked.path} has {want[k]}")

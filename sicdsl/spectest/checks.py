@@ -55,9 +55,7 @@ class Context:
         return self._runtimes[task]
 
     def plan(self, task: str, optimal: bool = False):
-        from sicdsl.planning import plan_task
-
-        from sicdsl.planning import PlanningError
+        from sicdsl.planning import PlanningError, plan_task
 
         key = (task, optimal)
         if key not in self._plans:

@@ -90,7 +90,7 @@ def _resolve_skills(spec: Path, skills: Path | None) -> Path:
 
 def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 20, open_loop: bool = False,
           json_out: Path | None = None, seed: int = 0, max_replans: int = 6, plot: bool = True,
-          stop: Literal["goal", "effects"] = "goal") -> int:
+          stop: Literal["goal", "effects"] = "goal", hold_steps: int | None = None) -> int:
     """Evaluate chained skills on a task: success (mean ± std over training seeds), progressive completion, failures.
 
     Args:
@@ -104,6 +104,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
         max_replans: Re-plans allowed per episode in closed loop.
         plot: Write the progressive-completion plot next to the JSON.
         stop: When a skill stops early: `goal` once it reaches the goal it was asked for (never looser than its effects), `effects` as soon as its effect fluents hold.
+        hold_steps: Steps a skill keeps control with its effects holding before the executor holds still (default: the spec's settle_steps; 1 hands over at once).
     """
     import json
 
@@ -115,13 +116,16 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
 
     if episodes < 1:
         raise UserError(f"--episodes must be at least 1, not {episodes}")
+    if hold_steps is not None and hold_steps < 1:
+        raise UserError(f"--hold-steps must be at least 1, not {hold_steps}")
     checked = _load(spec)
     _task(checked, task)
     root = _resolve_skills(spec, skills)
     skill_sets = {d: load_skill_set(d, checked) for d in seed_dirs(root)}  # every seed's skills valid before running
     per_seed = {}
     for d, policies in skill_sets.items():
-        ex = Executor(checked, task, policies, mode="open" if open_loop else "closed", max_replans=max_replans, stop=stop)
+        ex = Executor(checked, task, policies, mode="open" if open_loop else "closed", max_replans=max_replans, stop=stop,
+                      hold_steps=hold_steps)
         results = [ex.run(seed + k) for k in range(episodes)]
         per_seed[d.name] = {"summary": summarize(results), "episodes": [r.to_json() for r in results]}
         s = per_seed[d.name]["summary"]
@@ -133,7 +137,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
     prog_m = np.array([list(p) + [np.nan] * (longest - len(p)) for p in prog], dtype=float)
     result = {
         "task": task, "spec": str(spec), "skills": str(root), "mode": "open-loop" if open_loop else "closed-loop",
-        "stop": stop,
+        "stop": stop, "hold_steps": ex.runner.hold_steps,
         "episodes_per_seed": episodes, "seeds": list(per_seed), "success_mean": float(rates.mean()),
         "success_std": float(rates.std()), "progressive_completion_mean": np.nanmean(prog_m, axis=0).tolist(),
         "progressive_completion_std": np.nanstd(prog_m, axis=0).tolist(), "per_seed": per_seed,

@@ -223,4 +223,6 @@ def test_bad_arguments_are_one_line_errors(skills, tmp_path):
     assert "does not exist" in _one_error_line(r)
     r = sicdsl("eval", SPEC, "--task", TASK, "--skills", str(skills), "--episodes", "0")
     assert "--episodes" in _one_error_line(r)
+    r = sicdsl("eval", SPEC, "--task", TASK, "--skills", str(skills), "--hold-steps", "0")
+    assert "--hold-steps" in _one_error_line(r)
 

@@ -72,9 +72,8 @@ class SkillRunner:
     After that the skill keeps control until its effects have held over `hold_steps` consecutive steps of
     its own actions (default: the settle window), then the runner holds still, lets the scene settle and
     requires the effects over the settle window. (Taking over the instant StackOn let go left the gripper
-    hovering against the cube: on InTowerOfTwo, seed 2, 20 open-loop episodes, StackOn of the top cube
-    succeeded 4 of 13 times that way and 13 of 16 with the hold window.) Success is judged by the effect
-    fluents after settling, also when the budget runs out.
+    hovering against the cube; `hold_steps=1` is that old behaviour, see BENCHMARKS.md.) Success is judged
+    by the effect fluents after settling, also when the budget runs out.
     """
 
     def __init__(self, checked, rt, settle_window: int | None = None, frame_hook: Callable[[object], None] | None = None,
@@ -161,7 +160,7 @@ class Executor:
     def __init__(self, checked, task_name: str, skills: dict[str, Skill], mode: Literal["open", "closed"] = "closed",
                  max_replans: int = 6, step_budget: int | None = None, settle_window: int | None = None,
                  frame_hook: Callable[[object], None] | None = None, log: Callable[[str], None] | None = None,
-                 stop_on_repeat: bool = True, stop: StopRule = "goal"):
+                 stop_on_repeat: bool = True, stop: StopRule = "goal", hold_steps: int | None = None):
         self.checked = checked
         self.domain = checked.domain
         self.stop_on_repeat = stop_on_repeat  # end an episode when a skill fails twice from the same symbolic state
@@ -170,7 +169,7 @@ class Executor:
         self.skills = skills
         self.mode = mode
         self.max_replans = max_replans
-        self.runner = SkillRunner(checked, self.rt, settle_window, frame_hook, stop=stop)
+        self.runner = SkillRunner(checked, self.rt, settle_window, frame_hook, stop=stop, hold_steps=hold_steps)
         n_bodies = len(self.task.bodies)
         self.step_budget = step_budget or 3 * episode_steps(checked) * 3 * n_bodies
         self.log = log or (lambda s: None)

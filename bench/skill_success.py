@@ -1,13 +1,18 @@
 """Success of every shipped skill on its own initial set, measured on more episodes than training's evaluation.
 
     .venv/bin/python bench/skill_success.py [--spec specs/blocks.sic] [--skills sicdsl/skills/blocks]
-                                            [--episodes 50] [--out bench/results/skill_success.json]
+                                            [--episodes 50] [--tasks InTowerOfThree InPyramid ...]
+                                            [--out bench/results/skill_success.json]
 
 For each seed and operator: `--episodes` deterministic episodes from each element of the skill's initial set
 (each state along the training plans where the operator applies, e.g. StackOn of the bottom cube onto the
 table and of the top cube onto the bottom one), on episode seeds that training's evaluation never used.
 `goal_success` is training's criterion (reward 0 at the last step: within the goal encoding's tolerance);
 `effects_hold` is the executor's (the effect fluents hold by L at the last step). Prints JSON.
+
+`--tasks` samples the starts along those tasks' plans instead (L⁻¹ of the states where each operator applies
+in, e.g., InTowerOfThree: StackOn of the top cube onto a two-cube tower), to measure how each skill
+generalises to the evaluation tasks' subtasks apart from the hand-offs.
 """
 
 from __future__ import annotations
@@ -31,8 +36,8 @@ from sicdsl.runtime.env import make_env  # noqa: E402
 FIRST_SEED = 50_000  # training evaluates on its own seed stream; these episodes are new to every skill
 
 
-def skill_success(checked, op: str, policy, episodes: int) -> dict:
-    env = make_env(checked.path, skill=op, seed=0, fluents_in_info=False, checked=checked)
+def skill_success(checked, op: str, policy, episodes: int, tasks: list[str] | None = None) -> dict:
+    env = make_env(checked.path, skill=op, seed=0, fluents_in_info=False, checked=checked, skill_tasks=tasks)
     task = env.task
     starts = list(task.starts)
     per_start = []
@@ -61,14 +66,15 @@ def main() -> None:
     ap.add_argument("--skills", type=Path, default=ROOT / "sicdsl" / "skills" / "blocks")
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--ops", nargs="*", default=None, help="operators (default: all)")
+    ap.add_argument("--tasks", nargs="*", default=None, help="sample starts along these tasks' plans (default: training tasks)")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "skill_success.json")
     a = ap.parse_args()
     checked = check_spec(ROOT / a.spec)
     out: dict = {"spec": a.spec, "skills": str(a.skills.relative_to(ROOT) if a.skills.is_relative_to(ROOT) else a.skills),
-                 "seeds": {}}
+                 "tasks": a.tasks or "training", "seeds": {}}
     for d in seed_dirs(a.skills):
         policies = load_skill_set(d, checked, a.ops)
-        out["seeds"][d.name] = {op: skill_success(checked, op, pol, a.episodes) for op, pol in sorted(policies.items())}
+        out["seeds"][d.name] = {op: skill_success(checked, op, pol, a.episodes, a.tasks) for op, pol in sorted(policies.items())}
         print(d.name, {op: round(v["goal_success"], 3) for op, v in out["seeds"][d.name].items()}, file=sys.stderr, flush=True)
     ops = sorted({op for s in out["seeds"].values() for op in s})
     out["summary"] = {op: {k: {"mean": round(statistics.mean(v), 3), "std": round(statistics.pstdev(v), 3),

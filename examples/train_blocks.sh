@@ -2,6 +2,9 @@
 # Train the blocks skill set for the given seeds and ship the policies under sicdsl/skills/.
 #   examples/train_blocks.sh 0 1 2 3 4    (resumable: run it again after an interruption, or with larger
 #                                          *_STEPS to extend finished runs)
+# Stage 1 trains each skill from L⁻¹ samples of its initial set. Stage 2 (HANDOFF=1, the default) chains
+# the stage-1 skills on the training task (`sicdsl handoff`, 100 closed-loop episodes, seeds 100000..),
+# records where each skill is invoked, and continues every skill with half of its episodes starting there.
 # Full runs (checkpoints + replay buffers, needed by --resume) live in $SICDSL_RUNS (default ~/sicdsl-runs);
 # only policy.pt, manifest.json, progress.csv and learning_curve.png are copied into the package.
 set -euo pipefail
@@ -12,18 +15,22 @@ REACH_STEPS=${REACH_STEPS:-6000}
 LIFT_STEPS=${LIFT_STEPS:-40000}
 STACK_STEPS=${STACK_STEPS:-200000}
 NOREACH_LIFT_STEPS=${NOREACH_LIFT_STEPS:-40000}
+HANDOFF=${HANDOFF:-1}
+REACH_FT_STEPS=${REACH_FT_STEPS:-15000}
+LIFT_FT_STEPS=${LIFT_FT_STEPS:-70000}
+STACK_FT_STEPS=${STACK_FT_STEPS:-320000}
 ship() {  # ship SPEC_STEM SEED OPERATOR
   local src="$RUNS/$1/seed$2/$3" dst="sicdsl/skills/$1/seed$2/$3"
   mkdir -p "$dst"
   cp "$src/policy.pt" "$src/manifest.json" "$src/progress.csv" "$dst/"
   [ -f "$src/learning_curve.png" ] && cp "$src/learning_curve.png" "$dst/" || true
 }
-train() {  # train SPEC_STEM SEED OPERATOR STEPS
+train() {  # train SPEC_STEM SEED OPERATOR STEPS [EXTRA ARGS...]
   local out="$RUNS/$1/seed$2"
   local resume=""
   [ -f "$out/$3/checkpoint.pt" ] && resume="--resume"
   if [ -f "$out/$3/manifest.json" ] && [ -z "$resume" ]; then ship "$1" "$2" "$3"; return; fi
-  $SIC train "specs/$1.sic" --skills "$3" --steps "$4" --seed "$2" --out "$out" --no-progress $resume
+  $SIC train "specs/$1.sic" --skills "$3" --steps "$4" --seed "$2" --out "$out" --no-progress $resume "${@:5}"
   ship "$1" "$2" "$3"
 }
 for seed in "$@"; do
@@ -31,6 +38,12 @@ for seed in "$@"; do
   train blocks "$seed" Reach "$REACH_STEPS"
   train blocks "$seed" LiftUp "$LIFT_STEPS"
   train blocks "$seed" StackOn "$STACK_STEPS"
+  [ "$HANDOFF" = "1" ] || continue
+  pool="$RUNS/pools/seed$seed.npz"
+  [ -f "$pool" ] || $SIC handoff specs/blocks.sic --skills "$RUNS/blocks/seed$seed" --episodes 100 --out "$pool"
+  train blocks "$seed" Reach "$REACH_FT_STEPS" --handoff "$pool" --handoff-fraction 0.5
+  train blocks "$seed" LiftUp "$LIFT_FT_STEPS" --handoff "$pool" --handoff-fraction 0.5
+  train blocks "$seed" StackOn "$STACK_FT_STEPS" --handoff "$pool" --handoff-fraction 0.5
 done
 # "SIC w/o Reach": only LiftUp changes (it starts wherever the gripper is); StackOn is the same operator,
 # so the blocks StackOn skill of the same seed is shared, not retrained.

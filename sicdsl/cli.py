@@ -131,6 +131,7 @@ def _extra_subcommands() -> None:
     """Subcommands that live in other modules (training, evaluation, rendering, spec tests)."""
     for name, target in (("train", "sicdsl.commands:train"), ("eval", "sicdsl.commands:eval_"),
                          ("run", "sicdsl.commands:run"), ("render", "sicdsl.commands:render"),
+                         ("handoff", "sicdsl.commands:handoff"),
                          ("test", "sicdsl.commands:test")):
         mod, fn = target.split(":")
         try:

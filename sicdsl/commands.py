@@ -42,7 +42,7 @@ def render(spec: Path, /, task: str, out: Path = Path("scene.png"), seed: int = 
 
 def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, seed: int = 0,
           out: Path = Path("runs/skills"), resume: bool = False, config: list[str] | None = None,
-          progress: bool = True) -> int:
+          progress: bool = True, handoff: Path | None = None, handoff_fraction: float = 0.5) -> int:
     """Train one DDPG+HER skill per operator on the spec's training task(s).
 
     Args:
@@ -54,6 +54,8 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, 
         resume: Continue each skill from its last checkpoint (after an interruption, even kill -9).
         config: Training config overrides, KEY=VALUE (fields of DDPGHERConfig, e.g. batch_size=512).
         progress: Show a progress bar per skill.
+        handoff: A hand-off pool (`sicdsl handoff`): part of the episodes start where chained skills invoked the operator.
+        handoff_fraction: Fraction of episodes that start from the hand-off pool (the rest from L⁻¹ samples).
     """
     import json
 
@@ -67,10 +69,13 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, 
         if n not in checked.domain.operators:
             raise UserError(f"unknown operator `{n}`{did_you_mean(n, checked.domain.operators)} "
                             f"(operators: {', '.join(checked.domain.operators)})")
+    if not 0.0 <= handoff_fraction <= 1.0:
+        raise UserError(f"--handoff-fraction must be in [0, 1], not {handoff_fraction}")
     out.mkdir(parents=True, exist_ok=True)
     manifests = {}
     for n in names:
-        manifests[n] = train_skill(checked, str(spec), n, steps, seed, out, config or [], resume, progress)
+        manifests[n] = train_skill(checked, str(spec), n, steps, seed, out, config or [], resume, progress,
+                                   handoff=handoff, handoff_fraction=handoff_fraction)
         m = manifests[n]
         print(f"{n}: final success {m['final_success']}, t80 {m['t80']}, {m['steps']} steps, {m['wall_s']:.0f} s")
     top = out / "manifest.json"
@@ -150,6 +155,56 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
         print(json_out)
         if plot:
             print(_plot_progressive(result, json_out.with_suffix(".png")))
+    return 0
+
+
+def handoff(spec: Path, /, out: Path, skills: Path | None = None, tasks: list[str] | None = None, episodes: int = 50,
+            open_loop: bool = False, seed: int = 100_000, operators: list[str] | None = None) -> int:
+    """Record hand-off states: where chained skills invoke each operator, for `sicdsl train --handoff`.
+
+    Args:
+        spec: The .sic file.
+        out: The pool to write (.npz).
+        skills: The skill set that is chained (default: the shipped skills, default seed; a seed<N>/ directory picks one).
+        tasks: Tasks to run (default: the training tasks of the operators, so the skills keep generalising to the others).
+        episodes: Episodes per task.
+        open_loop: Follow the first plan (default: closed loop, which also records the states re-planning starts from).
+        seed: First episode seed (default 100000, away from the evaluation's 0..).
+        operators: Record only these operators (default: all).
+    """
+    from compilers.dmc.handoff import save_pool
+    from sicdsl.chaining.handoff import collect_handoffs
+    from sicdsl.cli import UserError, _load, _task
+    from sicdsl.learning.skillset import default_seed_dir, load_skill_set
+
+    if episodes < 1:
+        raise UserError(f"--episodes must be at least 1, not {episodes}")
+    checked = _load(spec)
+    d = checked.domain
+    for op in operators or []:
+        if op not in d.operators:
+            from sicdsl.diagnostics import did_you_mean
+
+            raise UserError(f"unknown operator `{op}`{did_you_mean(op, d.operators)}")
+    if not tasks:
+        tasks = sorted({t for op in (operators or d.operators) for t in (d.operators[op].train_on or d.training_tasks())})
+        if not tasks:
+            raise UserError("the spec marks no task `training`; name the tasks with --tasks")
+    for t in tasks:
+        _task(checked, t)
+    root = _resolve_skills(spec, skills)
+    src = default_seed_dir(root) if any(p.name.startswith("seed") for p in root.iterdir() if p.is_dir()) else root
+    policies = load_skill_set(src, checked)
+    print(f"skills: {src}")
+    states, stats = collect_handoffs(checked, policies, tasks, episodes, mode="open" if open_loop else "closed",
+                                     first_seed=seed, operators=operators, log=print)
+    if not states:
+        raise UserError("no hand-off state was recorded (no skill was invoked with its preconditions holding)")
+    info = {"skills": str(src), "tasks": tasks, "episodes": episodes, "mode": "open" if open_loop else "closed",
+            "first_seed": seed, **stats}
+    save_pool(out, states, checked.spec_hash(), info)
+    print(f"recorded {stats['recorded']} (skipped, preconditions not observed: {stats['skipped_preconditions']})")
+    print(out)
     return 0
 
 

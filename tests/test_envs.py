@@ -288,3 +288,21 @@ def test_dm_env_steps_the_scene_of_the_episode(wide_spec):
         ts = env.step(np.array([0, 0, 1.0, 1.0]))
         assert ts.observation["observation"][2] > p0[2] + 0.005
     assert scenes == {"InTowerOfTwo", "InTowerOfThree"}
+
+
+def test_skill_starts_along_other_tasks_plans(checked, blocks_path):
+    """`skill_tasks` samples a skill's starts along an evaluation task's plan: StackOn of the top cube of a
+    three-cube tower starts with the two cubes below placed, and its goal is 12.5 cm up."""
+    env = sicdsl.make_env(blocks_path, skill="StackOn", seed=0, checked=checked, skill_tasks=["InTowerOfThree"])
+    starts = env.task.starts
+    assert [st.action for st in starts] == [("StackOn", "grip", o) for o in ("a", "b", "c")]
+    assert {st.task for st in starts} == {"InTowerOfThree"}
+    env.task.starts = [starts[2]]
+    obs, _ = env.reset(seed=1)
+    rt = env.task.rt
+    assert rt.task.name == "InTowerOfThree"
+    state = rt.state()
+    assert {("in_goal", ("a",)), ("in_goal", ("b",)), ("grasped", ("grip", "c"))} <= state
+    assert obs["desired_goal"][2] == pytest.approx(0.125)
+    default = sicdsl.make_env(blocks_path, skill="StackOn", seed=0, checked=checked)
+    assert {st.task for st in default.task.starts} == {"InTowerOfTwo"}

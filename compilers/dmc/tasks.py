@@ -22,6 +22,7 @@ from dm_control.suite import base
 from dm_env import specs
 
 from compilers.dmc.encoding import GoalEncoding
+from compilers.dmc.handoff import HandoffError, HandoffState, restore
 from compilers.dmc.labelling import Labeller, fluent_str
 from compilers.dmc.sampler import Placement, SamplerError, SceneSampler
 from compilers.dmc.scene import (FINGER_RANGE, MAX_DISPLACEMENT, N_SUBSTEPS, TIMESTEP, WORKSPACE_HI, WORKSPACE_LO,
@@ -119,11 +120,12 @@ class SkillStart:
     literals: list[F.GroundLiteral]
 
 
-def skill_starts(checked, op_name: str) -> list[SkillStart]:
-    """States where `op_name` is applied along the plans of its training tasks, with the literals to realise."""
+def skill_starts(checked, op_name: str, tasks: list[str] | None = None) -> list[SkillStart]:
+    """States where `op_name` is applied along the plans of its training tasks (or of `tasks`), with the
+    literals to realise."""
     d = checked.domain
     op = d.operators[op_name]
-    tasks = op.train_on or d.training_tasks()
+    tasks = tasks or op.train_on or d.training_tasks()
     if not tasks:
         raise SamplerError(f"operator `{op_name}` has no training task: mark a task `training` or add `train_on:` to it")
     starts = []
@@ -201,17 +203,33 @@ class SkillView:
 
 
 class SkillTask(base.Task):
-    """The goal-conditioned MDP of one operator: ρ0 from L⁻¹ of states along training plans, G from its effects."""
+    """The goal-conditioned MDP of one operator: ρ0 from L⁻¹ of states along training plans, G from its effects.
 
-    def __init__(self, checked, op_name: str, random=None, runtimes: dict[str, SceneRuntime] | None = None):
+    With `handoff` (states recorded where chained skills invoked this operator, see compilers/dmc/handoff.py),
+    a `handoff_fraction` of episodes starts from one of them instead of an L⁻¹ sample.
+    """
+
+    def __init__(self, checked, op_name: str, random=None, runtimes: dict[str, SceneRuntime] | None = None,
+                 handoff: list[HandoffState] | None = None, handoff_fraction: float = 0.5,
+                 tasks: list[str] | None = None):
         super().__init__(random=random)
         self.checked = checked
         self.op = checked.domain.operators[op_name]
-        self.starts = skill_starts(checked, op_name)
+        self.starts = skill_starts(checked, op_name, tasks)  # `tasks`: other tasks' plans, to measure generalisation
         self.runtimes = runtimes or {}
-        for st in self.starts:
-            if st.task not in self.runtimes:
-                self.runtimes[st.task] = SceneRuntime(checked, st.task)
+        if not 0.0 <= handoff_fraction <= 1.0:
+            raise ValueError(f"handoff_fraction must be in [0, 1], not {handoff_fraction}")
+        self.handoff = [h for h in (handoff or []) if h.operator == op_name]
+        self.handoff_fraction = handoff_fraction if self.handoff else 0.0
+        for h in self.handoff:
+            if h.task not in checked.domain.tasks:
+                raise HandoffError(f"hand-off state from {h.source or h.task}: the spec has no task `{h.task}`")
+            if len(h.action) != 1 + len(self.op.params):
+                raise HandoffError(f"hand-off state from {h.source or h.task}: {h.action[0]} takes "
+                                   f"{len(self.op.params)} arguments, the record has {len(h.action) - 1}")
+        for task_name in [st.task for st in self.starts] + [h.task for h in self.handoff]:
+            if task_name not in self.runtimes:
+                self.runtimes[task_name] = SceneRuntime(checked, task_name)
         self.view = SkillView(self.op)
         self.episode_steps = episode_steps(checked, self.op)
         first = self.starts[0]
@@ -233,6 +251,9 @@ class SkillTask(base.Task):
 
     def initialize_episode(self, physics=None) -> None:
         rng = self.random
+        if self.handoff_fraction and rng.uniform() < self.handoff_fraction:
+            self._start_from_handoff(self.handoff[rng.randint(len(self.handoff))])
+            return
         st = self.starts[rng.randint(len(self.starts))]
         self.start, self.rt = st, self.runtimes[st.task]
         self.encoding = self._encoding(st)
@@ -240,6 +261,13 @@ class SkillTask(base.Task):
                                      what=f"{self.op.name} at step {st.step + 1} of {st.task}'s plan")
         self.rt.set_goals(pl)
         self.desired = self.encoding.sample_desired(self.rt.snap(), np.random.default_rng(rng.randint(2**31)))
+
+    def _start_from_handoff(self, h: HandoffState) -> None:
+        st = SkillStart(h.task, -1, h.action, F.binding_of(self.op, h.action), frozenset(), [])
+        self.start, self.rt = st, self.runtimes[h.task]
+        self.encoding = self._encoding(st)
+        restore(self.rt, h)
+        self.desired = self.encoding.sample_desired(self.rt.snap(), np.random.default_rng(self.random.randint(2**31)))
 
     def before_step(self, action, physics=None) -> None:
         self.rt.apply_action(action)

@@ -77,8 +77,10 @@ class SkillRunner:
     """
 
     def __init__(self, checked, rt, settle_window: int | None = None, frame_hook: Callable[[object], None] | None = None,
-                 stop: StopRule = "goal", hold_steps: int | None = None):
+                 stop: StopRule = "goal", hold_steps: int | None = None,
+                 start_hook: Callable[[tuple[str, ...]], None] | None = None):
         self.checked, self.domain, self.rt = checked, checked.domain, rt
+        self.start_hook = start_hook  # called with the ground action before its skill acts (hand-off recording)
         self.stop = stop
         self.settle_window = settle_window if settle_window is not None else int(checked.setting("settle_steps", 10))
         self.hold_steps = hold_steps if hold_steps is not None else self.settle_window
@@ -128,6 +130,8 @@ class SkillRunner:
         budget = episode_steps(self.checked, op)
         if max_steps is not None:
             budget = min(budget, max_steps)
+        if self.start_hook is not None:
+            self.start_hook(tuple(action))
         grip_cmd, steps, missing, held = 1.0, 0, lits, 0
         while steps < budget:
             obs = {"observation": view.observation(self.rt, binding, s), "achieved_goal": enc.achieved(s), "desired_goal": desired}
@@ -160,7 +164,8 @@ class Executor:
     def __init__(self, checked, task_name: str, skills: dict[str, Skill], mode: Literal["open", "closed"] = "closed",
                  max_replans: int = 6, step_budget: int | None = None, settle_window: int | None = None,
                  frame_hook: Callable[[object], None] | None = None, log: Callable[[str], None] | None = None,
-                 stop_on_repeat: bool = True, stop: StopRule = "goal", hold_steps: int | None = None):
+                 stop_on_repeat: bool = True, stop: StopRule = "goal", hold_steps: int | None = None,
+                 start_hook: Callable[[tuple[str, ...]], None] | None = None):
         self.checked = checked
         self.domain = checked.domain
         self.stop_on_repeat = stop_on_repeat  # end an episode when a skill fails twice from the same symbolic state
@@ -169,7 +174,8 @@ class Executor:
         self.skills = skills
         self.mode = mode
         self.max_replans = max_replans
-        self.runner = SkillRunner(checked, self.rt, settle_window, frame_hook, stop=stop, hold_steps=hold_steps)
+        self.runner = SkillRunner(checked, self.rt, settle_window, frame_hook, stop=stop, hold_steps=hold_steps,
+                                  start_hook=start_hook)
         n_bodies = len(self.task.bodies)
         self.step_budget = step_budget or 3 * episode_steps(checked) * 3 * n_bodies
         self.log = log or (lambda s: None)

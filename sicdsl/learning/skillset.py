@@ -129,7 +129,12 @@ def spec_config(checked, op_name: str, base):
 
 
 def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, out: Path, overrides: list[str],
-                resume: bool, progress: bool = True) -> dict:
+                resume: bool, progress: bool = True, handoff: Path | None = None, handoff_fraction: float = 0.5) -> dict:
+    """Train (or resume) one operator's skill into OUT/<operator>/ and write its manifest.
+
+    With `handoff` (a pool from `sicdsl handoff`), `handoff_fraction` of the episodes start from the states
+    where chained skills invoked this operator; the pool's hash and size go into the manifest.
+    """
     from sicdsl.learning.ddpg_her import DDPGHERConfig, Trainer
     from sicdsl.runtime.env import make_env
 
@@ -137,9 +142,21 @@ def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, ou
     cfg = parse_overrides(overrides, cfg)
     meta = skill_metadata(checked, op_name)
     env_seeds = iter(range(seed * 1000, seed * 1000 + 10_000))
+    pool, handoff_info = None, None
+    if handoff is not None:
+        from compilers.dmc.handoff import load_pool
+
+        _, states = load_pool(handoff, checked.spec_hash())
+        pool = [h for h in states if h.operator == op_name]
+        if not pool:
+            raise SkillSetError(f"hand-off pool {handoff} holds no state where `{op_name}` was invoked")
+        handoff_info = {"pool": str(handoff), "pool_sha256": hashlib.sha256(Path(handoff).read_bytes()).hexdigest()[:16],
+                        "states": len(pool), "fraction": handoff_fraction,
+                        "tasks": sorted({h.task for h in pool})}
 
     def env_fn():
-        return make_env(spec_path, skill=op_name, seed=next(env_seeds), fluents_in_info=False, checked=checked)
+        return make_env(spec_path, skill=op_name, seed=next(env_seeds), fluents_in_info=False, checked=checked,
+                        handoff=pool, handoff_fraction=handoff_fraction)
 
     t0 = time.time()
     trainer = Trainer(env_fn, cfg, out / op_name, meta, resume=resume, progress=progress, name=op_name)
@@ -152,7 +169,19 @@ def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, ou
         "final_success": summary.get("final_success"), "wall_s": summary.get("wall_s", time.time() - t0),
         "config": dataclasses.asdict(cfg), "obs_dim": meta["obs_dim"], "goal_dim": meta["goal_dim"],
     }
-    (out / op_name / "manifest.json").write_text(json.dumps(manifest, indent=1, default=str))
+    prev = out / op_name / "manifest.json"
+    history = []
+    if resume and prev.exists():
+        try:
+            old = json.loads(prev.read_text())
+            history = old.get("history", []) + [{k: old.get(k) for k in ("command", "steps", "t80", "final_success", "handoff")}]
+        except json.JSONDecodeError:
+            history = []
+    if handoff_info is not None:
+        manifest["handoff"] = handoff_info
+    if history:
+        manifest["history"] = history  # the earlier legs of a resumed run, oldest first
+    prev.write_text(json.dumps(manifest, indent=1, default=str))
     return manifest
 
 

@@ -125,8 +125,14 @@ class SicEnv(gym.Env):
 
 
 def make_env(spec: str | Path, skill: str | None = None, task: str | None = None, seed: int | None = None,
-             fluents_in_info: bool = True, checked=None) -> SicEnv:
-    """A Gymnasium env for operator `skill` (trained on its training tasks) or for `task`."""
+             fluents_in_info: bool = True, checked=None, handoff: list | None = None,
+             handoff_fraction: float = 0.5, skill_tasks: list[str] | None = None) -> SicEnv:
+    """A Gymnasium env for operator `skill` (trained on its training tasks) or for `task`.
+
+    `handoff` (HandoffState records, compilers/dmc/handoff.py) makes a `handoff_fraction` of a skill's episodes
+    start where chained skills invoked it. `skill_tasks` samples a skill's starts along the plans of these tasks
+    instead of its training tasks (to measure how it generalises to them).
+    """
     from sicdsl.language.checker import check_spec
 
     if (skill is None) == (task is None):
@@ -138,7 +144,8 @@ def make_env(spec: str | Path, skill: str | None = None, task: str | None = None
             from sicdsl.diagnostics import did_you_mean
 
             raise KeyError(f"no operator `{skill}` in {checked.path}{did_you_mean(skill, checked.domain.operators)}")
-        t = SkillTask(checked, skill, random=rs)
+        t = SkillTask(checked, skill, random=rs, handoff=handoff, handoff_fraction=handoff_fraction,
+                      tasks=skill_tasks)
     else:
         if task not in checked.domain.tasks:
             from sicdsl.diagnostics import did_you_mean

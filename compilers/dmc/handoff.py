@@ -1,0 +1,121 @@
+"""Hand-off states: the physical states a skill is invoked from when it runs inside a chain.
+
+A skill trained only on L⁻¹ samples of its preconditions meets other states in a chain: Reach after StackOn
+starts with the fingers open right above the cube just placed, never 15 cm clear of every cube as the init
+sampler puts it. A hand-off pool records, for every skill invocation of chained episodes, the full MuJoCo
+integration state (`mj_getState`), the goal positions and the ground action, so that training can start
+episodes from them (`SkillTask(..., handoff=...)`, `sicdsl train --handoff POOL`).
+
+The pool is one `.npz` (no pickles): a JSON header (format, spec hash, and per record its task, action and
+where it came from) and one state and goal array per record.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import tempfile
+import zipfile
+from dataclasses import dataclass
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from sicdsl.errors import SicError
+
+POOL_FORMAT = "sicdsl-handoff-1"
+STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+
+class HandoffError(SicError):
+    """A hand-off pool that cannot be read or does not fit the spec."""
+
+
+@dataclass
+class HandoffState:
+    """One skill invocation: the scene's task, the ground action, and the physics and goals at that instant."""
+
+    task: str
+    action: tuple[str, ...]
+    state: np.ndarray  # mj_getState(..., mjSTATE_INTEGRATION)
+    goals: np.ndarray  # (E, 3) goal position of every entity, nan for the gripper
+    source: str = ""   # e.g. "InTowerOfTwo episode 3, step 2 of its plan"
+
+    @property
+    def operator(self) -> str:
+        return self.action[0]
+
+
+def capture(rt, action: tuple[str, ...], source: str = "") -> HandoffState:
+    """The state of scene runtime `rt` as `action`'s skill is about to act."""
+    m, d = rt.physics.model.ptr, rt.physics.data.ptr
+    state = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
+    mujoco.mj_getState(m, d, state, STATE_SPEC)
+    return HandoffState(rt.task.name, tuple(action), state, np.array(rt.goals, dtype=float), source)
+
+
+def restore(rt, hs: HandoffState) -> None:
+    """Put scene runtime `rt` (of the same task) into hand-off state `hs`, goals included."""
+    m = rt.physics.model.ptr
+    size = mujoco.mj_stateSize(m, STATE_SPEC)
+    if hs.task != rt.task.name or hs.state.shape != (size,) or hs.goals.shape != rt.goals.shape:
+        raise HandoffError(f"hand-off state from {hs.source or hs.task} does not fit the scene of task `{rt.task.name}`")
+    with rt.physics.reset_context():
+        mujoco.mj_setState(m, rt.physics.data.ptr, hs.state, STATE_SPEC)
+        rt.goals = hs.goals.copy()
+        for b, site in zip(rt.idx.bodies, rt.idx.goal_sites):
+            g = hs.goals[rt.idx.entity[b.name]]
+            if np.all(np.isfinite(g)):
+                m.site_pos[site] = g
+    rt.placement = None
+
+
+def save_pool(path: str | os.PathLike, states: list[HandoffState], spec_hash: str, info: dict | None = None) -> Path:
+    """Write a pool atomically (a temporary file renamed over `path`)."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    header = {"format": POOL_FORMAT, "spec_hash": spec_hash, "info": info or {},
+              "records": [{"task": s.task, "action": list(s.action), "source": s.source} for s in states]}
+    arrays = {"header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)}
+    for i, s in enumerate(states):
+        arrays[f"state_{i}"] = s.state
+        arrays[f"goals_{i}"] = s.goals
+    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
+    os.close(fd)
+    try:
+        with open(tmp, "wb") as f:
+            np.savez_compressed(f, **arrays)
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; a pool is an ordinary file
+        os.replace(tmp, path)
+    finally:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+    return path
+
+
+def load_pool(path: str | os.PathLike, spec_hash: str | None = None) -> tuple[dict, list[HandoffState]]:
+    """(header, states) of a pool; HandoffError naming the cause for a missing, corrupt or foreign file."""
+    path = Path(path)
+    if not path.exists():
+        raise HandoffError(f"hand-off pool {path} does not exist (collect one with `sicdsl handoff`)")
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            header = json.loads(bytes(z["header"]).decode())
+            if header.get("format") != POOL_FORMAT:
+                raise HandoffError(f"{path} is not a sicdsl hand-off pool (format {header.get('format')!r})")
+            states = [HandoffState(r["task"], tuple(r["action"]), np.array(z[f"state_{i}"]), np.array(z[f"goals_{i}"]),
+                                   r.get("source", "")) for i, r in enumerate(header["records"])]
+    except HandoffError:
+        raise
+    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile, json.JSONDecodeError) as e:
+        raise HandoffError(f"hand-off pool {path} is corrupt or truncated: {type(e).__name__}: {e}") from None
+    if spec_hash is not None and header.get("spec_hash") != spec_hash:
+        raise HandoffError(f"hand-off pool {path} was collected with another revision of the spec "
+                           f"(spec hash {header.get('spec_hash')}, this spec {spec_hash}); collect it again")
+    return header, states
+
+
+__all__ = ["HandoffState", "HandoffError", "capture", "restore", "save_pool", "load_pool", "POOL_FORMAT"]

@@ -220,6 +220,7 @@ class Operator(Node):
     train_on: list[str] = []
     context: list[ContextSlot] = []
     config: list[Prop] = []
+    frame: str | None = None  # "o.goal": the skill's observation and goal positions are relative to this point
     mode: Mode = "define"
     clause_spans: dict[str, Span] = {}
 

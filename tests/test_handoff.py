@@ -68,14 +68,13 @@ def test_restore_reproduces_the_trajectory(checked, pool):
 def test_pool_round_trip_and_errors(checked, pool, tmp_path):
     states, _ = pool
     p = save_pool(tmp_path / "pool.npz", states, checked.spec_hash(), {"note": "test"})
-    header, back = load_pool(p, checked.spec_hash())
-    assert header["info"] == {"note": "test"}
-    assert [(h.task, h.action, h.source) for h in back] == [(h.task, h.action, h.source) for h in states]
+    header, back = load_pool(p)
+    assert header["info"] == {"note": "test"} and header["spec_hash"] == checked.spec_hash()
+    assert [(h.task, h.action, h.source, h.scene) for h in back] == [(h.task, h.action, h.source, h.scene) for h in states]
+    assert all(h.scene == SceneRuntime(checked, TASK).scene_hash for h in back)
     for x, y in zip(back, states):
         np.testing.assert_array_equal(x.state, y.state)
         np.testing.assert_array_equal(x.goals, y.goals)
-    with pytest.raises(HandoffError, match="another revision of the spec"):
-        load_pool(p, "0" * 16)
     with pytest.raises(HandoffError, match="does not exist"):
         load_pool(tmp_path / "missing.npz")
     bad = tmp_path / "bad.npz"
@@ -88,10 +87,23 @@ def test_pool_round_trip_and_errors(checked, pool, tmp_path):
         load_pool(other)
 
 
-def test_restore_refuses_another_scene(checked, pool):
+def test_restore_refuses_another_scene(checked, pool, tmp_path):
     states, _ = pool
     with pytest.raises(HandoffError, match="does not fit the scene"):
         restore(SceneRuntime(checked, "InTowerOfThree"), states[0])
+    # a spec that only changes an operator compiles the same scene: its skills can use the pool
+    other = tmp_path / "frame.sic"
+    other.write_text(f'import "{checked.path}"\nextend operator StackOn(g: gripper, o: cube) {{\n  frame: o.goal\n}}\n')
+    from sicdsl.language.checker import check_spec
+
+    c2 = check_spec(other)
+    assert c2.spec_hash() != checked.spec_hash()
+    SkillTask(c2, "StackOn", handoff=states, handoff_fraction=1.0).initialize_episode()
+    # a changed scene (heavier cubes) is refused with the cause
+    heavy = tmp_path / "heavy.sic"
+    heavy.write_text(f'import "{checked.path}"\nextend type cube {{\n  mass = 0.5 kg\n}}\n')
+    with pytest.raises(HandoffError, match="another scene"):
+        SkillTask(check_spec(heavy), "StackOn", handoff=states, handoff_fraction=1.0)
 
 
 @pytest.mark.parametrize("fraction", [0.0, 1.0])
@@ -133,7 +145,7 @@ def test_cli_handoff_then_train(tmp_path, capsys, blocks_path, checked):
     """`sicdsl handoff` on the shipped skills writes a pool; `sicdsl train --handoff` records it in the manifest."""
     pool_path = tmp_path / "pool.npz"
     assert main(["handoff", str(blocks_path), "--out", str(pool_path), "--episodes", "1", "--open-loop"]) == 0
-    header, states = load_pool(pool_path, checked.spec_hash())
+    header, states = load_pool(pool_path)
     assert states and header["info"]["tasks"] == [TASK] and header["info"]["mode"] == "open"
     assert all(h.task == TASK for h in states)
     out = tmp_path / "run"

@@ -19,6 +19,10 @@ A predicate overrides ε, frame and span with `with { tol = 3 cm  frame = "absol
 and the radius a ball's desired offsets are drawn from with `spread` (default r - ε; `spread = 0 cm`
 asks for the centre itself, e.g. a goal position that a stack needs exactly; spread + ε must not exceed r).
 Negative effects implied by a positive one (close_to excludes away_from) get no slice.
+
+An operator's `frame: o.goal` makes absolute slices relative to that point (achieved a - o.goal, desired
+goal - o.goal), as its observation is: a stack onto a two-cube tower then looks like one onto a single cube.
+Heights stay heights above the table.
 """
 
 from __future__ import annotations
@@ -65,7 +69,8 @@ def _prop(pred: ir.Predicate, name: str):
 class GoalEncoding:
     """The goal vector of a set of ground literals in one scene."""
 
-    def __init__(self, domain: ir.Domain, literals: list[tuple[str, tuple[str, ...], bool]], idx: SceneIndex):
+    def __init__(self, domain: ir.Domain, literals: list[tuple[str, tuple[str, ...], bool]], idx: SceneIndex,
+                 origin: tuple[str, str] | None = None):
         self.idx = idx
         self.slices: list[GoalSlice] = []
         self.masks: list[np.ndarray] = []
@@ -97,6 +102,8 @@ class GoalEncoding:
                 self.slices.append(sl)
                 start += sl.dim
         self.dim = start
+        # (entity, attr) of the frame's origin: its row of the snapshot's points
+        self.origin_row = row(G.Point(*origin)) if origin is not None else None
         self.tols = np.array([s.tol for s in self.slices])
         self._contact_masks = np.array(self.masks, dtype=bool).reshape(len(self.masks), idx.n_parts, idx.n_parts)
 
@@ -148,6 +155,8 @@ class GoalEncoding:
                 out[k:k + 3] = s.points[sl.rows[0]] - s.points[sl.rows[1]]
             elif sl.kind == "abs_ball":
                 out[k:k + 3] = s.points[sl.rows[0]]
+                if self.origin_row is not None:
+                    out[k:k + 3] -= s.points[self.origin_row]
             elif sl.kind == "height":
                 out[k] = s.points[sl.rows[0], 2]
             elif sl.kind == "scalar":
@@ -164,7 +173,7 @@ class GoalEncoding:
             k = sl.start
             if sl.kind in ("rel_ball", "abs_ball"):
                 off = _in_ball(rng, sl.radius)
-                out[k:k + 3] = off + (s.points[sl.rows[1]] if sl.kind == "abs_ball" else 0.0)
+                out[k:k + 3] = off + (self._abs(s, sl.rows[1]) if sl.kind == "abs_ball" else 0.0)
             elif sl.kind == "rel_shell":
                 d = rng.normal(size=3)
                 d[2] = abs(d[2])  # away upwards: below the table is no place for a gripper
@@ -181,7 +190,7 @@ class GoalEncoding:
         for sl in self.slices:
             k = sl.start
             if sl.kind in ("rel_ball", "abs_ball"):
-                out[k:k + 3] = s.points[sl.rows[1]] if sl.kind == "abs_ball" else 0.0
+                out[k:k + 3] = self._abs(s, sl.rows[1]) if sl.kind == "abs_ball" else 0.0
             elif sl.kind == "rel_shell":
                 out[k:k + 3] = np.array([0.0, 0.0, 0.5 * (sl.lo + sl.hi)])
             elif sl.kind in ("height", "scalar"):
@@ -189,6 +198,10 @@ class GoalEncoding:
             else:
                 out[k] = sl.lo
         return out
+
+    def _abs(self, s: Snapshot, r: int) -> np.ndarray:
+        """Point row `r` in the frame (absolute without one)."""
+        return s.points[r] - s.points[self.origin_row] if self.origin_row is not None else s.points[r]
 
     def compute_reward(self, achieved: np.ndarray, desired: np.ndarray, info=None) -> np.ndarray:
         """0 where every slice of `achieved` is within its ε of `desired`, else -1. Vectorised, pure."""

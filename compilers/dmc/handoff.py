@@ -6,8 +6,10 @@ sampler puts it. A hand-off pool records, for every skill invocation of chained 
 integration state (`mj_getState`), the goal positions and the ground action, so that training can start
 episodes from them (`SkillTask(..., handoff=...)`, `sicdsl train --handoff POOL`).
 
-The pool is one `.npz` (no pickles): a JSON header (format, spec hash, and per record its task, action and
-where it came from) and one state and goal array per record.
+The pool is one `.npz` (no pickles): a JSON header (format, the spec hash it was collected with, and per
+record its task, the hash of that task's compiled scene, the action and where it came from) and one state
+and goal array per record. A state fits any spec whose task compiles to the same scene (a spec that only
+changes an operator, say), so restoring checks the scene hash, not the spec hash.
 """
 
 from __future__ import annotations
@@ -40,7 +42,8 @@ class HandoffState:
     action: tuple[str, ...]
     state: np.ndarray  # mj_getState(..., mjSTATE_INTEGRATION)
     goals: np.ndarray  # (E, 3) goal position of every entity, nan for the gripper
-    source: str = ""   # e.g. "InTowerOfTwo episode 3, step 2 of its plan"
+    source: str = ""   # e.g. "InTowerOfTwo episode seed 100003, 58 env steps in"
+    scene: str = ""    # SceneRuntime.scene_hash of the task's compiled scene
 
     @property
     def operator(self) -> str:
@@ -52,15 +55,17 @@ def capture(rt, action: tuple[str, ...], source: str = "") -> HandoffState:
     m, d = rt.physics.model.ptr, rt.physics.data.ptr
     state = np.empty(mujoco.mj_stateSize(m, STATE_SPEC))
     mujoco.mj_getState(m, d, state, STATE_SPEC)
-    return HandoffState(rt.task.name, tuple(action), state, np.array(rt.goals, dtype=float), source)
+    return HandoffState(rt.task.name, tuple(action), state, np.array(rt.goals, dtype=float), source, rt.scene_hash)
 
 
 def restore(rt, hs: HandoffState) -> None:
     """Put scene runtime `rt` (of the same task) into hand-off state `hs`, goals included."""
     m = rt.physics.model.ptr
     size = mujoco.mj_stateSize(m, STATE_SPEC)
-    if hs.task != rt.task.name or hs.state.shape != (size,) or hs.goals.shape != rt.goals.shape:
-        raise HandoffError(f"hand-off state from {hs.source or hs.task} does not fit the scene of task `{rt.task.name}`")
+    if (hs.task != rt.task.name or hs.state.shape != (size,) or hs.goals.shape != rt.goals.shape
+            or (hs.scene and hs.scene != rt.scene_hash)):
+        raise HandoffError(f"hand-off state from {hs.source or hs.task} does not fit the scene of task `{rt.task.name}`"
+                           + (" (its scene changed since the pool was collected; collect it again)" if hs.task == rt.task.name else ""))
     with rt.physics.reset_context():
         mujoco.mj_setState(m, rt.physics.data.ptr, hs.state, STATE_SPEC)
         rt.goals = hs.goals.copy()
@@ -76,7 +81,7 @@ def save_pool(path: str | os.PathLike, states: list[HandoffState], spec_hash: st
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     header = {"format": POOL_FORMAT, "spec_hash": spec_hash, "info": info or {},
-              "records": [{"task": s.task, "action": list(s.action), "source": s.source} for s in states]}
+              "records": [{"task": s.task, "action": list(s.action), "source": s.source, "scene": s.scene} for s in states]}
     arrays = {"header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)}
     for i, s in enumerate(states):
         arrays[f"state_{i}"] = s.state
@@ -96,8 +101,8 @@ def save_pool(path: str | os.PathLike, states: list[HandoffState], spec_hash: st
     return path
 
 
-def load_pool(path: str | os.PathLike, spec_hash: str | None = None) -> tuple[dict, list[HandoffState]]:
-    """(header, states) of a pool; HandoffError naming the cause for a missing, corrupt or foreign file."""
+def load_pool(path: str | os.PathLike) -> tuple[dict, list[HandoffState]]:
+    """(header, states) of a pool; HandoffError naming the cause for a missing or corrupt file."""
     path = Path(path)
     if not path.exists():
         raise HandoffError(f"hand-off pool {path} does not exist (collect one with `sicdsl handoff`)")
@@ -107,14 +112,11 @@ def load_pool(path: str | os.PathLike, spec_hash: str | None = None) -> tuple[di
             if header.get("format") != POOL_FORMAT:
                 raise HandoffError(f"{path} is not a sicdsl hand-off pool (format {header.get('format')!r})")
             states = [HandoffState(r["task"], tuple(r["action"]), np.array(z[f"state_{i}"]), np.array(z[f"goals_{i}"]),
-                                   r.get("source", "")) for i, r in enumerate(header["records"])]
+                                   r.get("source", ""), r.get("scene", "")) for i, r in enumerate(header["records"])]
     except HandoffError:
         raise
     except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile, json.JSONDecodeError) as e:
         raise HandoffError(f"hand-off pool {path} is corrupt or truncated: {type(e).__name__}: {e}") from None
-    if spec_hash is not None and header.get("spec_hash") != spec_hash:
-        raise HandoffError(f"hand-off pool {path} was collected with another revision of the spec "
-                           f"(spec hash {header.get('spec_hash')}, this spec {spec_hash}); collect it again")
     return header, states
 
 

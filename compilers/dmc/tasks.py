@@ -61,6 +61,16 @@ class SceneRuntime:
         self.goals = np.full((len(self.idx.names), 3), np.nan)
         self.placement: Placement | None = None
 
+    @property
+    def scene_hash(self) -> str:
+        """Hash of the compiled scene (its MJCF without the model's name): what a recorded physics state fits."""
+        if getattr(self, "_scene_hash", None) is None:
+            import hashlib
+
+            xml = self.mjcf_model.to_xml_string().replace(f'model="{self.mjcf_model.model}"', "", 1)
+            self._scene_hash = hashlib.sha256(xml.encode()).hexdigest()[:16]
+        return self._scene_hash
+
     def set_goals(self, placement: Placement) -> None:
         self.placement = placement
         self.goals = self.sampler.goals_array(placement.goals)
@@ -161,8 +171,20 @@ def episode_steps(checked, op: ir.Operator | None = None) -> int:
     return int(checked.setting("episode_steps", DEFAULT_EPISODE_STEPS))
 
 
+def frame_origin(op: ir.Operator, binding: dict[str, str]) -> tuple[str, str] | None:
+    """(object, attribute) of the operator's `frame:` point under `binding`, or None."""
+    if op.frame is None:
+        return None
+    var, _, attr = op.frame.partition(".")
+    return binding[var], attr
+
+
 class SkillView:
-    """What a skill sees: the gripper, its bound objects, and its context slots (zero-padded)."""
+    """What a skill sees: the gripper, its bound objects, and its context slots (zero-padded).
+
+    With the operator's `frame: o.goal`, every position (the gripper's, each object's) is relative to that
+    point; velocities, rotations and object-minus-gripper vectors do not depend on the frame.
+    """
 
     def __init__(self, op: ir.Operator):
         self.op = op
@@ -199,7 +221,17 @@ class SkillView:
         return out
 
     def observation(self, rt: SceneRuntime, binding: dict[str, str], s) -> np.ndarray:
-        return write_obs(s, self.entities(rt, binding, s), np.empty(self.obs_dim))
+        ents = self.entities(rt, binding, s)
+        out = write_obs(s, ents, np.empty(self.obs_dim))
+        origin = frame_origin(self.op, binding)
+        if origin is not None:
+            o = s.point(rt.idx.entity[origin[0]], origin[1])
+            out[0:3] -= o
+            for i, e in enumerate(ents):
+                if e >= 0:
+                    k = GRIPPER_OBS + OBJECT_OBS * i
+                    out[k:k + 3] -= o
+        return out
 
 
 class SkillTask(base.Task):
@@ -230,6 +262,10 @@ class SkillTask(base.Task):
         for task_name in [st.task for st in self.starts] + [h.task for h in self.handoff]:
             if task_name not in self.runtimes:
                 self.runtimes[task_name] = SceneRuntime(checked, task_name)
+        for h in self.handoff:
+            if h.scene and h.scene != self.runtimes[h.task].scene_hash:
+                raise HandoffError(f"hand-off state from {h.source or h.task} was recorded in another scene of task "
+                                   f"`{h.task}` (scene hash {h.scene}, now {self.runtimes[h.task].scene_hash}); collect the pool again")
         self.view = SkillView(self.op)
         self.episode_steps = episode_steps(checked, self.op)
         first = self.starts[0]
@@ -247,7 +283,8 @@ class SkillTask(base.Task):
         return self.rt.physics
 
     def _encoding(self, st: SkillStart) -> GoalEncoding:
-        return GoalEncoding(self.checked.domain, effect_literals(self.op, st.binding), self.runtimes[st.task].idx)
+        return GoalEncoding(self.checked.domain, effect_literals(self.op, st.binding), self.runtimes[st.task].idx,
+                            origin=frame_origin(self.op, st.binding))
 
     def initialize_episode(self, physics=None) -> None:
         rng = self.random
@@ -371,5 +408,5 @@ def task_classes(checked) -> dict[str, type]:
     return out
 
 
-__all__ = ["SceneRuntime", "SkillTask", "EvalTask", "SkillView", "SkillStart", "skill_starts", "task_classes",
+__all__ = ["SceneRuntime", "SkillTask", "frame_origin", "EvalTask", "SkillView", "SkillStart", "skill_starts", "task_classes",
            "environment", "effect_literals", "fluent_str", "episode_steps", "CONTROL_DT"]

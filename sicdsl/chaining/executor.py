@@ -21,7 +21,7 @@ from typing import Callable, Literal, Protocol
 import numpy as np
 
 from compilers.dmc.encoding import GoalEncoding
-from compilers.dmc.tasks import EvalTask, SkillView, effect_literals, episode_steps
+from compilers.dmc.tasks import EvalTask, SkillView, effect_literals, episode_steps, frame_origin
 from sicdsl.language import formulas as F
 from sicdsl.language.formatter import format_formula
 from sicdsl.planning import PlanningError, plan_task
@@ -124,7 +124,7 @@ class SkillRunner:
         binding = F.binding_of(op, action)
         lits = effect_literals(op, binding)
         view = self.views[op.name]
-        enc = GoalEncoding(self.domain, lits, self.rt.idx)
+        enc = GoalEncoding(self.domain, lits, self.rt.idx, origin=frame_origin(op, binding))
         s = self.rt.snap()  # one snapshot per step serves the goal test, the effects and the next observation
         desired = enc.nominal_desired(s)
         budget = episode_steps(self.checked, op)

@@ -350,7 +350,23 @@ class Checker:
                                 self.err(f"`{a}` is not a parameter of `{op.name}`", s.span)
                 if s.max < 1:
                     self.err("a context slot needs `max` of at least 1", s.span)
+            if op.frame is not None:
+                self.check_frame(op, env)
             self.check_mutex(op, env)
+
+    def check_frame(self, op: ir.Operator, env: dict) -> None:
+        """`frame: o.goal`: a bound object's goal, the one point that stays put while the skill acts."""
+        span = op.clause_spans.get("frame", op.span)
+        if "frame_repeat" in op.clause_spans:
+            self.err(f"operator `{op.name}` has more than one `frame:` clause", op.clause_spans["frame_repeat"])
+        var, _, attr = op.frame.partition(".")
+        if var not in env:
+            self.err(f"`{var}` is not a parameter of `{op.name}`", span)
+        elif env[var] == "gripper":
+            self.err("the frame is a bound object's goal, not the gripper", span)
+        elif attr != "goal":
+            self.err(f"`frame: {var}.{attr}`: only `{var}.goal` can be a frame (a point that does not move while the skill "
+                     "acts, so that positions relative to it still tell where things are)", span)
 
     def ground_constraints(self, atom: ir.Atom) -> list[G.Constraint] | None:
         pred = self.d.predicates.get(atom.pred)

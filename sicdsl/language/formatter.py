@@ -175,6 +175,8 @@ def _emit_item(out: _Out, it):
             out.add(1, "config {", ir.Span(line=cs.line, end_line=cs.line) if cs else None)
             _props(out, 2, it.config)
             out.add(1, "}", _closer(cs) if cs else None)
+        if it.frame:
+            out.add(1, f"frame: {it.frame}", it.clause_spans.get("frame"))
         out.add(0, "}", _closer(it.span))
     elif isinstance(it, ir.Task):
         cs = it.clause_spans

@@ -224,6 +224,9 @@ class ToIR(Transformer):
     def config_clause(self, meta, c):
         return ("config", self.sp(meta), list(c))
 
+    def frame_clause(self, meta, c):
+        return ("frame", self.sp(meta), f"{c[0]}.{c[1]}")
+
     def context_clause(self, meta, c):
         return ("context", self.sp(meta), list(c))
 
@@ -244,7 +247,12 @@ class ToIR(Transformer):
         fields: dict = {"pre": [], "eff": [], "train_on": [], "context": [], "config": []}
         spans = {}
         for key, span, value in clauses:
-            fields[key] = fields[key] + value
+            if key == "frame":
+                fields[key] = value  # the last one counts; the checker reports a repeat
+                if key in spans:
+                    spans["frame_repeat"] = span
+            else:
+                fields[key] = fields[key] + value
             spans.setdefault(key, span)
         return ir.Operator(mode=mode or "define", name=str(name), params=params or [], span=self.sp(meta), clause_spans=spans, **fields)
 

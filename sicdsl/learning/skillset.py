@@ -146,7 +146,7 @@ def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, ou
     if handoff is not None:
         from compilers.dmc.handoff import load_pool
 
-        _, states = load_pool(handoff, checked.spec_hash())
+        _, states = load_pool(handoff)
         pool = [h for h in states if h.operator == op_name]
         if not pool:
             raise SkillSetError(f"hand-off pool {handoff} holds no state where `{op_name}` was invoked")

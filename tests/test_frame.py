@@ -1,0 +1,86 @@
+"""`frame: o.goal`: a skill that observes positions relative to the goal of the object it places."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import sicdsl
+from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS
+from sicdsl.chaining.executor import SkillRunner
+from sicdsl.language.checker import check_spec
+from sicdsl.learning.skillset import skill_hash
+
+SPECS = __import__("pathlib").Path(__file__).resolve().parents[1] / "specs"
+
+
+@pytest.fixture(scope="module")
+def framed():
+    return check_spec(SPECS / "blocks_goalframe.sic")
+
+
+def _top_start_env(spec, checked, tasks):
+    env = sicdsl.make_env(spec, skill="StackOn", seed=0, checked=checked, skill_tasks=tasks)
+    env.task.starts = [env.task.starts[-1]]  # the top cube of the tower
+    return env
+
+
+@pytest.mark.parametrize("tasks", [None, ["InTowerOfThree"]], ids=["two-tower top", "three-tower top"])
+def test_positions_are_relative_to_the_goal(framed, checked, tasks):
+    env = _top_start_env(SPECS / "blocks_goalframe.sic", framed, tasks)
+    plain = _top_start_env(SPECS / "blocks.sic", checked, tasks)
+    o, _ = env.reset(seed=4)
+    p, _ = plain.reset(seed=4)  # the same sampler stream: the same scene
+    rt = env.task.rt
+    goal = rt.goals[rt.idx.entity[env.task.start.action[2]]]
+    np.testing.assert_allclose(p["desired_goal"][:3], goal)
+    np.testing.assert_allclose(o["desired_goal"][:3], 0.0)  # the goal is the origin, whatever its height
+    np.testing.assert_allclose(o["achieved_goal"][:3], p["achieved_goal"][:3] - goal)
+    np.testing.assert_array_equal(o["achieved_goal"][3:], p["achieved_goal"][3:])
+    ob, pb = o["observation"], p["observation"]
+    np.testing.assert_allclose(ob[0:3], pb[0:3] - goal)
+    np.testing.assert_array_equal(ob[3:GRIPPER_OBS], pb[3:GRIPPER_OBS])
+    for i in range(3):  # o, then the two `below` slots (the second is empty on a tower)
+        k = GRIPPER_OBS + OBJECT_OBS * i
+        if not pb[k:k + OBJECT_OBS].any():
+            assert not ob[k:k + OBJECT_OBS].any()  # an empty slot stays zeros
+            continue
+        np.testing.assert_allclose(ob[k:k + 3], pb[k:k + 3] - goal)
+        np.testing.assert_array_equal(ob[k + 3:k + OBJECT_OBS], pb[k + 3:k + OBJECT_OBS])
+    # rewards agree: the frame moves achieved and desired alike
+    assert env.compute_reward(o["achieved_goal"], o["desired_goal"]) == plain.compute_reward(p["achieved_goal"], p["desired_goal"])
+
+
+def test_the_below_cube_sits_where_it_does_on_a_two_cube_tower(framed):
+    """In the goal's frame the cube below the top of a three-cube tower is 5 cm down, as on a two-cube tower."""
+    for tasks in (None, ["InTowerOfThree"]):
+        env = _top_start_env(SPECS / "blocks_goalframe.sic", framed, tasks)
+        o, _ = env.reset(seed=2)
+        k = GRIPPER_OBS + OBJECT_OBS  # first `below` slot
+        assert o["observation"][k + 2] == pytest.approx(-0.05, abs=0.01)
+
+
+def test_the_executor_asks_for_the_goal_in_the_frame(framed):
+    env = _top_start_env(SPECS / "blocks_goalframe.sic", framed, ["InTowerOfThree"])
+    env.reset(seed=3)
+    seen = []
+
+    class Hold:
+        def act(self, obs):
+            seen.append(obs)
+            return np.array([0.0, 0.0, 0.0, 0.0])
+
+    rt = env.task.rt
+    expected = env.task.view.observation(rt, env.task.start.binding, rt.snap())
+    runner = SkillRunner(framed, rt)
+    runner.run_skill(env.task.start.action, Hold(), max_steps=2)
+    np.testing.assert_allclose(seen[0]["desired_goal"][:3], 0.0)
+    np.testing.assert_allclose(seen[0]["observation"], expected)  # what training showed the skill
+    # the achieved position is the held cube's position in the frame, as its observation slot says
+    np.testing.assert_allclose(seen[0]["achieved_goal"][:3], seen[0]["observation"][GRIPPER_OBS:GRIPPER_OBS + 3])
+
+
+def test_frame_is_part_of_the_skill(framed, checked):
+    assert skill_hash(framed, "StackOn") != skill_hash(checked, "StackOn")
+    for op in ("Reach", "LiftUp"):  # untouched operators keep their skills
+        assert skill_hash(framed, op) == skill_hash(checked, op)

@@ -1,7 +1,8 @@
 """Table III of the paper with the shipped skills: success per task for SIC open-loop, SIC w/o Reach
-open-loop and closed-loop with re-planning; mean ± std over training seeds, 20 episodes each.
+open-loop and closed-loop with re-planning (and both with the goal-frame StackOn of
+specs/blocks_goalframe.sic); mean ± std over training seeds, 20 episodes each.
 
-    .venv/bin/python bench/table3.py [--episodes 20] [--out bench/results/table3.json]
+    .venv/bin/python bench/table3.py [--episodes 20] [--rows ROW...] [--out bench/results/table3.json]
 
 Runs `sicdsl eval` for each row and task and prints one JSON object (also written to --out).
 """
@@ -21,6 +22,9 @@ ROWS = {
     "SIC (open loop)": ("specs/blocks.sic", "sicdsl/skills/blocks", ["--open-loop"]),
     "SIC w/o Reach (open loop)": ("specs/blocks_no_reach.sic", "sicdsl/skills/blocks_no_reach", ["--open-loop"]),
     "closed loop with re-planning": ("specs/blocks.sic", "sicdsl/skills/blocks", []),
+    # StackOn observing in its goal's frame (specs/blocks_goalframe.sic); Reach and LiftUp are blocks' skills
+    "goal-frame StackOn (open loop)": ("specs/blocks_goalframe.sic", "sicdsl/skills/blocks_goalframe", ["--open-loop"]),
+    "goal-frame StackOn, closed loop": ("specs/blocks_goalframe.sic", "sicdsl/skills/blocks_goalframe", []),
 }
 PAPER = {"SIC (open loop)": [90.0, 68.0, 64.0, 54.0], "SIC w/o Reach (open loop)": [95.0, 85.0, 77.0, 63.0]}
 

@@ -166,7 +166,7 @@ def handoff(spec: Path, /, out: Path, skills: Path | None = None, tasks: list[st
         spec: The .sic file.
         out: The pool to write (.npz).
         skills: The skill set that is chained (default: the shipped skills, default seed; a seed<N>/ directory picks one).
-        tasks: Tasks to run (default: the training tasks of the operators, so the skills keep generalising to the others).
+        tasks: Tasks to run (default: the operators' training tasks, so the evaluation tasks stay unseen).
         episodes: Episodes per task.
         open_loop: Follow the first plan (default: closed loop, which also records the states re-planning starts from).
         seed: First episode seed (default 100000, away from the evaluation's 0..).

@@ -80,7 +80,18 @@ def test_the_executor_asks_for_the_goal_in_the_frame(framed):
     np.testing.assert_allclose(seen[0]["achieved_goal"][:3], seen[0]["observation"][GRIPPER_OBS:GRIPPER_OBS + 3])
 
 
-def test_frame_is_part_of_the_skill(framed, checked):
+def test_frame_is_part_of_the_skill(checked, tmp_path):
+    only_frame = tmp_path / "frame.sic"
+    only_frame.write_text(f'import "{checked.path}"\nextend operator StackOn(g: gripper, o: cube) {{\n  frame: o.goal\n}}\n')
+    framed = check_spec(only_frame)
     assert skill_hash(framed, "StackOn") != skill_hash(checked, "StackOn")
     for op in ("Reach", "LiftUp"):  # untouched operators keep their skills
         assert skill_hash(framed, op) == skill_hash(checked, op)
+
+
+def test_goalframe_spec_lifts_higher(framed, checked):
+    """blocks_goalframe.sic asks LiftUp for 7-17 cm (12 cm in a chain), level with a two-cube tower's top."""
+    env = sicdsl.make_env(SPECS / "blocks_goalframe.sic", skill="LiftUp", seed=0, checked=framed)
+    height = next(s for s in env.task.encoding.slices if s.kind == "height")
+    assert (height.lo, height.hi) == pytest.approx((0.07, 0.17))
+    assert skill_hash(framed, "Reach") == skill_hash(checked, "Reach")  # Reach's skills are shared

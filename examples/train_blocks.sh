@@ -4,7 +4,9 @@
 #                                          *_STEPS to extend finished runs)
 # Stage 1 trains each skill from L⁻¹ samples of its initial set. Stage 2 (HANDOFF=1, the default) chains
 # the stage-1 skills on the training task (`sicdsl handoff`, 100 closed-loop episodes, seeds 100000..),
-# records where each skill is invoked, and continues every skill with half of its episodes starting there.
+# records where each skill is invoked, and trains Reach and LiftUp afresh and StackOn on from 250k steps,
+# half of their episodes starting from the pool. GOALFRAME=1 then trains specs/blocks_goalframe.sic's
+# LiftUp and StackOn afresh with the same pools (its Reach is blocks' Reach: the same skill).
 # Full runs (checkpoints + replay buffers, needed by --resume) live in $SICDSL_RUNS (default ~/sicdsl-runs);
 # only policy.pt, manifest.json, progress.csv and learning_curve.png are copied into the package.
 set -euo pipefail
@@ -17,7 +19,7 @@ STACK_STEPS=${STACK_STEPS:-200000}
 NOREACH_LIFT_STEPS=${NOREACH_LIFT_STEPS:-40000}
 HANDOFF=${HANDOFF:-1}
 REACH_FT_STEPS=${REACH_FT_STEPS:-15000}
-LIFT_FT_STEPS=${LIFT_FT_STEPS:-70000}
+LIFT_FT_STEPS=${LIFT_FT_STEPS:-50000}
 STACK_FT_STEPS=${STACK_FT_STEPS:-320000}
 ship() {  # ship SPEC_STEM SEED OPERATOR
   local src="$RUNS/$1/seed$2/$3" dst="sicdsl/skills/$1/seed$2/$3"
@@ -33,17 +35,32 @@ train() {  # train SPEC_STEM SEED OPERATOR STEPS [EXTRA ARGS...]
   $SIC train "specs/$1.sic" --skills "$3" --steps "$4" --seed "$2" --out "$out" --no-progress $resume "${@:5}"
   ship "$1" "$2" "$3"
 }
+handoff_trained() {  # handoff_trained RUN_DIR/OPERATOR: its manifest says it trained from a hand-off pool
+  [ -f "$1/manifest.json" ] && grep -q '"handoff"' "$1/manifest.json"
+}
+stage2() {  # stage2 SPEC_STEM SEED POOL: collect the pool from the stage-1 skills, then train from it
+  local out="$RUNS/$1/seed$2" pool="$3" h="--handoff $3 --handoff-fraction 0.5"
+  [ -f "$pool" ] || $SIC handoff specs/blocks.sic --skills "$RUNS/blocks/seed$2" --episodes 100 --out "$pool"
+  # Reach and LiftUp are trained afresh from the pool and L⁻¹ (once: later calls resume that run);
+  # StackOn (the expensive one) continues its stage-1 run
+  for op_steps in "Reach:$REACH_FT_STEPS" "LiftUp:$LIFT_FT_STEPS"; do
+    local op=${op_steps%%:*} steps=${op_steps##*:}
+    if handoff_trained "$out/$op"; then
+      train "$1" "$2" "$op" "$steps" $h
+    else
+      $SIC train "specs/$1.sic" --skills "$op" --steps "$steps" --seed "$2" --out "$out" --no-progress $h
+      ship "$1" "$2" "$op"
+    fi
+  done
+  train "$1" "$2" StackOn "$STACK_FT_STEPS" $h
+}
 for seed in "$@"; do
   [ "${NOREACH:-0}" = "1" ] && break  # only the no-Reach LiftUp below
   train blocks "$seed" Reach "$REACH_STEPS"
   train blocks "$seed" LiftUp "$LIFT_STEPS"
   train blocks "$seed" StackOn "$STACK_STEPS"
   [ "$HANDOFF" = "1" ] || continue
-  pool="$RUNS/pools/seed$seed.npz"
-  [ -f "$pool" ] || $SIC handoff specs/blocks.sic --skills "$RUNS/blocks/seed$seed" --episodes 100 --out "$pool"
-  train blocks "$seed" Reach "$REACH_FT_STEPS" --handoff "$pool" --handoff-fraction 0.5
-  train blocks "$seed" LiftUp "$LIFT_FT_STEPS" --handoff "$pool" --handoff-fraction 0.5
-  train blocks "$seed" StackOn "$STACK_FT_STEPS" --handoff "$pool" --handoff-fraction 0.5
+  stage2 blocks "$seed" "$RUNS/pools/seed$seed.npz"
 done
 # "SIC w/o Reach": only LiftUp changes (it starts wherever the gripper is); StackOn is the same operator,
 # so the blocks StackOn skill of the same seed is shared, not retrained.
@@ -52,5 +69,15 @@ if [ "${NOREACH:-0}" = "1" ]; then
     train blocks_no_reach "$seed" LiftUp "$NOREACH_LIFT_STEPS"
     mkdir -p "sicdsl/skills/blocks_no_reach/seed$seed/StackOn"
     cp sicdsl/skills/blocks/seed$seed/StackOn/* "sicdsl/skills/blocks_no_reach/seed$seed/StackOn/"
+  done
+fi
+# specs/blocks_goalframe.sic: StackOn in its goal's frame, LiftUp to 7-17 cm; Reach is shared with blocks.
+if [ "${GOALFRAME:-0}" = "1" ]; then
+  for seed in "$@"; do
+    h="--handoff $RUNS/pools/seed$seed.npz --handoff-fraction 0.5"
+    train blocks_goalframe "$seed" LiftUp "${GF_LIFT_STEPS:-50000}" $h
+    train blocks_goalframe "$seed" StackOn "${GF_STACK_STEPS:-200000}" $h
+    mkdir -p "sicdsl/skills/blocks_goalframe/seed$seed/Reach"
+    cp sicdsl/skills/blocks/seed$seed/Reach/* "sicdsl/skills/blocks_goalframe/seed$seed/Reach/"
   done
 fi

@@ -215,3 +215,51 @@ def test_write_scenes_gives_loadable_mjcf(checked, tmp_path):
     m = mujoco.MjModel.from_xml_path(str(tmp_path / "InTwoTower.xml"))
     assert m.nu == 5 and m.opt.timestep == pytest.approx(0.002)
     assert {m.body(i).name for i in range(m.nbody)} >= {"grip", "a", "b", "c", "d"}
+
+
+def test_canonical_cube_quat_removes_the_cubes_symmetries():
+    import mujoco
+
+    from compilers.dmc.state import CUBE_SYMMETRIES, canonical_cube_quat
+
+    q = np.empty(4)
+    rng = np.random.default_rng(0)
+    for axis in np.eye(3):
+        for angle in (np.pi / 2, np.pi, 3 * np.pi / 2):
+            mujoco.mju_axisAngle2Quat(q, axis, angle)
+            np.testing.assert_allclose(canonical_cube_quat(q), [1, 0, 0, 0], atol=1e-12)
+    for _ in range(50):
+        # a small turn is kept as it is; composed with any symmetry, the same small turn comes back
+        axis = rng.normal(size=3)
+        mujoco.mju_axisAngle2Quat(q, axis / np.linalg.norm(axis), rng.uniform(0, 0.6))
+        np.testing.assert_allclose(canonical_cube_quat(q), q if q[0] >= 0 else -q, atol=1e-12)
+        for s in CUBE_SYMMETRIES[rng.choice(len(CUBE_SYMMETRIES), 5)]:
+            qs = np.empty(4)
+            mujoco.mju_mulQuat(qs, q, s)
+            np.testing.assert_allclose(canonical_cube_quat(qs), q if q[0] >= 0 else -q, atol=1e-9)
+    # the result is always within 62.8° of upright (the cube's largest residual turn)
+    for _ in range(200):
+        r = rng.normal(size=4)
+        c = canonical_cube_quat(r / np.linalg.norm(r))
+        assert 2 * np.degrees(np.arccos(min(1.0, c[0]))) <= 62.81
+
+
+def test_a_cube_turned_by_a_symmetry_is_observed_unturned(runtimes):
+    """A skill placed a cube turned 90° about z: its observation reads as an unturned cube."""
+    import mujoco
+
+    from compilers.dmc.state import snapshot, write_obs
+
+    rt = runtimes("InTowerOfTwo")
+    i = rt.idx.free_qpos[0]
+    d = rt.physics.data.ptr
+    obs = []
+    for angle in (0.0, np.pi / 2):
+        q = np.empty(4)
+        mujoco.mju_axisAngle2Quat(q, np.array([0.0, 0.0, 1.0]), angle + 0.1)
+        d.qpos[i:i + 3] = (0.05, 0.0, 0.025)
+        d.qpos[i + 3:i + 7] = q
+        mujoco.mj_forward(rt.physics.model.ptr, d)
+        obs.append(write_obs(snapshot(rt.physics, rt.idx, rt.goals), [1], np.empty(GRIPPER_OBS + OBJECT_OBS)))
+    np.testing.assert_allclose(obs[1], obs[0], atol=1e-9)
+    np.testing.assert_allclose(obs[0][GRIPPER_OBS + 3:GRIPPER_OBS + 6], [0, 0, 0.1], atol=1e-9)

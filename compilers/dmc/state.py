@@ -132,9 +132,52 @@ def rotation_vectors(quat: np.ndarray) -> np.ndarray:
     return q[:, 1:] * scale[:, None]
 
 
+def _cube_symmetries() -> np.ndarray:
+    """The 48 unit quaternions of the cube's 24 rotational symmetries (each rotation as q and -q)."""
+    qs = []
+    for i in range(4):  # (±1, 0, 0, 0) and permutations
+        for sgn in (1.0, -1.0):
+            q = np.zeros(4)
+            q[i] = sgn
+            qs.append(q)
+    for signs in np.ndindex(2, 2, 2, 2):  # (±1/2, ±1/2, ±1/2, ±1/2)
+        qs.append(0.5 * np.array([1.0 if b == 0 else -1.0 for b in signs]))
+    r = 1.0 / np.sqrt(2.0)
+    for i in range(4):  # (±1/√2, ±1/√2, 0, 0) and permutations
+        for j in range(i + 1, 4):
+            for si in (1.0, -1.0):
+                for sj in (1.0, -1.0):
+                    q = np.zeros(4)
+                    q[i], q[j] = si * r, sj * r
+                    qs.append(q)
+    return np.array(qs)
+
+
+CUBE_SYMMETRIES = _cube_symmetries()
+_CONJ = np.array([1.0, -1.0, -1.0, -1.0])
+
+
+def canonical_cube_quat(q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+    """The orientation equivalent to `q` under the cube's symmetries that is closest to the identity.
+
+    A cube turned 90° about a face axis is the same cube: a skill should not see it as rotated. Right
+    multiplication rotates about the cube's own axes; the symmetry maximising |w| of the product is found
+    with one 48x4 product, since w(q ⊗ s) = (q.w, -q.x, -q.y, -q.z) · s.
+    """
+    w = CUBE_SYMMETRIES @ (q * _CONJ)
+    j = int(np.argmax(np.abs(w)))
+    out = np.empty(4) if out is None else out
+    mujoco.mju_mulQuat(out, q, CUBE_SYMMETRIES[j])
+    if out[0] < 0:
+        out *= -1.0
+    return out
+
+
 def write_obs(s: Snapshot, entities: list[int], out: np.ndarray) -> np.ndarray:
     """Gripper (10) then 15 numbers per entity into `out`; an entity of -1 is an empty slot (zeros).
 
+    A body's rotation is that of its orientation closest to upright under the cube's symmetries
+    (`canonical_cube_quat`): a cube a skill placed turned by 90° looks like one that was never turned.
     Slices of a preallocated array and mju_quat2Vel per body: cheaper than stacking arrays at this size.
     """
     out[0:3] = s.points[0]
@@ -143,13 +186,14 @@ def write_obs(s: Snapshot, entities: list[int], out: np.ndarray) -> np.ndarray:
     out[8:10] = s.finger_vel
     k = GRIPPER_OBS
     g = s.points[0]
+    q = np.empty(4)
     for e in entities:
         if e < 0:
             out[k:k + OBJECT_OBS] = 0.0
         else:
             p = s.points[e]
             out[k:k + 3] = p
-            mujoco.mju_quat2Vel(out[k + 3:k + 6], s.quat[e], 1.0)
+            mujoco.mju_quat2Vel(out[k + 3:k + 6], canonical_cube_quat(s.quat[e], q), 1.0)
             out[k + 6:k + 9] = s.vel[e]
             out[k + 9:k + 12] = s.angvel[e]
             out[k + 12:k + 15] = p - g
@@ -157,5 +201,5 @@ def write_obs(s: Snapshot, entities: list[int], out: np.ndarray) -> np.ndarray:
     return out
 
 
-__all__ = ["SceneIndex", "Snapshot", "snapshot", "write_obs", "rotation_vectors", "GRIPPER_OBS", "OBJECT_OBS",
+__all__ = ["SceneIndex", "Snapshot", "snapshot", "write_obs", "rotation_vectors", "canonical_cube_quat", "CUBE_SYMMETRIES", "GRIPPER_OBS", "OBJECT_OBS",
            "FINGER_RANGE"]

@@ -29,12 +29,36 @@ ROWS = {
 PAPER = {"SIC (open loop)": [90.0, 68.0, 64.0, 54.0], "SIC w/o Reach (open loop)": [95.0, 85.0, 77.0, 63.0]}
 
 
+def markdown(paths: list[Path]) -> str:
+    """The rows of result files as BENCHMARKS.md's table, then one line of detail per row and task."""
+    lines = ["| row | " + " | ".join(TASKS) + " | paper |", "|---|" + "---|" * (len(TASKS) + 1)]
+    detail = []
+    for p in paths:
+        for row, tasks in json.loads(p.read_text())["table"].items():
+            if "skipped" in tasks:
+                continue
+            cells = [f"{tasks[t]['success_mean']:.1f} ± {tasks[t]['success_std']:.1f} %" for t in TASKS]
+            paper = " / ".join(f"{x:g}" for x in PAPER[row]) + " %" if row in PAPER else "—"
+            lines.append(f"| {row} | " + " | ".join(cells) + f" | {paper} |")
+            for t in TASKS:
+                r = tasks[t]
+                detail.append(f"- {row}, {t}: progressive completion {r['progressive_completion_mean']}, re-plans/episode "
+                              f"{r['replans_per_episode']}, steps/episode {r['env_steps_per_episode']}, failed skills "
+                              f"{r['failed_skills']}, failures {r['failure_census']}")
+    return "\n".join(lines) + "\n\n" + "\n".join(detail)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "table3.json")
     ap.add_argument("--rows", nargs="*", default=list(ROWS))
+    ap.add_argument("--markdown", nargs="*", type=Path, default=None,
+                    help="print the table of these result files as Markdown instead of running anything")
     a = ap.parse_args()
+    if a.markdown is not None:
+        print(markdown(a.markdown))
+        return
     table = {}
     tmp = Path(tempfile.mkdtemp(prefix="table3-"))
     for row in a.rows:

@@ -155,6 +155,7 @@ def _cube_symmetries() -> np.ndarray:
 
 CUBE_SYMMETRIES = _cube_symmetries()
 _CONJ = np.array([1.0, -1.0, -1.0, -1.0])
+_FAST_W = float(np.cos(np.pi / 8))  # |w| of a 45° turn; the smallest turn that is a symmetry is 90°
 
 
 def canonical_cube_quat(q: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
@@ -164,10 +165,12 @@ def canonical_cube_quat(q: np.ndarray, out: np.ndarray | None = None) -> np.ndar
     multiplication rotates about the cube's own axes; the symmetry maximising |w| of the product is found
     with one 48x4 product, since w(q ⊗ s) = (q.w, -q.x, -q.y, -q.z) · s.
     """
-    w = CUBE_SYMMETRIES @ (q * _CONJ)
-    j = int(np.argmax(np.abs(w)))
     out = np.empty(4) if out is None else out
-    mujoco.mju_mulQuat(out, q, CUBE_SYMMETRIES[j])
+    if abs(q[0]) >= _FAST_W:  # turned less than 45°: every other symmetry is at least 45° farther
+        out[:] = q
+    else:
+        w = CUBE_SYMMETRIES @ (q * _CONJ)
+        mujoco.mju_mulQuat(out, q, CUBE_SYMMETRIES[int(np.argmax(np.abs(w)))])
     if out[0] < 0:
         out *= -1.0
     return out

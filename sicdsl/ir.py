@@ -349,8 +349,13 @@ class Domain(BaseModel):
 BUILTIN_TYPES = ("gripper",)
 
 
+# Fields added after skills were shipped, left out of the structure while unset, so that the spec and skill
+# hashes of specs that do not use them (and so the runs and manifests keyed by them) stay what they were.
+_LATER_OPTIONAL = ("frame",)
+
+
 def structure(model: BaseModel) -> Any:
-    """The model as plain data without spans, for comparing two parses."""
+    """The model as plain data without spans, for comparing two parses (and hashing a spec or a skill)."""
 
     def strip(x: Any) -> Any:
         if isinstance(x, dict):
@@ -358,6 +363,7 @@ def structure(model: BaseModel) -> Any:
                 k: strip(v)
                 for k, v in x.items()
                 if k not in ("span", "arg_spans", "type_span", "base_span", "text", "clause_spans")
+                and not (k in _LATER_OPTIONAL and v is None)
             }
         if isinstance(x, list):
             return [strip(v) for v in x]

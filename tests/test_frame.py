@@ -95,3 +95,24 @@ def test_goalframe_spec_lifts_higher(framed, checked):
     height = next(s for s in env.task.encoding.slices if s.kind == "height")
     assert (height.lo, height.hi) == pytest.approx((0.07, 0.17))
     assert skill_hash(framed, "Reach") == skill_hash(checked, "Reach")  # Reach's skills are shared
+
+
+@pytest.mark.parametrize("stem", ["blocks", "blocks_goalframe"])
+def test_shipped_skills_match_the_spec(stem):
+    """Every seed's shipped skills load, and each manifest's skill hash is today's spec's (a spec edit that
+    changes a skill, or a change to how hashes are computed, without retraining or re-stamping fails here)."""
+    import json
+
+    from sicdsl.learning.skillset import PACKAGE_SKILLS, default_seed_dir, load_skill_set, seed_dirs
+
+    framed = check_spec(SPECS / f"{stem}.sic")
+    root = PACKAGE_SKILLS / stem
+    dirs = seed_dirs(root)
+    assert [d.name for d in dirs] == [f"seed{i}" for i in range(5)]
+    assert default_seed_dir(root) in dirs
+    for d in dirs:
+        assert set(load_skill_set(d, framed)) == {"Reach", "LiftUp", "StackOn"}
+        for op in ("Reach", "LiftUp", "StackOn"):
+            m = json.loads((d / op / "manifest.json").read_text())
+            assert m["skill_hash"] == skill_hash(framed, op), (d.name, op)
+            assert m["handoff"]["tasks"] == ["InTowerOfTwo"]  # trained from the training task's hand-offs only

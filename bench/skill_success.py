@@ -13,6 +13,10 @@ table and of the top cube onto the bottom one), on episode seeds that training's
 `--tasks` samples the starts along those tasks' plans instead (L⁻¹ of the states where each operator applies
 in, e.g., InTowerOfThree: StackOn of the top cube onto a two-cube tower), to measure how each skill
 generalises to the evaluation tasks' subtasks apart from the hand-offs.
+
+`--handoff DIR` starts the episodes from the hand-off pools DIR/seed<N>.npz instead (`sicdsl handoff`; the
+states where the seed's chained skills invoked each operator), per ground action: how a skill does where a
+chain hands over to it (the pools are training data of the shipped skills, so this is no held-out figure).
 """
 
 from __future__ import annotations
@@ -34,6 +38,31 @@ from sicdsl.learning.skillset import load_skill_set, seed_dirs  # noqa: E402
 from sicdsl.runtime.env import make_env  # noqa: E402
 
 FIRST_SEED = 50_000  # training evaluates on its own seed stream; these episodes are new to every skill
+
+
+def handoff_success(checked, op: str, policy, episodes: int, pool: Path) -> dict:
+    from compilers.dmc.handoff import load_pool
+
+    _, states = load_pool(pool)
+    env = make_env(checked.path, skill=op, seed=0, fluents_in_info=False, checked=checked, handoff=states,
+                   handoff_fraction=1.0)
+    by_action: dict[str, list[tuple[bool, bool]]] = {}
+    env.reset(seed=FIRST_SEED)
+    for k in range(episodes):
+        obs, info = env.reset()  # one seeded stream: each reset draws another pool state
+        for _ in range(env.episode_length):
+            obs, _, _, _, info = env.step(policy.act(obs))
+        task = env.task
+        state = task.rt.state()
+        lits = effect_literals(task.op, task.start.binding)
+        a = task.start.action
+        by_action.setdefault(f"{a[0]}({', '.join(a[1:])})", []).append(
+            (bool(info["is_success"]), all(((p, x) in state) == pos for p, x, pos in lits)))
+    per = {k: {"episodes": len(v), "goal_success": float(np.mean([g for g, _ in v])),
+               "effects_hold": float(np.mean([e for _, e in v]))} for k, v in sorted(by_action.items())}
+    every = [x for v in by_action.values() for x in v]
+    return {"pool": str(pool), "per_action": per, "goal_success": float(np.mean([g for g, _ in every])),
+            "effects_hold": float(np.mean([e for _, e in every]))}
 
 
 def skill_success(checked, op: str, policy, episodes: int, tasks: list[str] | None = None) -> dict:
@@ -67,6 +96,7 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=50)
     ap.add_argument("--ops", nargs="*", default=None, help="operators (default: all)")
     ap.add_argument("--tasks", nargs="*", default=None, help="sample starts along these tasks' plans (default: training tasks)")
+    ap.add_argument("--handoff", type=Path, default=None, help="start from the hand-off pools DIR/seed<N>.npz instead")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "skill_success.json")
     a = ap.parse_args()
     checked = check_spec(ROOT / a.spec)
@@ -74,7 +104,11 @@ def main() -> None:
                  "tasks": a.tasks or "training", "seeds": {}}
     for d in seed_dirs(a.skills):
         policies = load_skill_set(d, checked, a.ops)
-        out["seeds"][d.name] = {op: skill_success(checked, op, pol, a.episodes, a.tasks) for op, pol in sorted(policies.items())}
+        if a.handoff is not None:
+            pool = a.handoff / f"{d.name}.npz"
+            out["seeds"][d.name] = {op: handoff_success(checked, op, pol, a.episodes, pool) for op, pol in sorted(policies.items())}
+        else:
+            out["seeds"][d.name] = {op: skill_success(checked, op, pol, a.episodes, a.tasks) for op, pol in sorted(policies.items())}
         print(d.name, {op: round(v["goal_success"], 3) for op, v in out["seeds"][d.name].items()}, file=sys.stderr, flush=True)
     ops = sorted({op for s in out["seeds"].values() for op in s})
     out["summary"] = {op: {k: {"mean": round(statistics.mean(v), 3), "std": round(statistics.pstdev(v), 3),

@@ -33,11 +33,21 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from compilers.dmc.tasks import effect_literals  # noqa: E402
+from sicdsl.language import formulas as F  # noqa: E402
 from sicdsl.language.checker import check_spec  # noqa: E402
 from sicdsl.learning.skillset import load_skill_set, seed_dirs  # noqa: E402
 from sicdsl.runtime.env import make_env  # noqa: E402
 
 FIRST_SEED = 50_000  # training evaluates on its own seed stream; these episodes are new to every skill
+
+
+def run_episode(env, policy, seed: int | None = None) -> tuple[bool, bool]:
+    """One episode from a reset: (training's goal reached at the last step, the effect fluents hold then)."""
+    obs, info = env.reset(seed=seed)
+    for _ in range(env.episode_length):
+        obs, _, _, _, info = env.step(policy.act(obs))
+    task = env.task
+    return bool(info["is_success"]), not F.unmet(effect_literals(task.op, task.start.binding), task.rt.state())
 
 
 def handoff_success(checked, op: str, policy, episodes: int, pool: Path) -> dict:
@@ -49,15 +59,9 @@ def handoff_success(checked, op: str, policy, episodes: int, pool: Path) -> dict
     by_action: dict[str, list[tuple[bool, bool]]] = {}
     env.reset(seed=FIRST_SEED)
     for k in range(episodes):
-        obs, info = env.reset()  # one seeded stream: each reset draws another pool state
-        for _ in range(env.episode_length):
-            obs, _, _, _, info = env.step(policy.act(obs))
-        task = env.task
-        state = task.rt.state()
-        lits = effect_literals(task.op, task.start.binding)
-        a = task.start.action
-        by_action.setdefault(f"{a[0]}({', '.join(a[1:])})", []).append(
-            (bool(info["is_success"]), all(((p, x) in state) == pos for p, x, pos in lits)))
+        result = run_episode(env, policy)  # one seeded stream: each reset draws another pool state
+        a = env.task.start.action
+        by_action.setdefault(f"{a[0]}({', '.join(a[1:])})", []).append(result)
     per = {k: {"episodes": len(v), "goal_success": float(np.mean([g for g, _ in v])),
                "effects_hold": float(np.mean([e for _, e in v]))} for k, v in sorted(by_action.items())}
     every = [x for v in by_action.values() for x in v]
@@ -72,15 +76,7 @@ def skill_success(checked, op: str, policy, episodes: int, tasks: list[str] | No
     per_start = []
     for st in starts:
         task.starts = [st]
-        lits = effect_literals(task.op, st.binding)
-        goal, effects = [], []
-        for k in range(episodes):
-            obs, info = env.reset(seed=FIRST_SEED + k)
-            for _ in range(env.episode_length):
-                obs, _, _, _, info = env.step(policy.act(obs))
-            goal.append(bool(info["is_success"]))
-            state = task.rt.state()
-            effects.append(all(((p, a) in state) == pos for p, a, pos in lits))
+        goal, effects = zip(*(run_episode(env, policy, FIRST_SEED + k) for k in range(episodes)))
         per_start.append({"start": f"{st.task} step {st.step + 1}: {st.action[0]}({', '.join(st.action[1:])})",
                           "goal_success": float(np.mean(goal)), "effects_hold": float(np.mean(effects))})
     task.starts = starts

@@ -187,13 +187,13 @@ def handoff(spec: Path, /, out: Path, skills: Path | None = None, tasks: list[st
 
             raise UserError(f"unknown operator `{op}`{did_you_mean(op, d.operators)}")
     if not tasks:
-        tasks = sorted({t for op in (operators or d.operators) for t in (d.operators[op].train_on or d.training_tasks())})
+        tasks = sorted({t for op in (operators or d.operators) for t in d.training_tasks_of(op)})
         if not tasks:
             raise UserError("the spec marks no task `training`; name the tasks with --tasks")
     for t in tasks:
         _task(checked, t)
     root = _resolve_skills(spec, skills)
-    src = default_seed_dir(root) if any(p.name.startswith("seed") for p in root.iterdir() if p.is_dir()) else root
+    src = default_seed_dir(root)  # the default seed of a seed<N>/ directory, else the directory itself
     policies = load_skill_set(src, checked)
     print(f"skills: {src}")
     states, stats = collect_handoffs(checked, policies, tasks, episodes, mode="open" if open_loop else "closed",
@@ -262,7 +262,7 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
     checked = _load(spec)
     _task(checked, task)
     root = _resolve_skills(spec, skills)
-    d = default_seed_dir(root) if any(p.name.startswith("seed") for p in root.iterdir()) else root
+    d = default_seed_dir(root)  # the default seed of a seed<N>/ directory, else the directory itself
     policies = load_skill_set(d, checked)
     video = video or Path(f"{task}.gif")
     if video.suffix.lower() not in (".gif", ".mp4"):

@@ -345,6 +345,10 @@ class Domain(BaseModel):
     def training_tasks(self) -> list[str]:
         return [t.name for t in self.tasks.values() if t.training]
 
+    def training_tasks_of(self, op_name: str) -> list[str]:
+        """The tasks operator `op_name` trains on: its `train_on`, else the tasks marked `training`."""
+        return self.operators[op_name].train_on or self.training_tasks()
+
 
 BUILTIN_TYPES = ("gripper",)
 

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 
 import numpy as np
 import pytest
@@ -36,7 +37,7 @@ def test_collected_states_satisfy_preconditions_and_not_effects(checked, pool):
         b = F.binding_of(op, h.action)
         state = rt.state()
         assert F.applicable(op, b, state, rt.objs), h.source
-        assert not all(((p, a) in state) == pos for p, a, pos in effect_literals(op, b)), h.source
+        assert F.unmet(effect_literals(op, b), state), h.source
     # the second cube's Reach starts right after StackOn placed the first: close to a placed cube, never
     # the 15 cm clearance of the init sampler
     later = [h for h in states if h.action == ("Reach", "grip", "b")]
@@ -72,6 +73,9 @@ def test_pool_round_trip_and_errors(checked, pool, tmp_path):
     assert header["info"] == {"note": "test"} and header["spec_hash"] == checked.spec_hash()
     assert [(h.task, h.action, h.source, h.scene) for h in back] == [(h.task, h.action, h.source, h.scene) for h in states]
     assert all(h.scene == SceneRuntime(checked, TASK).scene_hash for h in back)
+    umask = os.umask(0)
+    os.umask(umask)
+    assert p.stat().st_mode & 0o777 == 0o666 & ~umask  # an ordinary file, not mkstemp's owner-only one
     for x, y in zip(back, states):
         np.testing.assert_array_equal(x.state, y.state)
         np.testing.assert_array_equal(x.goals, y.goals)

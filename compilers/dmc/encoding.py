@@ -154,9 +154,7 @@ class GoalEncoding:
             if sl.kind == "rel_ball" or sl.kind == "rel_shell":
                 out[k:k + 3] = s.points[sl.rows[0]] - s.points[sl.rows[1]]
             elif sl.kind == "abs_ball":
-                out[k:k + 3] = s.points[sl.rows[0]]
-                if self.origin_row is not None:
-                    out[k:k + 3] -= s.points[self.origin_row]
+                out[k:k + 3] = self._abs(s, sl.rows[0])
             elif sl.kind == "height":
                 out[k] = s.points[sl.rows[0], 2]
             elif sl.kind == "scalar":

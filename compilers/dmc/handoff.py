@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import os
-import tempfile
 import zipfile
 from dataclasses import dataclass
 from pathlib import Path
@@ -25,6 +24,7 @@ import mujoco
 import numpy as np
 
 from sicdsl.errors import SicError
+from sicdsl.fileio import atomic_write
 
 POOL_FORMAT = "sicdsl-handoff-1"
 STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
@@ -77,27 +77,15 @@ def restore(rt, hs: HandoffState) -> None:
 
 
 def save_pool(path: str | os.PathLike, states: list[HandoffState], spec_hash: str, info: dict | None = None) -> Path:
-    """Write a pool atomically (a temporary file renamed over `path`)."""
+    """Write a pool atomically (`atomic_write`: a temporary file renamed over `path`)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
     header = {"format": POOL_FORMAT, "spec_hash": spec_hash, "info": info or {},
               "records": [{"task": s.task, "action": list(s.action), "source": s.source, "scene": s.scene} for s in states]}
     arrays = {"header": np.frombuffer(json.dumps(header).encode(), dtype=np.uint8)}
     for i, s in enumerate(states):
         arrays[f"state_{i}"] = s.state
         arrays[f"goals_{i}"] = s.goals
-    fd, tmp = tempfile.mkstemp(dir=path.parent, suffix=".npz.tmp")
-    os.close(fd)
-    try:
-        with open(tmp, "wb") as f:
-            np.savez_compressed(f, **arrays)
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it private; a pool is an ordinary file
-        os.replace(tmp, path)
-    finally:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
+    atomic_write(path, lambda f: np.savez_compressed(f, **arrays))
     return path
 
 

@@ -12,6 +12,8 @@ task, as dm-control's factories do.
 from __future__ import annotations
 
 import collections
+import functools
+import hashlib
 from dataclasses import dataclass
 
 import mujoco
@@ -61,15 +63,11 @@ class SceneRuntime:
         self.goals = np.full((len(self.idx.names), 3), np.nan)
         self.placement: Placement | None = None
 
-    @property
+    @functools.cached_property
     def scene_hash(self) -> str:
         """Hash of the compiled scene (its MJCF without the model's name): what a recorded physics state fits."""
-        if getattr(self, "_scene_hash", None) is None:
-            import hashlib
-
-            xml = self.mjcf_model.to_xml_string().replace(f'model="{self.mjcf_model.model}"', "", 1)
-            self._scene_hash = hashlib.sha256(xml.encode()).hexdigest()[:16]
-        return self._scene_hash
+        xml = self.mjcf_model.to_xml_string().replace(f'model="{self.mjcf_model.model}"', "", 1)
+        return hashlib.sha256(xml.encode()).hexdigest()[:16]
 
     def set_goals(self, placement: Placement) -> None:
         self.placement = placement
@@ -135,7 +133,7 @@ def skill_starts(checked, op_name: str, tasks: list[str] | None = None) -> list[
     literals to realise."""
     d = checked.domain
     op = d.operators[op_name]
-    tasks = tasks or op.train_on or d.training_tasks()
+    tasks = tasks or d.training_tasks_of(op_name)
     if not tasks:
         raise SamplerError(f"operator `{op_name}` has no training task: mark a task `training` or add `train_on:` to it")
     starts = []

@@ -97,8 +97,7 @@ class SkillRunner:
 
     def missing(self, lits: list[F.GroundLiteral], s=None) -> list[F.GroundLiteral]:
         """The literals of `lits` that do not hold now (in snapshot `s` when given)."""
-        state = self.rt.state(s)
-        return [lit for lit in lits if ((lit[0], lit[1]) in state) != lit[2]]
+        return F.unmet(lits, self.rt.state(s))
 
     def settle(self, grip_cmd: float) -> None:
         hold = np.array([0.0, 0.0, 0.0, grip_cmd])

@@ -42,7 +42,7 @@ def collect_handoffs(checked, skills: dict, tasks: list[str], episodes: int, mod
             if not F.applicable(op, b, state, rt.objs):
                 stats["skipped_preconditions"][op.name] += 1
                 return
-            if all(((p, a) in state) == pos for p, a, pos in effect_literals(op, b)):
+            if not F.unmet(effect_literals(op, b), state):
                 stats["skipped_effects_hold"][op.name] += 1
                 return
             states.append(capture(rt, action, f"{task} episode seed {where['episode']}, {ex.env_steps} env steps in"))

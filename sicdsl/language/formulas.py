@@ -51,6 +51,11 @@ def apply(op: ir.Operator, binding: dict[str, str], state: set[Fact]) -> set[Fac
     return out
 
 
+def unmet(lits: list[GroundLiteral], state: set[Fact]) -> list[GroundLiteral]:
+    """The ground literals of `lits` that do not hold in `state`."""
+    return [lit for lit in lits if ((lit[0], lit[1]) in state) != lit[2]]
+
+
 def binding_of(op: ir.Operator, action: tuple[str, ...]) -> dict[str, str]:
     return {p.name: a for p, a in zip(op.params, action[1:])}
 

@@ -1,25 +1,23 @@
 """Atomic checkpoint files for the learning layer.
 
-Every file is written to a temporary file in the destination directory, flushed,
-``fsync``-ed and moved into place with :func:`os.replace`, so a reader (or a run
-resumed after ``kill -9``) sees either the previous complete file or the new
-complete file, never a partial one.  Checkpoints are read back with
+Every file is written with :func:`sicdsl.fileio.atomic_write` (a temporary file,
+``fsync``-ed and moved into place), so a reader (or a run resumed after ``kill -9``)
+sees either the previous complete file or the new one, never a partial one.  Checkpoints are read back with
 ``torch.load(..., weights_only=True)``: they may hold only tensors and primitive
 containers (dict, list, tuple, str, int, float, bool, None).
 """
 
 from __future__ import annotations
 
-import contextlib
 import os
 import pathlib
-import tempfile
 import zipfile
-from typing import Any, Callable, Mapping
+from typing import Any, Mapping
 
 import numpy as np
 
 from sicdsl.errors import SicError
+from sicdsl.fileio import atomic_write
 
 __all__ = [
     "CheckpointError",
@@ -47,35 +45,6 @@ def resume_keys(saved: Mapping[str, Any], current: Mapping[str, Any], keys=METAD
 
 class CheckpointError(SicError, RuntimeError):
     """A checkpoint cannot be used: it is corrupt, truncated or from another run."""
-
-
-def _fsync_dir(directory: pathlib.Path) -> None:
-    # Make the rename itself durable.  Not supported everywhere (e.g. Windows).
-    with contextlib.suppress(OSError):
-        fd = os.open(directory, os.O_RDONLY)
-        try:
-            os.fsync(fd)
-        finally:
-            os.close(fd)
-
-
-def atomic_write(path: str | os.PathLike, write: Callable[[Any], None]) -> pathlib.Path:
-    """Call ``write(fileobj)`` on a temp file next to ``path``, then atomically replace ``path``."""
-    path = pathlib.Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as f:
-            write(f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        with contextlib.suppress(OSError):
-            os.unlink(tmp)
-        raise
-    _fsync_dir(path.parent)
-    return path
 
 
 def save_torch(obj: Any, path: str | os.PathLike) -> pathlib.Path:

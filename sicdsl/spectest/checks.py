@@ -240,7 +240,7 @@ def check_sampling(ctx: Context, c: M.SamplingCheck) -> CheckResult:
     from compilers.dmc.tasks import SkillTask
 
     op = ctx.domain.operators[c.operator]
-    for t in op.train_on or ctx.domain.training_tasks():
+    for t in ctx.domain.training_tasks_of(c.operator):
         ctx.plan(t)  # a task without a plan fails here, with the precondition that never holds
     task = SkillTask(ctx.checked, c.operator, random=np.random.RandomState(ctx.seed))
     bad = {}

@@ -25,6 +25,8 @@ ROWS = {
     # StackOn observing in its goal's frame (specs/blocks_goalframe.sic); Reach and LiftUp are blocks' skills
     "goal-frame StackOn (open loop)": ("specs/blocks_goalframe.sic", "sicdsl/skills/blocks_goalframe", ["--open-loop"]),
     "goal-frame StackOn, closed loop": ("specs/blocks_goalframe.sic", "sicdsl/skills/blocks_goalframe", []),
+    # blocks_goalframe plus the recovery operators Retreat and PutDown (specs/blocks_recovery.sic)
+    "goal-frame + recovery, closed loop": ("specs/blocks_recovery.sic", "sicdsl/skills/blocks_recovery", []),
 }
 PAPER = {"SIC (open loop)": [90.0, 68.0, 64.0, 54.0], "SIC w/o Reach (open loop)": [95.0, 85.0, 77.0, 63.0]}
 

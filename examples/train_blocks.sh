@@ -6,7 +6,8 @@
 # the stage-1 skills on the training task (`sicdsl handoff`, 100 closed-loop episodes, seeds 100000..),
 # records where each skill is invoked, and trains Reach and LiftUp afresh and StackOn on from 250k steps,
 # half of their episodes starting from the pool. GOALFRAME=1 then trains specs/blocks_goalframe.sic's
-# LiftUp and StackOn afresh with the same pools (its Reach is blocks' Reach: the same skill).
+# LiftUp and StackOn afresh with the same pools (its Reach is blocks' Reach: the same skill). RECOVERY=1
+# trains specs/blocks_recovery.sic's Retreat and PutDown (the rest are blocks_goalframe's skills).
 # Full runs (checkpoints + replay buffers, needed by --resume) live in $SICDSL_RUNS (default ~/sicdsl-runs);
 # only policy.pt, manifest.json, progress.csv and learning_curve.png are copied into the package.
 set -euo pipefail
@@ -80,4 +81,17 @@ if [ "${GOALFRAME:-0}" = "1" ]; then
     mkdir -p "sicdsl/skills/blocks_goalframe/seed$seed/Reach"
     cp sicdsl/skills/blocks/seed$seed/Reach/* "sicdsl/skills/blocks_goalframe/seed$seed/Reach/"
   done
+fi
+# specs/blocks_recovery.sic: blocks_goalframe plus the recovery operators Retreat and PutDown, trained from
+# the states along the training plans where they are applicable; the other skills are blocks_goalframe's.
+if [ "${RECOVERY:-0}" = "1" ]; then
+  for seed in "$@"; do
+    train blocks_recovery "$seed" Retreat "${RETREAT_STEPS:-15000}"
+    train blocks_recovery "$seed" PutDown "${PUTDOWN_STEPS:-40000}"
+    for op in Reach LiftUp StackOn; do
+      mkdir -p "sicdsl/skills/blocks_recovery/seed$seed/$op"
+      cp sicdsl/skills/blocks_goalframe/seed$seed/$op/* "sicdsl/skills/blocks_recovery/seed$seed/$op/"
+    done
+  done
+  .venv/bin/python examples/ship_skills.py sicdsl/skills/blocks_recovery
 fi

@@ -221,6 +221,9 @@ class Operator(Node):
     context: list[ContextSlot] = []
     config: list[Prop] = []
     frame: str | None = None  # "o.goal": the skill's observation and goal positions are relative to this point
+    # where its initial states come from: "plans" (None: the states where training plans apply it) or
+    # "preconditions" (every state along them where it is applicable: recovery operators no plan uses)
+    train_from: str | None = None
     mode: Mode = "define"
     clause_spans: dict[str, Span] = {}
 
@@ -355,7 +358,7 @@ BUILTIN_TYPES = ("gripper",)
 
 # Fields added after skills were shipped, left out of the structure while unset, so that the spec and skill
 # hashes of specs that do not use them (and so the runs and manifests keyed by them) stay what they were.
-_LATER_OPTIONAL = ("frame",)
+_LATER_OPTIONAL = ("frame", "train_from")
 
 
 def structure(model: BaseModel) -> Any:

@@ -132,9 +132,13 @@ def test_normalizer_clipping_and_std_floor():
     norm = Normalizer(2, eps=0.01, clip=5.0, clip_obs=200.0)
     norm.update(np.array([[1e6, 0.0], [-1e6, 0.0]]))  # raw values are clipped to +-200 before the statistics
     np.testing.assert_allclose(norm.mean64, [0.0, 0.0])
-    np.testing.assert_allclose(norm.std, [200.0, 0.01])  # constant column: std floored at eps
+    np.testing.assert_allclose(norm.std, [200.0, 0.01])
     out = norm.normalize(np.array([[1e9, 0.001], [-100.0, -1.0]]))
-    np.testing.assert_allclose(out, [[1.0, 0.1], [-0.5, -5.0]], rtol=1e-6)  # 1e9 -> 200 -> 1; -1/0.01 -> -5
+    # 1e9 -> 200 -> 1; the column that never varied reads 0 whatever its value (its weights never learned)
+    np.testing.assert_allclose(out, [[1.0, 0.0], [-0.5, 0.0]], rtol=1e-6)
+    tiny = Normalizer(1, eps=0.01, clip=5.0, clip_obs=200.0)
+    tiny.update(np.array([[0.0], [2e-4]]))  # varied, but less than eps: std floored at eps, as in baselines
+    np.testing.assert_allclose(tiny.normalize(np.array([[0.0101]])), [[1.0]], rtol=1e-5)
     # Writing into a strided view works (used for the preallocated update batch).
     buf = np.zeros((2, 4), np.float32)
     norm.normalize(np.array([[1e9, 0.001], [-100.0, -1.0]]), out=buf[:, 1:3])

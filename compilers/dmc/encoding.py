@@ -11,7 +11,8 @@ implies the literal:
 | distance(a, b) <= r, b a body | a - b (moves with b)     | offset in the ball of radius r - ε       | min(5 cm, r) |
 | distance(a, o.goal) <= r      | a (absolute)             | o.goal + offset in the ball r - ε        | min(5 cm, r) |
 | distance(a, b) >= r           | a - b                    | offset at radius r + ε .. r + ε + span   | 5 cm      |
-| height(p) >= h  (or <= h)     | p.z                      | h + ε .. h + ε + span (mirrored for <=)  | 2 cm      |
+| height(p) >= h  (or <= h)     | p.z                      | h + ε .. h + ε + span (mirrored for <=,  | 2 cm      |
+|                               |                          | never below where p rests on the table)  |           |
 | contact(...) / not contact    | 1 or 0                   | 1 or 0                                   | 0.5       |
 | any other scalar term vs c    | the term                 | inside the interval shrunk by ε          | 1 cm      |
 
@@ -141,6 +142,12 @@ class GoalEncoding:
                 if lo > hi:
                     raise EncodingError(f"effect `{text}`: the interval {r} is narrower than twice its tolerance {tol:g}")
             rows = (row(c.p),) if isinstance(c, G.Height) else ()
+            if isinstance(c, G.Height) and c.p.var in self.idx.entity:
+                # a body's point cannot go below where it rests on the table: never ask for that
+                half = float(self.idx.half[self.idx.entity[c.p.var]])
+                floor = {"pos": half, "top": 2 * half}.get(c.p.attr, 0.0)
+                if lo < floor <= hi:
+                    lo = floor
             return GoalSlice(text, c, "height" if isinstance(c, G.Height) else "scalar", start, 1, tol, lo=lo, hi=hi, rows=rows)
         # contact
         self.masks.append(contact_mask(self.idx, c))

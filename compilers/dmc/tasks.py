@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import collections
 import functools
+import itertools
 import hashlib
 from dataclasses import dataclass
 
@@ -130,21 +131,26 @@ class SkillStart:
 
 def skill_starts(checked, op_name: str, tasks: list[str] | None = None) -> list[SkillStart]:
     """States where `op_name` is applied along the plans of its training tasks (or of `tasks`), with the
-    literals to realise."""
+    literals to realise; with `train_from: preconditions`, every state along them where it is applicable."""
     d = checked.domain
     op = d.operators[op_name]
     tasks = tasks or d.training_tasks_of(op_name)
     if not tasks:
         raise SamplerError(f"operator `{op_name}` has no training task: mark a task `training` or add `train_on:` to it")
+    from_pre = op.train_from == "preconditions"
     starts = []
     for t in tasks:
         task = d.tasks[t]
         plan = _plan_cached(checked, t)
         states = F.progress(d, task, nominal_facts(d, task), plan)
         objs = F.objects_by_type(task)
-        for i, a in enumerate(plan):
-            if a[0] != op_name:
-                continue
+        if from_pre:  # every state along the plan, every binding under which the operator is applicable there
+            actions = [(i, (op_name, *args)) for i in range(len(states))
+                       for args in itertools.product(*(objs.get(p.type, []) for p in op.params))]
+            actions = [(i, a) for i, a in actions if F.applicable(op, F.binding_of(op, a), states[i], objs)]
+        else:
+            actions = [(i, a) for i, a in enumerate(plan) if a[0] == op_name]
+        for i, a in actions:
             binding = F.binding_of(op, a)
             lits: list[F.GroundLiteral] = []
             for f in op.pre:
@@ -152,8 +158,12 @@ def skill_starts(checked, op_name: str, tasks: list[str] | None = None) -> list[
             lits += F.goal_literals(task, d, states[i])
             starts.append(SkillStart(t, i, a, binding, frozenset(states[i]), list(dict.fromkeys(lits))))
     if not starts:
+        if from_pre:
+            raise SamplerError(f"operator `{op_name}` is applicable in no state along the plans of its training tasks "
+                               f"({', '.join(tasks)}), so it has no initial states")
         raise SamplerError(f"operator `{op_name}` never appears in the plans of its training tasks ({', '.join(tasks)}), "
-                           "so it has no initial states")
+                           "so it has no initial states; a recovery operator that no plan uses can train from the states "
+                           "where its preconditions hold (`train_from: preconditions`)")
     return starts
 
 

@@ -34,6 +34,7 @@ SHAPES = ("box",)
 
 
 ENCODING_FIELDS = ("tol", "frame", "span", "spread")
+TRAIN_FROM = ("plans", "preconditions")  # where an operator's initial states come from
 
 
 @dataclass
@@ -333,6 +334,13 @@ class Checker:
             for t in op.train_on:
                 if t not in self.d.tasks:
                     self.err(f"`{op.name}` trains on unknown task `{t}`{did_you_mean(t, self.d.tasks)}", op.clause_spans.get("train_on", op.span))
+            if op.train_from is not None:
+                span = op.clause_spans.get("train_from", op.span)
+                if "train_from_repeat" in op.clause_spans:
+                    self.err(f"operator `{op.name}` has more than one `train_from:` clause", op.clause_spans["train_from_repeat"])
+                if op.train_from not in TRAIN_FROM:
+                    self.err(f"`train_from: {op.train_from}`: expected one of {', '.join(TRAIN_FROM)}"
+                             f"{did_you_mean(op.train_from, TRAIN_FROM)}", span)
             for s in op.context:
                 if s.form == "nearest":
                     self.check_type_name(s.type, s.span)

@@ -161,6 +161,8 @@ def _emit_item(out: _Out, it):
             _list_clause(out, 1, "eff", it.eff, str, [lit.span for lit in it.eff])
         if it.train_on:
             out.add(1, "train_on: " + ", ".join(it.train_on), it.clause_spans.get("train_on"))
+        if it.train_from:
+            out.add(1, f"train_from: {it.train_from}", it.clause_spans.get("train_from"))
         if it.context:
             cs = it.clause_spans.get("context")
             out.add(1, "context {", ir.Span(line=cs.line, end_line=cs.line) if cs else None)

@@ -221,6 +221,9 @@ class ToIR(Transformer):
     def train_clause(self, meta, c):
         return ("train_on", self.sp(meta), [str(x) for x in c])
 
+    def train_from_clause(self, meta, c):
+        return ("train_from", self.sp(meta), str(c[0]))
+
     def config_clause(self, meta, c):
         return ("config", self.sp(meta), list(c))
 
@@ -247,10 +250,10 @@ class ToIR(Transformer):
         fields: dict = {"pre": [], "eff": [], "train_on": [], "context": [], "config": []}
         spans = {}
         for key, span, value in clauses:
-            if key == "frame":
+            if key in ("frame", "train_from"):
                 fields[key] = value  # the last one counts; the checker reports a repeat
                 if key in spans:
-                    spans["frame_repeat"] = span
+                    spans[f"{key}_repeat"] = span
             else:
                 fields[key] = fields[key] + value
             spans.setdefault(key, span)
@@ -452,8 +455,8 @@ def _describe(tok: Token | None) -> str:
 def _expected(expected) -> str:
     names = sorted({TERMINAL_NAMES.get(t, f"'{t.lower()}'" if t.isupper() and not t.startswith("_") else t) for t in expected})
     names = [n for n in names if not n.startswith("__ANON")]
-    if len(names) > 8:
-        names = names[:8] + ["..."]
+    if len(names) > 9:  # an operator body's nine clause starts and closers still fit
+        names = names[:9] + ["..."]
     return ", ".join(names)
 
 

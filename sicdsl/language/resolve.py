@@ -26,6 +26,7 @@ def _extend(old: ir.Node, new: ir.Node) -> ir.Node:
             "pre": old.pre + new.pre, "eff": old.eff + new.eff, "train_on": old.train_on + new.train_on,
             "context": old.context + new.context, "config": old.config + new.config,
             "frame": new.frame if new.frame is not None else old.frame,
+            "train_from": new.train_from if new.train_from is not None else old.train_from,
             "clause_spans": {**old.clause_spans, **new.clause_spans},
         })
     if isinstance(old, ir.Task):

@@ -149,7 +149,13 @@ class Normalizer:
 
     ``normalize(x) = clip((clip(x, -clip_obs, clip_obs) - mean) / max(std, eps), -clip, clip)``.
     Statistics are updated with ``clip(x, -clip_obs, clip_obs)``.
+
+    A feature that never varied in what the statistics saw (std under ``CONSTANT_STD``, e.g. a context slot no
+    training start filled) normalises to 0 whatever its value: the network's weights on it were never trained,
+    so baselines' ``(x - mean) / eps`` would feed it up to ``clip`` of noise the first time the value differs.
     """
+
+    CONSTANT_STD = 1e-6  # below a micron (or micro-anything): a constant up to float rounding
 
     def __init__(self, size: int, eps: float = 0.01, clip: float = 5.0, clip_obs: float = 200.0):
         self.size, self.eps, self.clip, self.clip_obs = int(size), float(eps), float(clip), float(clip_obs)
@@ -165,7 +171,10 @@ class Normalizer:
 
     def _refresh(self) -> None:
         self.mean = self.mean64.astype(np.float32)
-        self.inv_std = (1.0 / self.std).astype(np.float32)
+        inv = 1.0 / self.std
+        if self.count > 0:
+            inv[np.sqrt(self.m2 / self.count) < self.CONSTANT_STD] = 0.0
+        self.inv_std = inv.astype(np.float32)
 
     def update(self, x: np.ndarray) -> None:
         x = np.clip(np.asarray(x, np.float64).reshape(-1, self.size), -self.clip_obs, self.clip_obs)

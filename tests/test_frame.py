@@ -97,7 +97,7 @@ def test_goalframe_spec_lifts_higher(framed, checked):
     assert skill_hash(framed, "Reach") == skill_hash(checked, "Reach")  # Reach's skills are shared
 
 
-@pytest.mark.parametrize("stem", ["blocks", "blocks_goalframe"])
+@pytest.mark.parametrize("stem", ["blocks", "blocks_goalframe", "blocks_recovery"])
 def test_shipped_skills_match_the_spec(stem):
     """Every seed's shipped skills load, and each manifest's skill hash is today's spec's (a spec edit that
     changes a skill, or a change to how hashes are computed, without retraining or re-stamping fails here)."""
@@ -110,9 +110,11 @@ def test_shipped_skills_match_the_spec(stem):
     dirs = seed_dirs(root)
     assert [d.name for d in dirs] == [f"seed{i}" for i in range(5)]
     assert default_seed_dir(root) in dirs
+    recovery = {"Retreat", "PutDown"} if stem == "blocks_recovery" else set()
     for d in dirs:
-        assert set(load_skill_set(d, framed)) == {"Reach", "LiftUp", "StackOn"}
-        for op in ("Reach", "LiftUp", "StackOn"):
+        assert set(load_skill_set(d, framed)) == {"Reach", "LiftUp", "StackOn"} | recovery
+        for op in ("Reach", "LiftUp", "StackOn", *sorted(recovery)):
             m = json.loads((d / op / "manifest.json").read_text())
             assert m["skill_hash"] == skill_hash(framed, op), (d.name, op)
-            assert m["handoff"]["tasks"] == ["InTowerOfTwo"]  # trained from the training task's hand-offs only
+            if op not in recovery:  # trained from the training task's hand-offs only
+                assert m["handoff"]["tasks"] == ["InTowerOfTwo"]

@@ -6,7 +6,8 @@
 # the stage-1 skills on the training task (`sicdsl handoff`, 100 closed-loop episodes, seeds 100000..),
 # records where each skill is invoked, and trains Reach and LiftUp afresh and StackOn on from 250k steps,
 # half of their episodes starting from the pool. GOALFRAME=1 then trains specs/blocks_goalframe.sic's
-# LiftUp and StackOn afresh with the same pools (its Reach is blocks' Reach: the same skill). RECOVERY=1
+# LiftUp and StackOn afresh with the same pools (its Reach is blocks' Reach: the same skill), then StackOn on
+# to 300k with a pool recorded from those skills. RECOVERY=1
 # trains specs/blocks_recovery.sic's Retreat and PutDown (the rest are blocks_goalframe's skills).
 # Full runs (checkpoints + replay buffers, needed by --resume) live in $SICDSL_RUNS (default ~/sicdsl-runs);
 # only policy.pt, manifest.json, progress.csv and learning_curve.png are copied into the package.
@@ -28,11 +29,16 @@ ship() {  # ship SPEC_STEM SEED OPERATOR
   cp "$src/policy.pt" "$src/manifest.json" "$src/progress.csv" "$dst/"
   [ -f "$src/learning_curve.png" ] && cp "$src/learning_curve.png" "$dst/" || true
 }
+manifest_steps() {  # manifest_steps MANIFEST: the env steps its run has done
+  "${PY:-.venv/bin/python}" -c 'import json, sys; print(json.load(open(sys.argv[1])).get("steps") or 0)' "$1"
+}
 train() {  # train SPEC_STEM SEED OPERATOR STEPS [EXTRA ARGS...]
   local out="$RUNS/$1/seed$2"
   local resume=""
   [ -f "$out/$3/checkpoint.pt" ] && resume="--resume"
   if [ -f "$out/$3/manifest.json" ] && [ -z "$resume" ]; then ship "$1" "$2" "$3"; return; fi
+  # a finished leg that already went as far (or further): ship it, add no empty leg to its history
+  if [ -f "$out/$3/manifest.json" ] && [ "$(manifest_steps "$out/$3/manifest.json")" -ge "$4" ]; then ship "$1" "$2" "$3"; return; fi
   $SIC train "specs/$1.sic" --skills "$3" --steps "$4" --seed "$2" --out "$out" --no-progress $resume "${@:5}"
   ship "$1" "$2" "$3"
 }
@@ -80,6 +86,10 @@ if [ "${GOALFRAME:-0}" = "1" ]; then
     train blocks_goalframe "$seed" StackOn "${GF_STACK_STEPS:-200000}" $h
     mkdir -p "sicdsl/skills/blocks_goalframe/seed$seed/Reach"
     cp sicdsl/skills/blocks/seed$seed/Reach/* "sicdsl/skills/blocks_goalframe/seed$seed/Reach/"
+    # stage 2: a pool recorded with these skills themselves, StackOn continued on it
+    pool="$RUNS/pools/gf_seed$seed.npz"
+    [ -f "$pool" ] || $SIC handoff specs/blocks_goalframe.sic --skills "sicdsl/skills/blocks_goalframe/seed$seed" --episodes 100 --out "$pool"
+    train blocks_goalframe "$seed" StackOn "${GF_STACK_FT_STEPS:-300000}" --handoff "$pool" --handoff-fraction 0.5
   done
 fi
 # specs/blocks_recovery.sic: blocks_goalframe plus the recovery operators Retreat and PutDown, trained from

@@ -18,6 +18,7 @@ import time
 from pathlib import Path
 
 from sicdsl import ir
+from sicdsl.fileio import atomic_write
 from sicdsl.errors import SicError
 
 PACKAGE_SKILLS = Path(__file__).resolve().parents[1] / "skills"
@@ -181,7 +182,8 @@ def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, ou
         manifest["handoff"] = handoff_info
     if history:
         manifest["history"] = history  # the earlier legs of a resumed run, oldest first
-    prev.write_text(json.dumps(manifest, indent=1, default=str))
+    text = json.dumps(manifest, indent=1, default=str).encode()
+    atomic_write(prev, lambda f: f.write(text))  # a kill mid-write leaves the previous manifest, not half of one
     return manifest
 
 

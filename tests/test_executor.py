@@ -331,6 +331,27 @@ def test_dead_end_ends_the_episode_with_its_reason(checked):
     assert summarize([r])["failure_census"] == {"no plan from the observed state": 1}
 
 
+class ThrowOff(KnockAfter):
+    """Throws cube `victim` off the table (onto the floor beside it) right after `action` ran the first time."""
+
+    def run_skill(self, action):
+        out = Executor.run_skill(self, action)
+        if not self.knocked and list(action) == self.after:
+            move_cube(self.rt, self.victim, np.array([0.8, 0.0, -0.3]))
+            self.knocked = True
+        return out
+
+
+@pytest.mark.parametrize("mode", ["open", "closed"])
+def test_a_cube_off_the_table_ends_the_episode_with_that_reason(checked, mode):
+    ex = ThrowOff(checked, TASK, blocks_skills(), mode=mode, after=("Reach", "grip", "a"), victim="b")
+    r = ex.run(SEEDS[0])
+    assert ex.knocked and not r.success
+    assert r.failure == "b fell off the table during Reach(grip, a)"
+    assert len(r.outcomes) == 1 and r.outcomes[0].success  # Reach itself succeeded; nothing after it ran
+    assert summarize([r])["failure_census"] == {"fell off the table": 1}
+
+
 def test_replan_budget_is_bounded(checked):
     ex = Executor(checked, TASK, {**blocks_skills(), "Reach": Null()}, max_replans=2, stop_on_repeat=False)
     r = ex.run(SEEDS[0])

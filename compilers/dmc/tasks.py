@@ -104,6 +104,11 @@ class SceneRuntime:
     def goal_holds(self, state: set[F.Fact]) -> bool:
         return all(F.holds(f, state, {}, self.objs) for f in self.task.goal)
 
+    def off_table(self, s=None) -> list[str]:
+        """The bodies whose centre is below the tabletop: fallen off it, out of every skill's reach."""
+        s = s if s is not None else self.snap()
+        return [n for n in self.idx.names[1:] if s.points[self.idx.entity[n], 2] < 0.0]
+
 
 _PLANS: dict[tuple[str, str], list] = {}
 

@@ -248,6 +248,10 @@ class Executor:
             if self.env_steps >= self.step_budget:
                 failure = "step budget exhausted"
                 break
+            fallen = self.rt.off_table()
+            if fallen:  # no skill can bring it back: name the cause instead of trying on
+                failure = f"{', '.join(fallen)} fell off the table during {a[0]}({', '.join(a[1:])})"
+                break
             if self.mode == "open":
                 if not out.success:
                     failure = f"skill {a[0]}({', '.join(a[1:])}) did not achieve {', '.join(out.missing)}"
@@ -346,8 +350,8 @@ def summarize(results: list[EpisodeResult]) -> dict:
 
 
 def _reason_kind(reason: str) -> str:
-    for key in ("did not achieve", "no plan from the observed state", "re-plan budget", "step budget", "task goal not held",
-                "no plan from the initial state"):
+    for key in ("fell off the table", "did not achieve", "no plan from the observed state", "re-plan budget", "step budget",
+                "task goal not held", "no plan from the initial state"):
         if key in reason:
             return key
     return reason

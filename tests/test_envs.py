@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import sicdsl
-from compilers.dmc.tasks import EvalTask, SkillTask, environment, task_classes
+from compilers.dmc.tasks import EvalTask, SkillTask, environment, skill_starts, task_classes, unfilled_context_slots
 from sicdsl.language import formulas as F
 
 OPERATORS = ("Reach", "LiftUp", "StackOn")
@@ -306,3 +306,10 @@ def test_skill_starts_along_other_tasks_plans(checked, blocks_path):
     assert obs["desired_goal"][2] == pytest.approx(0.125)
     default = sicdsl.make_env(blocks_path, skill="StackOn", seed=0, checked=checked)
     assert {st.task for st in default.task.starts} == {"InTowerOfTwo"}
+
+
+def test_context_slots_no_training_start_fills_are_named(checked):
+    """StackOn's `below ... max 2`: InTowerOfTwo never puts two cubes under a goal, InPyramid does."""
+    assert unfilled_context_slots(checked, "StackOn", skill_starts(checked, "StackOn")) == ["below[2]"]
+    assert unfilled_context_slots(checked, "StackOn", skill_starts(checked, "StackOn", ["InPyramid"])) == []
+    assert unfilled_context_slots(checked, "Reach", skill_starts(checked, "Reach")) == []  # `near` has the other cube

@@ -81,3 +81,4 @@ def test_put_down_is_asked_for_a_height_the_cube_can_rest_at(recovery):
         assert 0.025 <= o["desired_goal"][sl.start] <= 0.03
         assert o["achieved_goal"][sl.start] >= 0.05  # starts in the air, held
     assert env.compute_reward(np.array(o["achieved_goal"]), o["desired_goal"]) == -1.0
+

@@ -172,6 +172,28 @@ def skill_starts(checked, op_name: str, tasks: list[str] | None = None) -> list[
     return starts
 
 
+def unfilled_context_slots(checked, op_name: str, starts: list[SkillStart]) -> list[str]:
+    """Context slots (`name[k]`, 1-based) that no start of `starts` fills: the skill sees zeros there in every
+    training episode, so it cannot learn what they hold where an evaluation task fills them."""
+    d = checked.domain
+    op = d.operators[op_name]
+    out = []
+    for slot in op.context:
+        most = 0
+        for st in starts:
+            task = d.tasks[st.task]
+            if slot.form == "related":
+                facts = {(a.pred, tuple(a.args)) for a in task.facts} | set(st.state)
+                n = sum(1 for pred, args in facts if pred == slot.pred and len(args) == len(slot.args)
+                        and all(w == "*" or st.binding.get(w, w) == g for w, g in zip(slot.args, args)))
+            else:
+                bound = {st.binding[p.name] for p in op.params if p.type != "gripper"}
+                n = sum(1 for o in task.objects if o.type == slot.type and o.name not in bound)
+            most = max(most, n)
+        out += [f"{slot.name}[{k}]" for k in range(most + 1, slot.max + 1)]
+    return out
+
+
 def effect_literals(op: ir.Operator, binding: dict[str, str]) -> list[F.GroundLiteral]:
     return [(lit.atom.pred, tuple(binding[a] for a in lit.atom.args), lit.positive) for lit in op.eff]
 

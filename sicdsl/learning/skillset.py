@@ -155,6 +155,13 @@ def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, ou
                         "states": len(pool), "fraction": handoff_fraction,
                         "tasks": sorted({h.task for h in pool})}
 
+    from compilers.dmc.tasks import skill_starts, unfilled_context_slots
+
+    unfilled = unfilled_context_slots(checked, op_name, skill_starts(checked, op_name))
+    if unfilled:
+        print(f"warning: {op_name}: context slot(s) {', '.join(unfilled)} are empty in every training start; the skill "
+              "learns nothing about them (they read 0 to it wherever a task fills them)", file=sys.stderr)
+
     def env_fn():
         return make_env(spec_path, skill=op_name, seed=next(env_seeds), fluents_in_info=False, checked=checked,
                         handoff=pool, handoff_fraction=handoff_fraction)

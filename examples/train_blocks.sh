@@ -5,9 +5,10 @@
 # Stage 1 trains each skill from L⁻¹ samples of its initial set. Stage 2 (HANDOFF=1, the default) chains
 # the stage-1 skills on the training task (`sicdsl handoff`, 100 closed-loop episodes, seeds 100000..),
 # records where each skill is invoked, and trains Reach and LiftUp afresh and StackOn on from 250k steps,
-# half of their episodes starting from the pool. GOALFRAME=1 then trains specs/blocks_goalframe.sic's
+# half of their episodes starting from the pool; stage 3 records a pool with the stage-2 skills and trains
+# StackOn on to 420k from it. GOALFRAME=1 then trains specs/blocks_goalframe.sic's
 # LiftUp and StackOn afresh with the same pools (its Reach is blocks' Reach: the same skill), then StackOn on
-# to 300k with a pool recorded from those skills. RECOVERY=1
+# to 300k with a pool recorded from those skills, and to 400k with one recorded from the 300k skills. RECOVERY=1
 # trains specs/blocks_recovery.sic's Retreat and PutDown (the rest are blocks_goalframe's skills).
 # Full runs (checkpoints + replay buffers, needed by --resume) live in $SICDSL_RUNS (default ~/sicdsl-runs);
 # only policy.pt, manifest.json, progress.csv and learning_curve.png are copied into the package.
@@ -68,6 +69,10 @@ for seed in "$@"; do
   train blocks "$seed" StackOn "$STACK_STEPS"
   [ "$HANDOFF" = "1" ] || continue
   stage2 blocks "$seed" "$RUNS/pools/seed$seed.npz"
+  # stage 3: a pool recorded with the stage-2 skills, StackOn on to 420k
+  pool="$RUNS/pools/r2_seed$seed.npz"
+  [ -f "$pool" ] || $SIC handoff specs/blocks.sic --skills "sicdsl/skills/blocks/seed$seed" --episodes 100 --out "$pool"
+  train blocks "$seed" StackOn "${STACK_FT2_STEPS:-420000}" --handoff "$pool" --handoff-fraction 0.5
 done
 # "SIC w/o Reach": only LiftUp changes (it starts wherever the gripper is); StackOn is the same operator,
 # so the blocks StackOn skill of the same seed is shared, not retrained.
@@ -86,10 +91,12 @@ if [ "${GOALFRAME:-0}" = "1" ]; then
     train blocks_goalframe "$seed" StackOn "${GF_STACK_STEPS:-200000}" $h
     mkdir -p "sicdsl/skills/blocks_goalframe/seed$seed/Reach"
     cp sicdsl/skills/blocks/seed$seed/Reach/* "sicdsl/skills/blocks_goalframe/seed$seed/Reach/"
-    # stage 2: a pool recorded with these skills themselves, StackOn continued on it
-    pool="$RUNS/pools/gf_seed$seed.npz"
-    [ -f "$pool" ] || $SIC handoff specs/blocks_goalframe.sic --skills "sicdsl/skills/blocks_goalframe/seed$seed" --episodes 100 --out "$pool"
-    train blocks_goalframe "$seed" StackOn "${GF_STACK_FT_STEPS:-300000}" --handoff "$pool" --handoff-fraction 0.5
+    # stages 2 and 3: a pool recorded with these skills themselves, StackOn continued on it, twice
+    for leg in "gf_seed$seed:${GF_STACK_FT_STEPS:-300000}" "gf2_seed$seed:${GF_STACK_FT2_STEPS:-400000}"; do
+      pool="$RUNS/pools/${leg%%:*}.npz"
+      [ -f "$pool" ] || $SIC handoff specs/blocks_goalframe.sic --skills "sicdsl/skills/blocks_goalframe/seed$seed" --episodes 100 --out "$pool"
+      train blocks_goalframe "$seed" StackOn "${leg##*:}" --handoff "$pool" --handoff-fraction 0.5
+    done
   done
 fi
 # specs/blocks_recovery.sic: blocks_goalframe plus the recovery operators Retreat and PutDown, trained from

@@ -13,8 +13,8 @@ from __future__ import annotations
 
 import collections
 import functools
-import itertools
 import hashlib
+import itertools
 from dataclasses import dataclass
 
 import mujoco
@@ -172,6 +172,24 @@ def skill_starts(checked, op_name: str, tasks: list[str] | None = None) -> list[
     return starts
 
 
+def related_objects(slot: ir.ContextSlot, binding: dict[str, str], facts) -> list[str]:
+    """The objects a `pred(o, *)` context slot holds: the `*` of every fact that matches it under `binding`."""
+    found = []
+    for pred, args in sorted(facts):
+        if pred != slot.pred or len(args) != len(slot.args):
+            continue
+        star = None
+        for want, got in zip(slot.args, args):
+            if want == "*":
+                star = got
+            elif binding.get(want, want) != got:
+                break
+        else:
+            if star is not None:
+                found.append(star)
+    return found
+
+
 def unfilled_context_slots(checked, op_name: str, starts: list[SkillStart]) -> list[str]:
     """Context slots (`name[k]`, 1-based) that no start of `starts` fills: the skill sees zeros there in every
     training episode, so it cannot learn what they hold where an evaluation task fills them."""
@@ -182,13 +200,11 @@ def unfilled_context_slots(checked, op_name: str, starts: list[SkillStart]) -> l
         most = 0
         for st in starts:
             task = d.tasks[st.task]
-            if slot.form == "related":
-                facts = {(a.pred, tuple(a.args)) for a in task.facts} | set(st.state)
-                n = sum(1 for pred, args in facts if pred == slot.pred and len(args) == len(slot.args)
-                        and all(w == "*" or st.binding.get(w, w) == g for w, g in zip(slot.args, args)))
+            if slot.form == "related":  # what SkillView fills the slot with: the task's facts
+                n = len(related_objects(slot, st.binding, {(a.pred, tuple(a.args)) for a in task.facts}))
             else:
                 bound = {st.binding[p.name] for p in op.params if p.type != "gripper"}
-                n = sum(1 for o in task.objects if o.type == slot.type and o.name not in bound)
+                n = sum(1 for o in F.objects_by_type(task).get(slot.type, []) if o not in bound)
             most = max(most, n)
         out += [f"{slot.name}[{k}]" for k in range(most + 1, slot.max + 1)]
     return out
@@ -234,19 +250,7 @@ class SkillView:
         out = list(bound)
         for slot in self.slots:
             if slot.form == "related":
-                found = []
-                for pred, args in sorted(rt.facts):
-                    if pred != slot.pred or len(args) != len(slot.args):
-                        continue
-                    star = None
-                    for want, got in zip(slot.args, args):
-                        if want == "*":
-                            star = got
-                        elif binding.get(want, want) != got:
-                            break
-                    else:
-                        if star is not None:
-                            found.append(idx.entity[star])
+                found = [idx.entity[n] for n in related_objects(slot, binding, rt.facts)]
             else:
                 ref = bound[0] if bound else 0
                 cands = [idx.entity[n] for n in rt.objs.get(slot.type, []) if idx.entity[n] not in bound]

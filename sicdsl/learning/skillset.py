@@ -68,12 +68,12 @@ def skill_dims(checked, op_name: str, starts=None) -> dict:
             "goal_encoding": [{k: v for k, v in d.items() if k != "literal"} for d in enc.describe()]}
 
 
-def skill_metadata(checked, op_name: str) -> dict:
+def skill_metadata(checked, op_name: str, starts=None) -> dict:
     """What a run records and a resume compares: hashes, operator, signature and dimensions."""
     from compilers.dmc.tasks import skill_starts
 
     op = checked.domain.operators[op_name]
-    starts = skill_starts(checked, op_name)
+    starts = starts if starts is not None else skill_starts(checked, op_name)
     return {"spec_hash": checked.spec_hash(), "skill_hash": skill_hash(checked, op_name, starts), "operator": op_name,
             "signature": op.signature(), **skill_dims(checked, op_name, starts)}
 
@@ -141,7 +141,10 @@ def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, ou
 
     cfg = spec_config(checked, op_name, DDPGHERConfig(seed=seed))
     cfg = parse_overrides(overrides, cfg)
-    meta = skill_metadata(checked, op_name)
+    from compilers.dmc.tasks import skill_starts, unfilled_context_slots
+
+    starts = skill_starts(checked, op_name)
+    meta = skill_metadata(checked, op_name, starts)
     env_seeds = iter(range(seed * 1000, seed * 1000 + 10_000))
     pool, handoff_info = None, None
     if handoff is not None:
@@ -155,9 +158,7 @@ def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, ou
                         "states": len(pool), "fraction": handoff_fraction,
                         "tasks": sorted({h.task for h in pool})}
 
-    from compilers.dmc.tasks import skill_starts, unfilled_context_slots
-
-    unfilled = unfilled_context_slots(checked, op_name, skill_starts(checked, op_name))
+    unfilled = unfilled_context_slots(checked, op_name, starts)
     if unfilled:
         print(f"warning: {op_name}: context slot(s) {', '.join(unfilled)} are empty in every training start; the skill "
               "learns nothing about them (they read 0 to it wherever a task fills them)", file=sys.stderr)

@@ -19,7 +19,7 @@ SIC=${SIC:-.venv/bin/sicdsl}
 REACH_STEPS=${REACH_STEPS:-6000}
 LIFT_STEPS=${LIFT_STEPS:-40000}
 STACK_STEPS=${STACK_STEPS:-200000}
-NOREACH_LIFT_STEPS=${NOREACH_LIFT_STEPS:-40000}
+NOREACH_LIFT_STEPS=${NOREACH_LIFT_STEPS:-100000}
 HANDOFF=${HANDOFF:-1}
 REACH_FT_STEPS=${REACH_FT_STEPS:-15000}
 LIFT_FT_STEPS=${LIFT_FT_STEPS:-50000}
@@ -75,10 +75,12 @@ for seed in "$@"; do
   train blocks "$seed" StackOn "${STACK_FT2_STEPS:-420000}" --handoff "$pool" --handoff-fraction 0.5
 done
 # "SIC w/o Reach": only LiftUp changes (it starts wherever the gripper is); StackOn is the same operator,
-# so the blocks StackOn skill of the same seed is shared, not retrained.
+# so the blocks StackOn skill of the same seed is shared, not retrained. From L⁻¹ starts alone (15+ cm from
+# the cube) LiftUp learned nothing in 200k steps; half of its episodes start from blocks' stage-1 pool, where
+# blocks' chains invoked LiftUp right after Reach (a curriculum: near the cube first).
 if [ "${NOREACH:-0}" = "1" ]; then
   for seed in "$@"; do
-    train blocks_no_reach "$seed" LiftUp "$NOREACH_LIFT_STEPS"
+    train blocks_no_reach "$seed" LiftUp "$NOREACH_LIFT_STEPS" --handoff "$RUNS/pools/seed$seed.npz" --handoff-fraction 0.5
     mkdir -p "sicdsl/skills/blocks_no_reach/seed$seed/StackOn"
     cp sicdsl/skills/blocks/seed$seed/StackOn/* "sicdsl/skills/blocks_no_reach/seed$seed/StackOn/"
   done

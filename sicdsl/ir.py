@@ -202,10 +202,12 @@ class Predicate(Node):
 
 
 class ContextSlot(Node):
-    """Extra observation slots of a skill: `nearest TYPE` or `pred(o, *)` objects, zero-padded."""
+    """Extra observation slots of a skill: `nearest TYPE` or `pred(o, *)` objects, zero-padded, or (form
+    "mean") one slot holding the mean of what every `pred(o, *)` object would show, e.g. the middle of a
+    pyramid top's two bases, where a tower's top has its one base."""
 
     name: str
-    form: L["nearest", "related"]
+    form: L["nearest", "related", "mean"]
     type: str = ""
     pred: str = ""
     args: list[str] = []  # '*' marks the slot's object

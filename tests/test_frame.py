@@ -40,7 +40,7 @@ def test_positions_are_relative_to_the_goal(framed, checked, tasks):
     ob, pb = o["observation"], p["observation"]
     np.testing.assert_allclose(ob[0:3], pb[0:3] - goal)
     np.testing.assert_array_equal(ob[3:GRIPPER_OBS], pb[3:GRIPPER_OBS])
-    for i in range(3):  # o, then the two `below` slots (the second is empty on a tower)
+    for i in range(2):  # o, then `below` (the goal frame's one mean slot; blocks.sic's first of two)
         k = GRIPPER_OBS + OBJECT_OBS * i
         if not pb[k:k + OBJECT_OBS].any():
             assert not ob[k:k + OBJECT_OBS].any()  # an empty slot stays zeros

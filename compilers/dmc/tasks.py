@@ -200,7 +200,7 @@ def unfilled_context_slots(checked, op_name: str, starts: list[SkillStart]) -> l
         most = 0
         for st in starts:
             task = d.tasks[st.task]
-            if slot.form == "related":  # what SkillView fills the slot with: the task's facts
+            if slot.form in ("related", "mean"):  # what SkillView fills the slot with: the task's facts
                 n = len(related_objects(slot, st.binding, {(a.pred, tuple(a.args)) for a in task.facts}))
             else:
                 bound = {st.binding[p.name] for p in op.params if p.type != "gripper"}
@@ -233,8 +233,10 @@ def frame_origin(op: ir.Operator, binding: dict[str, str]) -> tuple[str, str] | 
 class SkillView:
     """What a skill sees: the gripper, its bound objects, and its context slots (zero-padded).
 
-    With the operator's `frame: o.goal`, every position (the gripper's, each object's) is relative to that
-    point; velocities, rotations and object-minus-gripper vectors do not depend on the frame.
+    A `mean` slot shows the mean of what each of its objects would show in a slot of its own (position,
+    rotation vector, velocities, position - gripper): the middle of a pyramid top's two bases reads like a
+    tower top's one base. With the operator's `frame: o.goal`, every position (the gripper's, each object's)
+    is relative to that point; velocities, rotations and object-minus-gripper vectors do not depend on the frame.
     """
 
     def __init__(self, op: ir.Operator):
@@ -244,24 +246,35 @@ class SkillView:
         self.n_objects = len(self.bodies) + sum(s.max for s in op.context)
         self.obs_dim = GRIPPER_OBS + OBJECT_OBS * self.n_objects
 
-    def entities(self, rt: SceneRuntime, binding: dict[str, str], s) -> list[int]:
+    def members(self, rt: SceneRuntime, binding: dict[str, str], s) -> list[list[int]]:
+        """The entities behind each observed object: one per bound object and per filled slot, several
+        behind a `mean` slot, none behind an empty slot."""
         idx = rt.idx
         bound = [idx.entity[binding[b]] for b in self.bodies]
-        out = list(bound)
+        out = [[e] for e in bound]
         for slot in self.slots:
-            if slot.form == "related":
+            if slot.form in ("related", "mean"):
                 found = [idx.entity[n] for n in related_objects(slot, binding, rt.facts)]
             else:
                 ref = bound[0] if bound else 0
                 cands = [idx.entity[n] for n in rt.objs.get(slot.type, []) if idx.entity[n] not in bound]
                 found = sorted(cands, key=lambda e: float(np.linalg.norm(s.points[e] - s.points[ref])))
-            found = found[: slot.max]
-            out += found + [-1] * (slot.max - len(found))
+            if slot.form == "mean":
+                out.append(found)
+            else:
+                found = found[: slot.max]
+                out += [[e] for e in found] + [[]] * (slot.max - len(found))
         return out
 
     def observation(self, rt: SceneRuntime, binding: dict[str, str], s) -> np.ndarray:
-        ents = self.entities(rt, binding, s)
+        members = self.members(rt, binding, s)
+        ents = [m[0] if m else -1 for m in members]
         out = write_obs(s, ents, np.empty(self.obs_dim))
+        for i, m in enumerate(members):
+            if len(m) > 1:
+                k = GRIPPER_OBS + OBJECT_OBS * i
+                each = write_obs(s, m, np.empty(GRIPPER_OBS + OBJECT_OBS * len(m)))[GRIPPER_OBS:]
+                out[k:k + OBJECT_OBS] = each.reshape(len(m), OBJECT_OBS).mean(axis=0)
         origin = frame_origin(self.op, binding)
         if origin is not None:
             o = s.point(rt.idx.entity[origin[0]], origin[1])

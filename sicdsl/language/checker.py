@@ -341,7 +341,11 @@ class Checker:
                 if op.train_from not in TRAIN_FROM:
                     self.err(f"`train_from: {op.train_from}`: expected one of {', '.join(TRAIN_FROM)}"
                              f"{did_you_mean(op.train_from, TRAIN_FROM)}", span)
+            seen_slots: set[str] = set()
             for s in op.context:
+                if s.name in seen_slots:
+                    self.err(f"operator `{op.name}` has two context slots named `{s.name}`", s.span)
+                seen_slots.add(s.name)
                 if s.form == "nearest":
                     self.check_type_name(s.type, s.span)
                 else:

@@ -169,6 +169,8 @@ def _emit_item(out: _Out, it):
             for s in it.context:
                 if s.form == "nearest":
                     out.add(2, f"{s.name} = nearest {s.type} max {s.max}", s.span)
+                elif s.form == "mean":
+                    out.add(2, f"{s.name} = mean {s.pred}({', '.join(s.args)})", s.span)
                 else:
                     out.add(2, f"{s.name} = {s.pred}({', '.join(s.args)}) max {s.max}", s.span)
             out.add(1, "}", _closer(cs) if cs else None)

@@ -239,6 +239,9 @@ class ToIR(Transformer):
     def related_slot(self, meta, c):
         return ir.ContextSlot(name=str(c[0]), form="related", pred=str(c[1]), args=c[2], max=int(c[3]), span=self.sp(meta))
 
+    def mean_slot(self, meta, c):
+        return ir.ContextSlot(name=str(c[0]), form="mean", pred=str(c[1]), args=c[2], max=1, span=self.sp(meta))
+
     def slot_args(self, meta, c):
         return [str(x) for x in c]
 

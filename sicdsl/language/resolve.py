@@ -3,7 +3,7 @@
 A spec extends another without editing it: `import "blocks.sic"` brings every
 definition in; a plain definition of an existing name is an error (say
 `replace`), `extend operator X { pre: ... }` appends conditions, effects,
-context slots and config, and `drop operator X` removes one.
+context slots (a slot of an existing name replaces it) and config, and `drop operator X` removes one.
 """
 
 from __future__ import annotations
@@ -19,12 +19,25 @@ KIND_OF = {ir.TypeDef: "type", ir.Predicate: "predicate", ir.Operator: "operator
 TABLE = {"type": "types", "predicate": "predicates", "operator": "operators", "task": "tasks", "test": "tests"}
 
 
+def _merge_slots(old: list[ir.ContextSlot], new: list[ir.ContextSlot]) -> list[ir.ContextSlot]:
+    """An extension's context slot replaces the one of that name in place (the observation keeps its order);
+    other slots are appended."""
+    out, at = list(old), {s.name: i for i, s in enumerate(old)}
+    for s in new:
+        i = at.pop(s.name, None)
+        if i is None:
+            out.append(s)  # new, or a second slot of one name in the extension: the checker reports that
+        else:
+            out[i] = s
+    return out
+
+
 def _extend(old: ir.Node, new: ir.Node) -> ir.Node:
     # a clause the extension adds points at the extension (e.g. an unknown task in its `train_on`)
     if isinstance(old, ir.Operator):
         return old.model_copy(update={
             "pre": old.pre + new.pre, "eff": old.eff + new.eff, "train_on": old.train_on + new.train_on,
-            "context": old.context + new.context, "config": old.config + new.config,
+            "context": _merge_slots(old.context, new.context), "config": old.config + new.config,
             "frame": new.frame if new.frame is not None else old.frame,
             "train_from": new.train_from if new.train_from is not None else old.train_from,
             "clause_spans": {**old.clause_spans, **new.clause_spans},

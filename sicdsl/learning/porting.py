@@ -1,0 +1,96 @@
+"""Carry a trained skill over a spec edit that removes observation features the skill never saw vary.
+
+A context slot that no training start fills reads as a constant in every training episode, and the
+normaliser maps such a feature to 0 whatever its value (`Normalizer.CONSTANT_STD`): the policy is the same
+function without it. Replacing `below = goal_on(o, *) max 2` by `below = mean goal_on(o, *)` removes the
+never-filled second slot (and fills the first with the mean, which for every training start is its one
+object), so the trained actor and normalisers, less those inputs, are the policy of the edited spec on
+every state training produced. `drop_observation_features` refuses a feature that did vary: then the edit
+changes what the skill sees and it must be retrained.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from sicdsl.errors import SicError
+from sicdsl.fileio import atomic_write
+from sicdsl.learning.ddpg_her import Normalizer, Policy, build_mlp
+
+
+class PortError(SicError):
+    pass
+
+
+def drop_observation_features(policy: Policy, drop: list[int]) -> Policy:
+    """The same policy on observations without the features `drop`, each one it normalises to 0."""
+    drop = sorted(set(int(i) for i in drop))
+    if any(i < 0 or i >= policy.obs_dim for i in drop):
+        raise PortError(f"feature indices {drop} are outside the observation (size {policy.obs_dim})")
+    varied = [i for i in drop if policy.o_norm.inv_std[i] != 0.0]
+    if varied:
+        raise PortError(f"observation features {varied} varied in training, so the policy depends on them; "
+                        "dropping them would change the skill: retrain it")
+    keep = np.array([i for i in range(policy.obs_dim) if i not in set(drop)])
+    o = policy.o_norm
+    o_new = Normalizer(len(keep), o.eps, o.clip, o.clip_obs)
+    o_new.load_state_dict({"count": o.count, "mean": torch.from_numpy(o.mean64[keep].copy()),
+                           "m2": torch.from_numpy(o.m2[keep].copy()), "eps": o.eps, "clip": o.clip, "clip_obs": o.clip_obs})
+    cols = torch.from_numpy(np.concatenate([keep, policy.obs_dim + np.arange(policy.goal_dim)]))
+    state = {k: v.clone() for k, v in policy.actor.state_dict().items()}
+    state["0.weight"] = state["0.weight"][:, cols]  # the first Linear's input columns
+    actor = build_mlp(len(keep) + policy.goal_dim, policy.hidden_sizes, policy.act_dim, tanh=True)
+    actor.load_state_dict(state)
+    meta = dict(policy.metadata, obs_dim=len(keep))
+    return Policy(actor, o_new, policy.g_norm, policy.action_low, policy.action_high, policy.hidden_sizes, meta)
+
+
+def mean_slot_features(checked, op_name: str, slot_name: str, old_max: int) -> list[int]:
+    """The observation features of slots 2..`old_max` of `slot_name`, which a `pred(o, *) max old_max` slot had
+    and the spec's `mean pred(o, *)` slot of that name no longer has (the layout of `SkillView`)."""
+    from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS
+
+    op = checked.domain.operators[op_name]
+    slot = next((s for s in op.context if s.name == slot_name), None)
+    if slot is None or slot.form != "mean":
+        raise PortError(f"`{op_name}` in {checked.path} has no `mean` context slot named `{slot_name}`")
+    first = len([p for p in op.params if p.type != "gripper"])
+    for s in op.context:
+        if s.name == slot_name:
+            break
+        first += s.max
+    start = GRIPPER_OBS + OBJECT_OBS * (first + 1)  # after the slot's first object, where old slots 2.. were
+    return list(range(start, start + OBJECT_OBS * (old_max - 1)))
+
+
+def port_skill_dir(skill_dir: Path, checked, op_name: str, drop: list[int], how: str) -> dict:
+    """Rewrite `skill_dir`/policy.pt and manifest.json for the spec `checked`: the policy without `drop`,
+    stamped with today's spec and skill hashes; the manifest keeps its training record and says what was
+    done under `ported` (`how`: the command)."""
+    from sicdsl.learning.skillset import skill_dims, skill_hash
+
+    pol = Policy.load(skill_dir / "policy.pt")
+    if pol.metadata.get("operator") not in (None, op_name):
+        raise PortError(f"{skill_dir} holds a skill for `{pol.metadata['operator']}`, not `{op_name}`")
+    new = drop_observation_features(pol, drop)
+    want = skill_dims(checked, op_name)
+    if (new.obs_dim, new.goal_dim) != (want["obs_dim"], want["goal_dim"]):
+        raise PortError(f"{skill_dir}: without {len(drop)} features the skill observes {new.obs_dim} and {new.goal_dim} "
+                        f"numbers, but `{op_name}` in {checked.path} has {want['obs_dim']} and {want['goal_dim']}")
+    old_meta = dict(pol.metadata)
+    new.metadata.update(spec_hash=checked.spec_hash(), skill_hash=skill_hash(checked, op_name))
+    new.save(skill_dir / "policy.pt")
+    mpath = skill_dir / "manifest.json"
+    manifest = json.loads(mpath.read_text()) if mpath.exists() else {}
+    manifest["ported"] = manifest.get("ported", []) + [{
+        "command": how, "dropped_features": [int(i) for i in drop],
+        "from": {k: old_meta.get(k) for k in ("spec_hash", "skill_hash", "obs_dim")},
+    }]
+    manifest.update(spec_hash=new.metadata["spec_hash"], skill_hash=new.metadata["skill_hash"], obs_dim=new.obs_dim)
+    text = json.dumps(manifest, indent=1, default=str).encode()
+    atomic_write(mpath, lambda f: f.write(text))
+    return manifest

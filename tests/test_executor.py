@@ -367,7 +367,26 @@ def test_a_skill_failing_twice_from_the_same_state_ends_the_episode(checked):
     r = ex.run(SEEDS[0])
     assert not r.success
     assert len(r.replans) == 1 and len(r.outcomes) == 2
-    assert "twice from the same observed state" in r.failure and "Reach(grip, a)" in r.failure
+    # blocks.sic has no other way: a gripper close to b while a is not placed is a dead end
+    assert "twice from the same observed state, and no plan starts otherwise" in r.failure and "Reach(grip, a)" in r.failure
+
+
+def test_a_skill_failing_twice_is_replaced_by_another_plan_where_there_is_one():
+    """With the recovery operators, LiftUp failing twice beside a cube is followed by Retreat (then Reach and
+    LiftUp again from another approach), not by a third LiftUp from the same state."""
+    from pathlib import Path
+
+    from sicdsl.language.checker import check_spec
+
+    recovery = check_spec(Path(__file__).resolve().parents[1] / "specs" / "blocks_recovery.sic")
+    skills = {**blocks_skills(), "LiftUp": Null(), "Retreat": Null(), "PutDown": Null()}
+    ex = Executor(recovery, TASK, skills, max_replans=3)
+    r = ex.run(SEEDS[0])
+    assert not r.success
+    assert [o.action[0] for o in r.outcomes[:4]] == ["Reach", "LiftUp", "LiftUp", "Retreat"]
+    after_twice = r.replans[1]
+    assert "twice from the same observed state" in after_twice["reason"]
+    assert after_twice["new_plan"][:3] == [["Retreat", "grip", "a"], ["Reach", "grip", "a"], ["LiftUp", "grip", "a"]]
 
 
 def test_step_budget_is_bounded(checked):

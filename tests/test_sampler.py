@@ -249,3 +249,22 @@ def test_init_region_too_small_for_its_separation_names_the_object(tmp_path, blo
     rt = SceneRuntime(check_spec(p), "InTowerOfTwo")
     with pytest.raises(SamplerError, match=r"`b` could not be placed 8 cm from the other bodies"):
         rt.sampler.sample_scene(np.random.default_rng(0), tries=20)
+
+
+def test_goals_drawn_on_the_table_keep_the_separation_from_one_another(checked):
+    """InTwoTower draws both towers' bases in overlapping boxes (x within -7 ± 6 and 7 ± 6 cm): they keep the
+    layout's 8 cm, while the pyramid's second base, set 5.5 cm from the first, stays where the layout says."""
+    from compilers.dmc.tasks import EvalTask
+
+    two = EvalTask(checked, "InTwoTower", random=np.random.RandomState(0))
+    gaps = []
+    for seed in range(60):
+        two._random = np.random.RandomState(seed)
+        two.initialize_episode()
+        g = {n: two.rt.goals[two.rt.idx.entity[n]] for n in ("a", "c")}
+        gaps.append(float(np.linalg.norm(g["a"][:2] - g["c"][:2])))
+    assert min(gaps) >= 0.08
+    pyr = EvalTask(checked, "InPyramid", random=np.random.RandomState(0))
+    pyr.initialize_episode()
+    a, b = (pyr.rt.goals[pyr.rt.idx.entity[n]] for n in ("a", "b"))
+    assert np.linalg.norm(a - b) == pytest.approx(0.055)

@@ -104,18 +104,22 @@ class SceneSampler:
     def _layout(self, rng, pos) -> dict[str, np.ndarray] | str:
         goals: dict[str, np.ndarray] = {}
         sep = next((_c(s.value) for s in self.task.layout if isinstance(s, ir.LayoutSeparation)), 0.0)
+        placed: dict[str, np.ndarray] = {}  # goals drawn `on table within` a box so far
         for s in self.task.layout:
             if isinstance(s, ir.LayoutTable):
                 for _k in range(200):
                     xy = _box_sample(rng, s.box)
                     g = np.array([xy[0], xy[1], self.half[s.obj]])
-                    # kept clear of every start, its own too: a task does not begin solved
+                    # kept clear of every start, its own too (a task does not begin solved), and of the goals
+                    # drawn before it (two towers' bases must not overlap, nor stand too close to let go of a cube)
                     clash = [m for m, q in pos.items() if np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m])]
+                    clash += [m for m, q in placed.items() if np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m])]
                     if not clash:
-                        goals[s.obj] = g
+                        goals[s.obj] = placed[s.obj] = g
                         break
                 else:
-                    return f"the goal of `{s.obj}` could not be kept {sep * 100:g} cm from the other bodies' start"
+                    return (f"the goal of `{s.obj}` could not be kept {sep * 100:g} cm from the other bodies' start "
+                            "and the goals drawn before it")
             elif isinstance(s, ir.LayoutOffset):
                 g = goals[s.base] + np.array([_c(x) for x in s.offset.items])
                 if abs(g[2] - self.half[s.obj]) < 1e-6:  # on the table: keep it clear of other bodies' start

@@ -9,11 +9,15 @@ first skill whose effects do not hold. Closed loop labels the state after
 every skill; when the rest of the plan no longer applies to what is observed
 (an effect missing, an earlier goal undone) it re-plans from the observed
 state, within a bounded number of re-plans and a total step budget, and logs
-each re-plan with its reason.
+each re-plan with its reason. A skill that failed twice from one observed
+symbolic state is not tried a third time from it: the executor re-plans for the
+shortest plan that starts with another action (e.g. a recovery operator that
+changes the scene), and ends the episode only when there is none.
 """
 
 from __future__ import annotations
 
+import itertools
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from typing import Callable, Literal, Protocol
@@ -167,7 +171,8 @@ class Executor:
                  start_hook: Callable[[tuple[str, ...]], None] | None = None):
         self.checked = checked
         self.domain = checked.domain
-        self.stop_on_repeat = stop_on_repeat  # end an episode when a skill fails twice from the same symbolic state
+        # a skill that failed twice from one symbolic state is not run from it again (another plan, or the end)
+        self.stop_on_repeat = stop_on_repeat
         self.task = EvalTask(checked, task_name)
         self.rt = self.task.rt
         self.skills = skills
@@ -201,6 +206,36 @@ class Executor:
         if isinstance(got, PlanningError):
             raise got
         return list(got)
+
+    def _applicable(self, state: set[F.Fact]) -> list[tuple[str, ...]]:
+        """Every ground action applicable in `state`."""
+        objs, out = self.rt.objs, []
+        for op in self.domain.operators.values():
+            for args in itertools.product(*(objs.get(p.type, []) for p in op.params)):
+                if F.applicable(op, dict(zip((p.name for p in op.params), args)), state, objs):
+                    out.append((op.name, *args))
+        return out
+
+    def _plan_avoiding(self, state: set[F.Fact], banned: set[tuple[str, ...]]) -> list[tuple[str, ...]]:
+        """The planner's plan from `state`, or, if it starts with a `banned` action (one that failed twice from
+        this state), the shortest plan that starts with another applicable action; PlanningError if none."""
+        plan = self._plan(state)
+        if not plan or tuple(plan[0]) not in banned:
+            return plan
+        best = None
+        for b in self._applicable(state):
+            if b in banned:
+                continue
+            op = self.domain.operators[b[0]]
+            try:
+                rest = self._plan(F.apply(op, F.binding_of(op, b), state))
+            except PlanningError:
+                continue
+            if best is None or 1 + len(rest) < len(best):
+                best = [b, *rest]
+        if best is None:
+            raise PlanningError("every plan starts with an action that failed twice from this state")
+        return best
 
     def _still_valid(self, plan: list[tuple[str, ...]], state: set[F.Fact]) -> str | None:
         """None if `plan` applies from `state` and reaches the goal; else why not."""
@@ -236,6 +271,7 @@ class Executor:
         goal_settled = False
         goal_facts = self._goal_facts()
         failed_from: set = set()
+        banned: dict[frozenset, set[tuple[str, ...]]] = {}  # symbolic state -> actions that failed twice from it
         achieved_goals: set[F.Fact] = goal_facts & state  # goals that hold: undoing one is a reason to re-plan
         i = 0
         while i < len(plan):
@@ -287,15 +323,20 @@ class Executor:
             if len(replans) >= self.max_replans:
                 failure = f"re-plan budget ({self.max_replans}) exhausted; last reason: {why or invalid}"
                 break
+            twice = None
             if not out.success and self.stop_on_repeat:
                 key = (tuple(a), frozenset(state))
                 if key in failed_from:  # the same skill from the same symbolic state: it would fail again
-                    failure = f"skill {a[0]}({', '.join(a[1:])}) did not achieve {', '.join(out.missing)}, twice from the same observed state"
-                    break
+                    banned.setdefault(key[1], set()).add(key[0])
+                    twice = f"skill {a[0]}({', '.join(a[1:])}) did not achieve {', '.join(out.missing)}, twice from the same observed state"
+                    why = twice
                 failed_from.add(key)
             try:
-                plan = self._plan(state)
+                plan = self._plan_avoiding(state, banned.get(frozenset(state), set()))
             except PlanningError:
+                if twice is not None:
+                    failure = f"{twice}, and no plan starts otherwise"
+                    break
                 observed = sorted(f"{p}({', '.join(x)})" for p, x in state
                                   if p in self.domain.predicates and not self.domain.predicates[p].symbolic)
                 failure = (f"no plan from the observed state after {a[0]}({', '.join(a[1:])})"

@@ -94,7 +94,7 @@ def _resolve_skills(spec: Path, skills: Path | None) -> Path:
 
 
 def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 20, open_loop: bool = False,
-          json_out: Path | None = None, seed: int = 0, max_replans: int = 6, plot: bool = True,
+          json_out: Path | None = None, seed: int = 0, max_replans: int | None = None, plot: bool = True,
           stop: Literal["goal", "effects"] = "goal", hold_steps: int | None = None) -> int:
     """Evaluate chained skills on a task: success (mean ± std over training seeds), progressive completion, failures.
 
@@ -106,7 +106,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
         open_loop: Follow the first plan without re-planning (the paper's SIC).
         json_out: Write everything as JSON to this file (a Fig. 5-style plot is written beside it).
         seed: First episode seed; episode k uses seed + k.
-        max_replans: Re-plans allowed per episode in closed loop.
+        max_replans: Re-plans allowed per episode in closed loop (default: 3 per body of the task, 6 for InTowerOfTwo).
         plot: Write the progressive-completion plot next to the JSON.
         stop: When a skill stops early: `goal` once it reaches the goal it was asked for (never looser than its effects), `effects` as soon as its effect fluents hold.
         hold_steps: Steps a skill keeps control with its effects holding before the executor holds still (default: the spec's settle_steps; 1 hands over at once).

@@ -389,6 +389,12 @@ def test_a_skill_failing_twice_is_replaced_by_another_plan_where_there_is_one():
     assert after_twice["new_plan"][:3] == [["Retreat", "grip", "a"], ["Reach", "grip", "a"], ["LiftUp", "grip", "a"]]
 
 
+def test_default_budgets_grow_with_the_task(checked):
+    two, four = Executor(checked, TASK, {}), Executor(checked, "InTwoTower", {})
+    assert (two.max_replans, four.max_replans) == (6, 12)
+    assert four.step_budget == 2 * two.step_budget
+
+
 def test_step_budget_is_bounded(checked):
     ex = Executor(checked, TASK, {**blocks_skills(), "Reach": Null()}, max_replans=100, step_budget=120, stop_on_repeat=False)
     r = ex.run(SEEDS[0])

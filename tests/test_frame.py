@@ -118,3 +118,24 @@ def test_shipped_skills_match_the_spec(stem):
             assert m["skill_hash"] == skill_hash(framed, op), (d.name, op)
             if op not in recovery:  # trained from the training task's hand-offs only
                 assert m["handoff"]["tasks"] == ["InTowerOfTwo"]
+
+
+def test_shipped_no_reach_skills_match_the_spec():
+    """blocks_no_reach ships, for every seed, its own LiftUp (trained half from blocks' LiftUp hand-offs, a
+    curriculum) and blocks' StackOn of the same seed, unchanged."""
+    import json
+
+    from sicdsl.learning.skillset import PACKAGE_SKILLS, default_seed_dir, load_skill_set, seed_dirs
+
+    no_reach = check_spec(SPECS / "blocks_no_reach.sic")
+    root = PACKAGE_SKILLS / "blocks_no_reach"
+    dirs = seed_dirs(root)
+    assert [d.name for d in dirs] == [f"seed{i}" for i in range(5)]
+    assert default_seed_dir(root) in dirs
+    for d in dirs:
+        assert set(load_skill_set(d, no_reach)) == {"LiftUp", "StackOn"}
+        m = json.loads((d / "LiftUp" / "manifest.json").read_text())
+        assert m["skill_hash"] == skill_hash(no_reach, "LiftUp"), d.name
+        assert m["handoff"]["tasks"] == ["InTowerOfTwo"] and m["steps"] >= 100_000
+        blocks_stackon = PACKAGE_SKILLS / "blocks" / d.name / "StackOn" / "policy.pt"
+        assert (d / "StackOn" / "policy.pt").read_bytes() == blocks_stackon.read_bytes()

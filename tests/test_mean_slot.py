@@ -100,3 +100,26 @@ def test_mean_slot_features_are_the_old_slots_after_the_first(framed, checked):
     assert mean_slot_features(framed, "StackOn", "below", 2) == list(range(GRIPPER_OBS + 2 * OBJECT_OBS, GRIPPER_OBS + 3 * OBJECT_OBS))
     with pytest.raises(PortError, match="no `mean` context slot"):
         mean_slot_features(checked, "StackOn", "below", 2)
+
+
+def test_porting_a_skill_directory_restamps_it_and_refuses_twice(framed, tmp_path):
+    import json
+
+    from sicdsl.learning.porting import port_skill_dir
+    from sicdsl.learning.skillset import skill_dims, skill_hash
+
+    drop = mean_slot_features(framed, "StackOn", "below", 2)
+    goal_dim = skill_dims(framed, "StackOn")["goal_dim"]
+    pol = _policy(GRIPPER_OBS + 3 * OBJECT_OBS, goal_dim, drop)  # blocks.sic's layout: o and two `below` slots
+    pol.metadata.update(operator="StackOn", skill_hash="old")
+    d = tmp_path / "StackOn"
+    d.mkdir()
+    pol.save(d / "policy.pt")
+    (d / "manifest.json").write_text(json.dumps({"operator": "StackOn", "t80": 55000, "skill_hash": "old"}))
+    m = port_skill_dir(d, framed, "StackOn", drop, "python examples/port_mean_slot.py ...")
+    ported = Policy.load(d / "policy.pt")
+    assert ported.obs_dim == skill_dims(framed, "StackOn")["obs_dim"]
+    assert m["skill_hash"] == ported.metadata["skill_hash"] == skill_hash(framed, "StackOn")
+    assert m["t80"] == 55000 and m["ported"][0]["from"]["skill_hash"] == "old"  # the training record stays
+    with pytest.raises(PortError, match="nothing to port"):
+        port_skill_dir(d, framed, "StackOn", drop, "again")

@@ -31,6 +31,9 @@ from sicdsl.language.formatter import format_formula
 from sicdsl.planning import PlanningError, plan_task
 
 
+REPLANS_PER_BODY = 3  # default re-plan budget per body of the task (6 for InTowerOfTwo, 12 for InTwoTower)
+
+
 class Skill(Protocol):
     def act(self, obs: dict) -> np.ndarray: ...
 
@@ -165,7 +168,7 @@ class Executor:
     """Runs one task with a skill per operator."""
 
     def __init__(self, checked, task_name: str, skills: dict[str, Skill], mode: Literal["open", "closed"] = "closed",
-                 max_replans: int = 6, step_budget: int | None = None, settle_window: int | None = None,
+                 max_replans: int | None = None, step_budget: int | None = None, settle_window: int | None = None,
                  frame_hook: Callable[[object], None] | None = None, log: Callable[[str], None] | None = None,
                  stop_on_repeat: bool = True, stop: StopRule = "goal", hold_steps: int | None = None,
                  start_hook: Callable[[tuple[str, ...]], None] | None = None):
@@ -177,10 +180,11 @@ class Executor:
         self.rt = self.task.rt
         self.skills = skills
         self.mode = mode
-        self.max_replans = max_replans
+        n_bodies = len(self.task.bodies)
+        # both budgets grow with the task: every body adds subgoals, and so places where a skill can fail
+        self.max_replans = max_replans if max_replans is not None else REPLANS_PER_BODY * n_bodies
         self.runner = SkillRunner(checked, self.rt, settle_window, frame_hook, stop=stop, hold_steps=hold_steps,
                                   start_hook=start_hook)
-        n_bodies = len(self.task.bodies)
         self.step_budget = step_budget or 3 * episode_steps(checked) * 3 * n_bodies
         self.log = log or (lambda s: None)
         self._plans: dict[frozenset, list[tuple[str, ...]] | PlanningError] = {}

@@ -76,8 +76,11 @@ def port_skill_dir(skill_dir: Path, checked, op_name: str, drop: list[int], how:
     pol = Policy.load(skill_dir / "policy.pt")
     if pol.metadata.get("operator") not in (None, op_name):
         raise PortError(f"{skill_dir} holds a skill for `{pol.metadata['operator']}`, not `{op_name}`")
-    new = drop_observation_features(pol, drop)
     want = skill_dims(checked, op_name)
+    if pol.obs_dim == want["obs_dim"]:
+        raise PortError(f"{skill_dir} already observes {pol.obs_dim} numbers, as `{op_name}` in {checked.path} does: "
+                        "nothing to port (ported before?)")
+    new = drop_observation_features(pol, drop)
     if (new.obs_dim, new.goal_dim) != (want["obs_dim"], want["goal_dim"]):
         raise PortError(f"{skill_dir}: without {len(drop)} features the skill observes {new.obs_dim} and {new.goal_dim} "
                         f"numbers, but `{op_name}` in {checked.path} has {want['obs_dim']} and {want['goal_dim']}")

@@ -27,6 +27,10 @@ ROWS = {
     "goal-frame StackOn, closed loop": ("specs/blocks_goalframe.sic", "sicdsl/skills/blocks_goalframe", []),
     # blocks_goalframe plus the recovery operators Retreat and PutDown (specs/blocks_recovery.sic)
     "goal-frame + recovery, closed loop": ("specs/blocks_recovery.sic", "sicdsl/skills/blocks_recovery", []),
+    # "SIC w/o Reach" with blocks_goalframe's StackOn (specs/blocks_goalframe_no_reach.sic)
+    "goal-frame w/o Reach (open loop)": ("specs/blocks_goalframe_no_reach.sic", "sicdsl/skills/blocks_goalframe_no_reach",
+                                         ["--open-loop"]),
+    "goal-frame w/o Reach, closed loop": ("specs/blocks_goalframe_no_reach.sic", "sicdsl/skills/blocks_goalframe_no_reach", []),
 }
 PAPER = {"SIC (open loop)": [90.0, 68.0, 64.0, 54.0], "SIC w/o Reach (open loop)": [95.0, 85.0, 77.0, 63.0]}
 

@@ -9,7 +9,8 @@
 # StackOn on to 420k from it. GOALFRAME=1 then trains specs/blocks_goalframe.sic's
 # LiftUp and StackOn afresh with the same pools (its Reach is blocks' Reach: the same skill), then StackOn on
 # to 300k with a pool recorded from those skills, and to 400k with one recorded from the 300k skills. RECOVERY=1
-# trains specs/blocks_recovery.sic's Retreat and PutDown (the rest are blocks_goalframe's skills).
+# trains specs/blocks_recovery.sic's Retreat and PutDown (the rest are blocks_goalframe's skills). NOREACH=1 and
+# GOALFRAME_NOREACH=1 train the no-Reach LiftUp of specs/blocks_no_reach.sic and specs/blocks_goalframe_no_reach.sic.
 # Full runs (checkpoints + replay buffers, needed by --resume) live in $SICDSL_RUNS (default ~/sicdsl-runs);
 # only policy.pt, manifest.json, progress.csv and learning_curve.png are copied into the package.
 set -euo pipefail
@@ -113,4 +114,14 @@ if [ "${RECOVERY:-0}" = "1" ]; then
     done
   done
   .venv/bin/python examples/ship_skills.py sicdsl/skills/blocks_recovery
+fi
+# specs/blocks_goalframe_no_reach.sic: the no-Reach LiftUp for blocks_goalframe (lifting to 7-17 cm), half of
+# its episodes from the goal-frame pool of LiftUp's hand-offs (run GOALFRAME=1 first); StackOn is blocks_goalframe's.
+if [ "${GOALFRAME_NOREACH:-0}" = "1" ]; then
+  for seed in "$@"; do
+    train blocks_goalframe_no_reach "$seed" LiftUp "$NOREACH_LIFT_STEPS" --handoff "$RUNS/pools/gf2_seed$seed.npz" --handoff-fraction 0.5
+    mkdir -p "sicdsl/skills/blocks_goalframe_no_reach/seed$seed/StackOn"
+    cp sicdsl/skills/blocks_goalframe/seed$seed/StackOn/* "sicdsl/skills/blocks_goalframe_no_reach/seed$seed/StackOn/"
+  done
+  "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach
 fi

@@ -120,15 +120,16 @@ def test_shipped_skills_match_the_spec(stem):
                 assert m["handoff"]["tasks"] == ["InTowerOfTwo"]
 
 
-def test_shipped_no_reach_skills_match_the_spec():
-    """blocks_no_reach ships, for every seed, its own LiftUp (trained half from blocks' LiftUp hand-offs, a
-    curriculum) and blocks' StackOn of the same seed, unchanged."""
+@pytest.mark.parametrize("stem,base", [("blocks_no_reach", "blocks"), ("blocks_goalframe_no_reach", "blocks_goalframe")])
+def test_shipped_no_reach_skills_match_the_spec(stem, base):
+    """A no-Reach spec ships, for every seed, its own LiftUp (trained half from the base spec's LiftUp hand-offs,
+    a curriculum) and the base spec's StackOn of the same seed, unchanged."""
     import json
 
     from sicdsl.learning.skillset import PACKAGE_SKILLS, default_seed_dir, load_skill_set, seed_dirs
 
-    no_reach = check_spec(SPECS / "blocks_no_reach.sic")
-    root = PACKAGE_SKILLS / "blocks_no_reach"
+    no_reach = check_spec(SPECS / f"{stem}.sic")
+    root = PACKAGE_SKILLS / stem
     dirs = seed_dirs(root)
     assert [d.name for d in dirs] == [f"seed{i}" for i in range(5)]
     assert default_seed_dir(root) in dirs
@@ -137,5 +138,5 @@ def test_shipped_no_reach_skills_match_the_spec():
         m = json.loads((d / "LiftUp" / "manifest.json").read_text())
         assert m["skill_hash"] == skill_hash(no_reach, "LiftUp"), d.name
         assert m["handoff"]["tasks"] == ["InTowerOfTwo"] and m["steps"] >= 100_000
-        blocks_stackon = PACKAGE_SKILLS / "blocks" / d.name / "StackOn" / "policy.pt"
+        blocks_stackon = PACKAGE_SKILLS / base / d.name / "StackOn" / "policy.pt"
         assert (d / "StackOn" / "policy.pt").read_bytes() == blocks_stackon.read_bytes()

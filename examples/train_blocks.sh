@@ -10,7 +10,8 @@
 # LiftUp and StackOn afresh with the same pools (its Reach is blocks' Reach: the same skill), then StackOn on
 # to 300k with a pool recorded from those skills, and to 400k with one recorded from the 300k skills. RECOVERY=1
 # trains specs/blocks_recovery.sic's Retreat and PutDown (the rest are blocks_goalframe's skills). NOREACH=1 and
-# GOALFRAME_NOREACH=1 train the no-Reach LiftUp of specs/blocks_no_reach.sic and specs/blocks_goalframe_no_reach.sic.
+# GOALFRAME_NOREACH=1 train the no-Reach LiftUp of specs/blocks_no_reach.sic and specs/blocks_goalframe_no_reach.sic,
+# GOALFRAME_NOREACH_PUTDOWN=1 the PutDown of specs/blocks_goalframe_no_reach_putdown.sic.
 # Full runs (checkpoints + replay buffers, needed by --resume) live in $SICDSL_RUNS (default ~/sicdsl-runs);
 # only policy.pt, manifest.json, progress.csv and learning_curve.png are copied into the package.
 set -euo pipefail
@@ -124,4 +125,16 @@ if [ "${GOALFRAME_NOREACH:-0}" = "1" ]; then
     cp sicdsl/skills/blocks_goalframe/seed$seed/StackOn/* "sicdsl/skills/blocks_goalframe_no_reach/seed$seed/StackOn/"
   done
   "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach
+fi
+# specs/blocks_goalframe_no_reach_putdown.sic: the above plus PutDown (train_from: preconditions); LiftUp and
+# StackOn are blocks_goalframe_no_reach's.
+if [ "${GOALFRAME_NOREACH_PUTDOWN:-0}" = "1" ]; then
+  for seed in "$@"; do
+    train blocks_goalframe_no_reach_putdown "$seed" PutDown "${PUTDOWN_STEPS:-40000}"
+    for op in LiftUp StackOn; do
+      mkdir -p "sicdsl/skills/blocks_goalframe_no_reach_putdown/seed$seed/$op"
+      cp sicdsl/skills/blocks_goalframe_no_reach/seed$seed/$op/* "sicdsl/skills/blocks_goalframe_no_reach_putdown/seed$seed/$op/"
+    done
+  done
+  "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach_putdown
 fi

@@ -140,3 +140,22 @@ def test_shipped_no_reach_skills_match_the_spec(stem, base):
         assert m["handoff"]["tasks"] == ["InTowerOfTwo"] and m["steps"] >= 100_000
         blocks_stackon = PACKAGE_SKILLS / base / d.name / "StackOn" / "policy.pt"
         assert (d / "StackOn" / "policy.pt").read_bytes() == blocks_stackon.read_bytes()
+
+
+def test_shipped_no_reach_putdown_skills():
+    """blocks_goalframe_no_reach_putdown ships its own PutDown and blocks_goalframe_no_reach's other two skills."""
+    import json
+
+    from sicdsl.learning.skillset import PACKAGE_SKILLS, load_skill_set, seed_dirs
+
+    spec = check_spec(SPECS / "blocks_goalframe_no_reach_putdown.sic")
+    root = PACKAGE_SKILLS / "blocks_goalframe_no_reach_putdown"
+    dirs = seed_dirs(root)
+    assert [d.name for d in dirs] == [f"seed{i}" for i in range(5)]
+    for d in dirs:
+        assert set(load_skill_set(d, spec)) == {"LiftUp", "StackOn", "PutDown"}
+        for op in ("LiftUp", "PutDown"):  # the same skill hash: LiftUp is shared, PutDown trained on this spec
+            assert json.loads((d / op / "manifest.json").read_text())["skill_hash"] == skill_hash(spec, op), (d.name, op)
+        base = PACKAGE_SKILLS / "blocks_goalframe_no_reach" / d.name
+        for op in ("LiftUp", "StackOn"):
+            assert (d / op / "policy.pt").read_bytes() == (base / op / "policy.pt").read_bytes()

@@ -32,6 +32,10 @@ ship() {  # ship SPEC_STEM SEED OPERATOR
   cp "$src/policy.pt" "$src/manifest.json" "$src/progress.csv" "$dst/"
   [ -f "$src/learning_curve.png" ] && cp "$src/learning_curve.png" "$dst/" || true
 }
+share() {  # share FROM_STEM TO_STEM SEED OPERATOR: ship FROM_STEM's shipped skill under TO_STEM too
+  mkdir -p "sicdsl/skills/$2/seed$3/$4"
+  cp sicdsl/skills/$1/seed$3/$4/* "sicdsl/skills/$2/seed$3/$4/"
+}
 manifest_steps() {  # manifest_steps MANIFEST: the env steps its run has done
   "${PY:-.venv/bin/python}" -c 'import json, sys; print(json.load(open(sys.argv[1])).get("steps") or 0)' "$1"
 }
@@ -83,9 +87,9 @@ done
 if [ "${NOREACH:-0}" = "1" ]; then
   for seed in "$@"; do
     train blocks_no_reach "$seed" LiftUp "$NOREACH_LIFT_STEPS" --handoff "$RUNS/pools/seed$seed.npz" --handoff-fraction 0.5
-    mkdir -p "sicdsl/skills/blocks_no_reach/seed$seed/StackOn"
-    cp sicdsl/skills/blocks/seed$seed/StackOn/* "sicdsl/skills/blocks_no_reach/seed$seed/StackOn/"
+    share blocks blocks_no_reach "$seed" StackOn
   done
+  "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_no_reach
 fi
 # specs/blocks_goalframe.sic: StackOn in its goal's frame, LiftUp to 7-17 cm; Reach is shared with blocks.
 if [ "${GOALFRAME:-0}" = "1" ]; then
@@ -93,8 +97,7 @@ if [ "${GOALFRAME:-0}" = "1" ]; then
     h="--handoff $RUNS/pools/seed$seed.npz --handoff-fraction 0.5"
     train blocks_goalframe "$seed" LiftUp "${GF_LIFT_STEPS:-50000}" $h
     train blocks_goalframe "$seed" StackOn "${GF_STACK_STEPS:-200000}" $h
-    mkdir -p "sicdsl/skills/blocks_goalframe/seed$seed/Reach"
-    cp sicdsl/skills/blocks/seed$seed/Reach/* "sicdsl/skills/blocks_goalframe/seed$seed/Reach/"
+    share blocks blocks_goalframe "$seed" Reach
     # stages 2 and 3: a pool recorded with these skills themselves, StackOn continued on it, twice
     for leg in "gf_seed$seed:${GF_STACK_FT_STEPS:-300000}" "gf2_seed$seed:${GF_STACK_FT2_STEPS:-400000}"; do
       pool="$RUNS/pools/${leg%%:*}.npz"
@@ -109,10 +112,7 @@ if [ "${RECOVERY:-0}" = "1" ]; then
   for seed in "$@"; do
     train blocks_recovery "$seed" Retreat "${RETREAT_STEPS:-15000}"
     train blocks_recovery "$seed" PutDown "${PUTDOWN_STEPS:-40000}"
-    for op in Reach LiftUp StackOn; do
-      mkdir -p "sicdsl/skills/blocks_recovery/seed$seed/$op"
-      cp sicdsl/skills/blocks_goalframe/seed$seed/$op/* "sicdsl/skills/blocks_recovery/seed$seed/$op/"
-    done
+    for op in Reach LiftUp StackOn; do share blocks_goalframe blocks_recovery "$seed" "$op"; done
   done
   .venv/bin/python examples/ship_skills.py sicdsl/skills/blocks_recovery
 fi
@@ -121,8 +121,7 @@ fi
 if [ "${GOALFRAME_NOREACH:-0}" = "1" ]; then
   for seed in "$@"; do
     train blocks_goalframe_no_reach "$seed" LiftUp "$NOREACH_LIFT_STEPS" --handoff "$RUNS/pools/gf2_seed$seed.npz" --handoff-fraction 0.5
-    mkdir -p "sicdsl/skills/blocks_goalframe_no_reach/seed$seed/StackOn"
-    cp sicdsl/skills/blocks_goalframe/seed$seed/StackOn/* "sicdsl/skills/blocks_goalframe_no_reach/seed$seed/StackOn/"
+    share blocks_goalframe blocks_goalframe_no_reach "$seed" StackOn
   done
   "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach
 fi
@@ -131,10 +130,7 @@ fi
 if [ "${GOALFRAME_NOREACH_PUTDOWN:-0}" = "1" ]; then
   for seed in "$@"; do
     train blocks_goalframe_no_reach_putdown "$seed" PutDown "${PUTDOWN_STEPS:-40000}"
-    for op in LiftUp StackOn; do
-      mkdir -p "sicdsl/skills/blocks_goalframe_no_reach_putdown/seed$seed/$op"
-      cp sicdsl/skills/blocks_goalframe_no_reach/seed$seed/$op/* "sicdsl/skills/blocks_goalframe_no_reach_putdown/seed$seed/$op/"
-    done
+    for op in LiftUp StackOn; do share blocks_goalframe_no_reach blocks_goalframe_no_reach_putdown "$seed" "$op"; done
   done
   "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach_putdown
 fi

@@ -18,6 +18,7 @@ that never held is named in the error with how often it held.
 
 from __future__ import annotations
 
+import itertools
 from collections import Counter
 from dataclasses import dataclass, field
 
@@ -112,8 +113,8 @@ class SceneSampler:
                     g = np.array([xy[0], xy[1], self.half[s.obj]])
                     # kept clear of every start, its own too (a task does not begin solved), and of the goals
                     # drawn before it (two towers' bases must not overlap, nor stand too close to let go of a cube)
-                    clash = [m for m, q in pos.items() if np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m])]
-                    clash += [m for m, q in placed.items() if np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m])]
+                    clash = [m for m, q in itertools.chain(pos.items(), placed.items())
+                             if np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m])]
                     if not clash:
                         goals[s.obj] = placed[s.obj] = g
                         break

@@ -14,7 +14,6 @@ from __future__ import annotations
 import collections
 import functools
 import hashlib
-import itertools
 from dataclasses import dataclass
 
 import mujoco
@@ -150,9 +149,8 @@ def skill_starts(checked, op_name: str, tasks: list[str] | None = None) -> list[
         states = F.progress(d, task, nominal_facts(d, task), plan)
         objs = F.objects_by_type(task)
         if from_pre:  # every state along the plan, every binding under which the operator is applicable there
-            actions = [(i, (op_name, *args)) for i in range(len(states))
-                       for args in itertools.product(*(objs.get(p.type, []) for p in op.params))]
-            actions = [(i, a) for i, a in actions if F.applicable(op, F.binding_of(op, a), states[i], objs)]
+            actions = [(i, a) for i in range(len(states)) for a in F.ground_actions(op, objs)
+                       if F.applicable(op, F.binding_of(op, a), states[i], objs)]
         else:
             actions = [(i, a) for i, a in enumerate(plan) if a[0] == op_name]
         for i, a in actions:

@@ -17,7 +17,6 @@ changes the scene), and ends the episode only when there is none.
 
 from __future__ import annotations
 
-import itertools
 from collections import Counter
 from dataclasses import asdict, dataclass, field
 from typing import Callable, Literal, Protocol
@@ -213,12 +212,9 @@ class Executor:
 
     def _applicable(self, state: set[F.Fact]) -> list[tuple[str, ...]]:
         """Every ground action applicable in `state`."""
-        objs, out = self.rt.objs, []
-        for op in self.domain.operators.values():
-            for args in itertools.product(*(objs.get(p.type, []) for p in op.params)):
-                if F.applicable(op, dict(zip((p.name for p in op.params), args)), state, objs):
-                    out.append((op.name, *args))
-        return out
+        objs = self.rt.objs
+        return [a for op in self.domain.operators.values() for a in F.ground_actions(op, objs)
+                if F.applicable(op, F.binding_of(op, a), state, objs)]
 
     def _plan_avoiding(self, state: set[F.Fact], banned: set[tuple[str, ...]]) -> list[tuple[str, ...]]:
         """The planner's plan from `state`, or, if it starts with a `banned` action (one that failed twice from

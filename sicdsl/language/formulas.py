@@ -8,6 +8,8 @@ state (what L⁻¹ must realise), and by the executor to check expectations.
 
 from __future__ import annotations
 
+from itertools import product
+
 from sicdsl import ir
 
 Fact = tuple[str, tuple[str, ...]]
@@ -58,6 +60,11 @@ def unmet(lits: list[GroundLiteral], state: set[Fact]) -> list[GroundLiteral]:
 
 def binding_of(op: ir.Operator, action: tuple[str, ...]) -> dict[str, str]:
     return {p.name: a for p, a in zip(op.params, action[1:])}
+
+
+def ground_actions(op: ir.Operator, objs: dict[str, list[str]]) -> list[tuple[str, ...]]:
+    """Every ground action `(op, arg, ...)` of `op` over the objects of each parameter's type."""
+    return [(op.name, *args) for args in product(*(objs.get(p.type, []) for p in op.params))]
 
 
 def progress(domain: ir.Domain, task: ir.Task, init: set[Fact], plan: list[tuple[str, ...]]) -> list[set[Fact]]:

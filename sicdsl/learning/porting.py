@@ -35,7 +35,7 @@ def drop_observation_features(policy: Policy, drop: list[int]) -> Policy:
     if varied:
         raise PortError(f"observation features {varied} varied in training, so the policy depends on them; "
                         "dropping them would change the skill: retrain it")
-    keep = np.array([i for i in range(policy.obs_dim) if i not in set(drop)])
+    keep = np.setdiff1d(np.arange(policy.obs_dim), drop)
     o = policy.o_norm
     o_new = Normalizer(len(keep), o.eps, o.clip, o.clip_obs)
     o_new.load_state_dict({"count": o.count, "mean": torch.from_numpy(o.mean64[keep].copy()),
@@ -53,16 +53,13 @@ def mean_slot_features(checked, op_name: str, slot_name: str, old_max: int) -> l
     """The observation features of slots 2..`old_max` of `slot_name`, which a `pred(o, *) max old_max` slot had
     and the spec's `mean pred(o, *)` slot of that name no longer has (the layout of `SkillView`)."""
     from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS
+    from compilers.dmc.tasks import SkillView
 
     op = checked.domain.operators[op_name]
-    slot = next((s for s in op.context if s.name == slot_name), None)
-    if slot is None or slot.form != "mean":
+    at = next((k for k, s in enumerate(op.context) if s.name == slot_name and s.form == "mean"), None)
+    if at is None:
         raise PortError(f"`{op_name}` in {checked.path} has no `mean` context slot named `{slot_name}`")
-    first = len([p for p in op.params if p.type != "gripper"])
-    for s in op.context:
-        if s.name == slot_name:
-            break
-        first += s.max
+    first = len(SkillView(op).bodies) + sum(s.max for s in op.context[:at])  # the slot's object in the observation
     start = GRIPPER_OBS + OBJECT_OBS * (first + 1)  # after the slot's first object, where old slots 2.. were
     return list(range(start, start + OBJECT_OBS * (old_max - 1)))
 
@@ -71,12 +68,12 @@ def port_skill_dir(skill_dir: Path, checked, op_name: str, drop: list[int], how:
     """Rewrite `skill_dir`/policy.pt and manifest.json for the spec `checked`: the policy without `drop`,
     stamped with today's spec and skill hashes; the manifest keeps its training record and says what was
     done under `ported` (`how`: the command)."""
-    from sicdsl.learning.skillset import skill_dims, skill_hash
+    from sicdsl.learning.skillset import skill_metadata
 
     pol = Policy.load(skill_dir / "policy.pt")
     if pol.metadata.get("operator") not in (None, op_name):
         raise PortError(f"{skill_dir} holds a skill for `{pol.metadata['operator']}`, not `{op_name}`")
-    want = skill_dims(checked, op_name)
+    want = skill_metadata(checked, op_name)  # dimensions and hashes from one reading of the initial set
     if pol.obs_dim == want["obs_dim"]:
         raise PortError(f"{skill_dir} already observes {pol.obs_dim} numbers, as `{op_name}` in {checked.path} does: "
                         "nothing to port (ported before?)")
@@ -85,7 +82,7 @@ def port_skill_dir(skill_dir: Path, checked, op_name: str, drop: list[int], how:
         raise PortError(f"{skill_dir}: without {len(drop)} features the skill observes {new.obs_dim} and {new.goal_dim} "
                         f"numbers, but `{op_name}` in {checked.path} has {want['obs_dim']} and {want['goal_dim']}")
     old_meta = dict(pol.metadata)
-    new.metadata.update(spec_hash=checked.spec_hash(), skill_hash=skill_hash(checked, op_name))
+    new.metadata.update(spec_hash=want["spec_hash"], skill_hash=want["skill_hash"])
     new.save(skill_dir / "policy.pt")
     mpath = skill_dir / "manifest.json"
     manifest = json.loads(mpath.read_text()) if mpath.exists() else {}

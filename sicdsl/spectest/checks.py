@@ -132,13 +132,10 @@ def _relaxed(f, reached: set, env: dict, objs: dict, positive: bool = True) -> b
 
 def why_no_plan(domain: ir.Domain, task_name: str) -> str:
     """The preconditions that can never hold in `task_name` (delete-relaxed reachability from its nominal state)."""
-    from itertools import product
-
     t = domain.tasks[task_name]
     objs = F.objects_by_type(t)
     reached = set(nominal_facts(domain, t))
-    ground = [(op, dict(zip((p.name for p in op.params), args)), (op.name,) + args)
-              for op in domain.operators.values() for args in product(*(objs.get(p.type, []) for p in op.params))]
+    ground = [(op, F.binding_of(op, a), a) for op in domain.operators.values() for a in F.ground_actions(op, objs)]
     grew = True
     while grew:
         grew = False

@@ -123,3 +123,37 @@ def test_porting_a_skill_directory_restamps_it_and_refuses_twice(framed, tmp_pat
     assert m["t80"] == 55000 and m["ported"][0]["from"]["skill_hash"] == "old"  # the training record stays
     with pytest.raises(PortError, match="nothing to port"):
         port_skill_dir(d, framed, "StackOn", drop, "again")
+
+
+def test_a_ported_training_run_resumes_under_the_new_spec(framed, checked, tmp_path):
+    """A run of blocks.sic's StackOn (two `below` slots, the second never filled) ported whole to the
+    goal-frame spec's mean slot: actor, critic and replay lose those features and `--resume` continues it."""
+    import json
+
+    from sicdsl.learning.checkpoint import load_arrays, load_torch
+    from sicdsl.learning.porting import port_checkpoint_dir
+    from sicdsl.learning.skillset import skill_dims, skill_hash, train_skill
+
+    small = ["hidden_sizes=(32, 32)", "n_envs=1", "eval_every=0", "checkpoint_every=0", "batch_size=16"]
+    old, new = tmp_path / "old", tmp_path / "new"
+    train_skill(checked, str(SPECS / "blocks.sic"), "StackOn", 100, 0, old, small, resume=False, progress=False)
+    drop = mean_slot_features(framed, "StackOn", "below", 2)
+    m = port_checkpoint_dir(old / "StackOn", new / "StackOn", framed, "StackOn", drop, "test")
+    dims = skill_dims(framed, "StackOn")
+    state = load_torch(new / "StackOn" / "checkpoint.pt")
+    assert state["actor"]["0.weight"].shape[1] == dims["obs_dim"] + dims["goal_dim"]
+    assert state["critic"]["0.weight"].shape[1] == dims["obs_dim"] + dims["goal_dim"] + 4
+    assert state["critic_opt"]["state"][0]["exp_avg"].shape == state["critic"]["0.weight"].shape
+    assert load_arrays(new / "StackOn" / state["replay_file"])["o"].shape[-1] == dims["obs_dim"]
+    assert m["skill_hash"] == skill_hash(framed, "StackOn") and m["ported"][0]["run"] == str(old / "StackOn")
+    # the ported actor acts as the old one on every state the old run stored
+    before, after = Policy.load(old / "StackOn" / "policy.pt"), Policy.load(new / "StackOn" / "policy.pt")
+    o = load_arrays(old / "StackOn" / state["replay_file"])["o"][0, :10].astype(np.float64)
+    g = np.zeros((10, dims["goal_dim"]))
+    keep = [i for i in range(o.shape[1]) if i not in drop]
+    np.testing.assert_allclose(after.act_unit(o[:, keep], g), before.act_unit(o, g), atol=1e-6)
+    out = train_skill(framed, str(SPECS / "blocks_goalframe.sic"), "StackOn", 200, 0, new, small, resume=True, progress=False)
+    assert out["steps"] >= 200 and out["ported"] == m["ported"]
+    assert json.loads((new / "StackOn" / "manifest.json").read_text())["history"][0]["steps"] >= 100
+    with pytest.raises(PortError, match="already holds a checkpoint"):
+        port_checkpoint_dir(old / "StackOn", new / "StackOn", framed, "StackOn", drop, "again")

@@ -94,3 +94,80 @@ def port_skill_dir(skill_dir: Path, checked, op_name: str, drop: list[int], how:
     text = json.dumps(manifest, indent=1, default=str).encode()
     atomic_write(mpath, lambda f: f.write(text))
     return manifest
+
+
+def _first_layer_cols(state: dict, cols: torch.Tensor) -> dict:
+    """A network's state dict with its first Linear reading only the input columns `cols`."""
+    out = {k: v.clone() for k, v in state.items()}
+    out["0.weight"] = out["0.weight"][:, cols]
+    return out
+
+
+def port_checkpoint_dir(src: Path, dst: Path, checked, op_name: str, drop: list[int], how: str) -> dict:
+    """Write a resumable copy of the training run `src` (checkpoint.pt, its replay buffer, manifest and logs) to
+    `dst` for the spec `checked`: actor, critic, their targets and Adam moments read no `drop` features, the
+    normaliser and every stored observation lose them, and the metadata carry the new hashes. As for
+    `port_skill_dir`, a feature that varied in training is refused. `sicdsl train ... --resume` continues it."""
+    import shutil
+
+    from sicdsl.learning.checkpoint import load_arrays, load_torch, save_arrays, save_torch
+    from sicdsl.learning.ddpg_her import CHECKPOINT_FORMAT
+    from sicdsl.learning.skillset import skill_metadata
+
+    src, dst = Path(src), Path(dst)
+    if not (src / "checkpoint.pt").exists():
+        raise PortError(f"{src} holds no checkpoint.pt: there is no training run to port")
+    if (dst / "checkpoint.pt").exists():
+        raise PortError(f"{dst} already holds a checkpoint: port into an empty directory")
+    state = load_torch(src / "checkpoint.pt")
+    if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
+        raise PortError(f"{src / 'checkpoint.pt'} is not a sicdsl DDPG+HER checkpoint")
+    meta, dims = state["metadata"], state["dims"]
+    if meta.get("operator") not in (None, op_name):
+        raise PortError(f"{src} is a training run of `{meta['operator']}`, not `{op_name}`")
+    want = skill_metadata(checked, op_name)
+    obs_dim, goal_dim, act_dim = int(dims["obs_dim"]), int(dims["goal_dim"]), int(dims["act_dim"])
+    drop = sorted(set(int(i) for i in drop))
+    keep = np.setdiff1d(np.arange(obs_dim), drop)
+    if (len(keep), goal_dim) != (want["obs_dim"], want["goal_dim"]):
+        raise PortError(f"{src}: without {len(drop)} features the skill observes {len(keep)} and {goal_dim} numbers, "
+                        f"but `{op_name}` in {checked.path} has {want['obs_dim']} and {want['goal_dim']}")
+    o = Normalizer(obs_dim)
+    o.load_state_dict(state["o_norm"])
+    varied = [i for i in drop if o.inv_std[i] != 0.0]
+    if varied:
+        raise PortError(f"observation features {varied} varied in training, so the skill depends on them; "
+                        "dropping them would change it: retrain it")
+    actor_cols = torch.from_numpy(np.concatenate([keep, obs_dim + np.arange(goal_dim)]))
+    critic_cols = torch.from_numpy(np.concatenate([keep, obs_dim + np.arange(goal_dim + act_dim)]))
+    for net, cols in (("actor", actor_cols), ("actor_targ", actor_cols), ("critic", critic_cols), ("critic_targ", critic_cols)):
+        state[net] = _first_layer_cols(state[net], cols)
+    for opt, cols in (("actor_opt", actor_cols), ("critic_opt", critic_cols)):
+        first = state[opt]["param_groups"][0]["params"][0]  # the first Linear's weight
+        moments = state[opt]["state"][first]
+        for k in ("exp_avg", "exp_avg_sq"):
+            moments[k] = moments[k][:, cols].clone()
+    state["o_norm"] = dict(state["o_norm"], mean=state["o_norm"]["mean"][keep].clone(), m2=state["o_norm"]["m2"][keep].clone())
+    state["metadata"] = dict(meta, spec_hash=want["spec_hash"], skill_hash=want["skill_hash"], obs_dim=len(keep))
+    state["dims"] = dict(dims, obs_dim=len(keep))
+    arrays = load_arrays(src / state["replay_file"])
+    arrays["o"] = np.ascontiguousarray(arrays["o"][..., keep])
+    dst.mkdir(parents=True, exist_ok=True)
+    for name in ("progress.csv", "summary.json", "learning_curve.png", "train.log"):
+        if (src / name).exists():
+            shutil.copy2(src / name, dst / name)
+    save_arrays(dst / state["replay_file"], arrays)
+    save_torch(state, dst / "checkpoint.pt")
+    if (src / "policy.pt").exists():
+        pol = drop_observation_features(Policy.load(src / "policy.pt"), drop)
+        pol.metadata.update(spec_hash=want["spec_hash"], skill_hash=want["skill_hash"])
+        pol.save(dst / "policy.pt")
+    manifest = json.loads((src / "manifest.json").read_text()) if (src / "manifest.json").exists() else {}
+    manifest["ported"] = manifest.get("ported", []) + [{
+        "command": how, "dropped_features": drop, "from": {k: meta.get(k) for k in ("spec_hash", "skill_hash", "obs_dim")},
+        "run": str(src),
+    }]
+    manifest.update(spec_hash=want["spec_hash"], skill_hash=want["skill_hash"], obs_dim=len(keep))
+    text = json.dumps(manifest, indent=1, default=str).encode()
+    atomic_write(dst / "manifest.json", lambda f: f.write(text))
+    return manifest

@@ -179,17 +179,20 @@ def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, ou
         "config": dataclasses.asdict(cfg), "obs_dim": meta["obs_dim"], "goal_dim": meta["goal_dim"],
     }
     prev = out / op_name / "manifest.json"
-    history = []
+    history, ported = [], []
     if resume and prev.exists():
         try:
             old = json.loads(prev.read_text())
             history = old.get("history", []) + [{k: old.get(k) for k in ("command", "steps", "t80", "final_success", "handoff")}]
+            ported = old.get("ported", [])
         except json.JSONDecodeError:
             history = []
     if handoff_info is not None:
         manifest["handoff"] = handoff_info
     if history:
         manifest["history"] = history  # the earlier legs of a resumed run, oldest first
+    if ported:
+        manifest["ported"] = ported  # the run was carried over a spec edit (sicdsl/learning/porting.py)
     text = json.dumps(manifest, indent=1, default=str).encode()
     atomic_write(prev, lambda f: f.write(text))  # a kill mid-write leaves the previous manifest, not half of one
     return manifest

@@ -157,9 +157,12 @@ class Literal(Node):
 
     atom: Atom
     positive: bool = True
+    # `forall c: cube. lit`: the literal for every object of a type (side effects only, a PDDL universal effect)
+    each: Param | None = None
 
     def __str__(self) -> str:
-        return str(self.atom) if self.positive else f"not {self.atom}"
+        text = str(self.atom) if self.positive else f"not {self.atom}"
+        return f"forall {self.each.name}: {self.each.type}. {text}" if self.each is not None else text
 
 
 # ---- definitions -----------------------------------------------------------
@@ -219,6 +222,9 @@ class Operator(Node):
     params: list[Param] = []
     pre: list[Formula] = []
     eff: list[Literal] = []
+    # side effects: literals the action leaves true or false that are not the skill's goal (it is not trained
+    # for them); the planner and the executor's expectations count on them, the skill's reward does not
+    side: list[Literal] = []
     train_on: list[str] = []
     context: list[ContextSlot] = []
     config: list[Prop] = []
@@ -231,6 +237,10 @@ class Operator(Node):
 
     def signature(self) -> str:
         return f"{self.name}({', '.join(f'{p.name}: {p.type}' for p in self.params)})"
+
+    def outcome(self) -> list[Literal]:
+        """Every literal the planner expects after the action: its effects, then its side effects."""
+        return self.eff + self.side
 
 
 class Range(Node):
@@ -360,7 +370,7 @@ BUILTIN_TYPES = ("gripper",)
 
 # Fields added after skills were shipped, left out of the structure while unset, so that the spec and skill
 # hashes of specs that do not use them (and so the runs and manifests keyed by them) stay what they were.
-_LATER_OPTIONAL = ("frame", "train_from")
+_LATER_OPTIONAL = ("frame", "train_from", "side", "each")
 
 
 def structure(model: BaseModel) -> Any:
@@ -372,7 +382,7 @@ def structure(model: BaseModel) -> Any:
                 k: strip(v)
                 for k, v in x.items()
                 if k not in ("span", "arg_spans", "type_span", "base_span", "text", "clause_spans")
-                and not (k in _LATER_OPTIONAL and v is None)
+                and not (k in _LATER_OPTIONAL and v in (None, []))
             }
         if isinstance(x, list):
             return [strip(v) for v in x]

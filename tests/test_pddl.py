@@ -155,3 +155,21 @@ def test_table1_admits_the_careless_plan_that_blocks_forbids(up_reader, tmp_path
         problem = up_reader.parse_problem(str(tmp_path / f"{name}_d.pddl"), str(tmp_path / f"{name}_p.pddl"))
         status[name] = up_validate(problem, careless).status
     assert status == {"blocks": ValidationResultStatus.INVALID, "blocks_table1": ValidationResultStatus.VALID}
+
+
+def test_side_effects_and_universal_side_effects_validate(up_reader, tmp_path: Path):
+    """blocks_goalframe_no_reach_retreat.sic: StackOn's `side: not away_from(g, o)` makes Retreat necessary and
+    Retreat's `side: forall c: cube. away_from(g, c)` (a universal effect) makes one enough; unified-planning
+    reads the PDDL and agrees with the planner's plan, and rejects it without the Retreats."""
+    from unified_planning.engines import ValidationResultStatus
+
+    d = check_spec(SPECS / "blocks_goalframe_no_reach_retreat.sic").domain
+    text = domain_pddl(d)
+    assert ":conditional-effects" in text and "(forall (?c - cube) (away_from ?g ?c))" in text
+    (tmp_path / "d.pddl").write_text(text)
+    (tmp_path / "p.pddl").write_text(problem_pddl(d, d.tasks["InPyramid"]))
+    problem = up_reader.parse_problem(str(tmp_path / "d.pddl"), str(tmp_path / "p.pddl"))
+    plan = plan_task(d, "InPyramid").plan
+    assert [a[0] for a in plan].count("Retreat") == 2
+    assert up_validate(problem, plan).status == ValidationResultStatus.VALID
+    assert up_validate(problem, [a for a in plan if a[0] != "Retreat"]).status == ValidationResultStatus.INVALID

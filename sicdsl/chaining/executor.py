@@ -228,7 +228,7 @@ class Executor:
                 continue
             op = self.domain.operators[b[0]]
             try:
-                rest = self._plan(F.apply(op, F.binding_of(op, b), state))
+                rest = self._plan(F.apply(op, F.binding_of(op, b), state, self.rt.objs))
             except PlanningError:
                 continue
             if best is None or 1 + len(rest) < len(best):
@@ -246,7 +246,7 @@ class Executor:
             b = F.binding_of(op, a)
             if not F.applicable(op, b, s, objs):
                 return f"{a[0]}({', '.join(a[1:])}) no longer applies"
-            s = F.apply(op, b, s)
+            s = F.apply(op, b, s, objs)
         if not self.rt.goal_holds(s):
             return "the rest of the plan no longer reaches the goal"
         return None

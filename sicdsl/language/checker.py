@@ -320,13 +320,23 @@ class Checker:
             if not op.eff:
                 self.err(f"operator `{op.name}` has no effects, so its skill would have no goal", op.span)
             seen: dict[tuple, ir.Literal] = {}
-            for lit in op.eff:
-                if not self.check_atom(lit.atom, env, where):
+            for lit in op.outcome():
+                lit_env = env
+                if lit.each is not None:
+                    if lit.each.name in env:
+                        self.err(f"quantified variable `{lit.each.name}` shadows `{lit.each.name}`", lit.each.span)
+                    if not self.check_type_name(lit.each.type, lit.each.type_span):
+                        continue
+                    lit_env = {**env, lit.each.name: lit.each.type}
+                if not self.check_atom(lit.atom, lit_env, where):
                     continue
-                key = (lit.atom.pred, tuple(lit.atom.args))
+                key = (lit.atom.pred, tuple(lit.atom.args), str(lit.each))
                 if key in seen and seen[key].positive != lit.positive:
                     self.err(f"contradictory effects: `{seen[key]}` and `{lit}`", lit.span,
                              f"`{seen[key]}` is at line {seen[key].span.line}")
+                elif key in seen and any(lit is s for s in op.side):
+                    self.err(f"`{lit}` is already an effect of `{op.name}`; a side effect is one its skill is not trained for",
+                             lit.span, f"`{seen[key]}` is at line {seen[key].span.line}")
                 seen.setdefault(key, lit)
                 if self.d.predicates[lit.atom.pred].symbolic:
                     self.err(f"operator `{op.name}` changes symbolic predicate `{lit.atom.pred}`; symbolic predicates are static "
@@ -388,9 +398,10 @@ class Checker:
 
     def check_mutex(self, op: ir.Operator, env: dict[str, str]):
         """Warn where an operator adds a literal whose grounding excludes another it does not delete."""
-        deleted = {(lit.atom.pred, tuple(lit.atom.args)) for lit in op.eff if not lit.positive}
+        flat = [lit for lit in op.outcome() if lit.each is None]  # a universal side effect names no one object
+        deleted = {(lit.atom.pred, tuple(lit.atom.args)) for lit in flat if not lit.positive}
         pre_neg = {(f.operand.pred, tuple(f.operand.args)) for f in op.pre if isinstance(f, ir.FNot) and isinstance(f.operand, ir.Atom)}
-        for lit in op.eff:
+        for lit in flat:
             if not lit.positive:
                 continue
             mine = self.ground_constraints(lit.atom)
@@ -414,7 +425,7 @@ class Checker:
 
     def check_reachability(self):
         """Warn about grounded preconditions no operator can re-establish once they are false."""
-        added = {lit.atom.pred for op in self.d.operators.values() for lit in op.eff if lit.positive}
+        added = {lit.atom.pred for op in self.d.operators.values() for lit in op.outcome() if lit.positive}
         for op in self.d.operators.values():
             for f in op.pre:
                 if isinstance(f, ir.Atom) and f.pred in self.d.predicates and not self.d.predicates[f.pred].symbolic:

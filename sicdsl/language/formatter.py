@@ -159,6 +159,8 @@ def _emit_item(out: _Out, it):
             _list_clause(out, 1, "pre", it.pre, format_formula, [f.span for f in it.pre])
         if it.eff:
             _list_clause(out, 1, "eff", it.eff, str, [lit.span for lit in it.eff])
+        if it.side:
+            _list_clause(out, 1, "side", it.side, str, [lit.span for lit in it.side])
         if it.train_on:
             out.add(1, "train_on: " + ", ".join(it.train_on), it.clause_spans.get("train_on"))
         if it.train_from:

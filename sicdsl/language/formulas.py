@@ -44,10 +44,25 @@ def applicable(op: ir.Operator, binding: dict[str, str], state: set[Fact], objs:
     return all(holds(f, state, binding, objs) for f in op.pre)
 
 
-def apply(op: ir.Operator, binding: dict[str, str], state: set[Fact]) -> set[Fact]:
-    """The successor state: delete effects first, then add effects (PDDL semantics)."""
+def ground_outcome(op: ir.Operator, binding: dict[str, str], objs: dict[str, list[str]] | None = None) -> list[GroundLiteral]:
+    """The ground literals of the action's effects and side effects; `forall c: t. lit` gives one per object of t."""
+    out = []
+    for lit in op.outcome():
+        if lit.each is None:
+            out.append((lit.atom.pred, tuple(binding[a] for a in lit.atom.args), lit.positive))
+            continue
+        if objs is None:
+            raise ValueError(f"`{op.name}` has the quantified side effect `{lit}`: applying it needs the task's objects")
+        for o in objs.get(lit.each.type, []):
+            b = {**binding, lit.each.name: o}
+            out.append((lit.atom.pred, tuple(b[a] for a in lit.atom.args), lit.positive))
+    return out
+
+
+def apply(op: ir.Operator, binding: dict[str, str], state: set[Fact], objs: dict[str, list[str]] | None = None) -> set[Fact]:
+    """The successor state: delete effects first, then add effects (PDDL semantics); side effects count."""
     out = set(state)
-    ground = [(lit.atom.pred, tuple(binding[a] for a in lit.atom.args), lit.positive) for lit in op.eff]
+    ground = ground_outcome(op, binding, objs)
     out -= {(p, a) for p, a, pos in ground if not pos}
     out |= {(p, a) for p, a, pos in ground if pos}
     return out
@@ -70,9 +85,10 @@ def ground_actions(op: ir.Operator, objs: dict[str, list[str]]) -> list[tuple[st
 def progress(domain: ir.Domain, task: ir.Task, init: set[Fact], plan: list[tuple[str, ...]]) -> list[set[Fact]]:
     """States s0, s1, ..., sN along a plan."""
     states = [set(init)]
+    objs = objects_by_type(task)
     for a in plan:
         op = domain.operators[a[0]]
-        states.append(apply(op, binding_of(op, a), states[-1]))
+        states.append(apply(op, binding_of(op, a), states[-1], objs))
     return states
 
 

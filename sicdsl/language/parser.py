@@ -171,6 +171,11 @@ class ToIR(Transformer):
     def neg_literal(self, meta, c):
         return ir.Literal(atom=c[0], positive=False, span=self.sp(meta))
 
+    def each_literal(self, meta, c):
+        var, typ, lit = c
+        return lit.model_copy(update={"each": ir.Param(name=str(var), type=str(typ), type_span=self.tsp(typ), span=self.tsp(var)),
+                                      "span": self.sp(meta)})
+
     # -- definitions
     def prop(self, meta, c):
         return ir.Prop(name=str(c[0]), value=c[1], span=self.sp(meta))
@@ -218,6 +223,9 @@ class ToIR(Transformer):
     def eff_clause(self, meta, c):
         return ("eff", self.sp(meta), list(c))
 
+    def side_clause(self, meta, c):
+        return ("side", self.sp(meta), list(c))
+
     def train_clause(self, meta, c):
         return ("train_on", self.sp(meta), [str(x) for x in c])
 
@@ -250,7 +258,7 @@ class ToIR(Transformer):
 
     def operator_def(self, meta, c):
         mode, name, params, *clauses = c
-        fields: dict = {"pre": [], "eff": [], "train_on": [], "context": [], "config": []}
+        fields: dict = {"pre": [], "eff": [], "side": [], "train_on": [], "context": [], "config": []}
         spans = {}
         for key, span, value in clauses:
             if key in ("frame", "train_from"):

@@ -36,7 +36,8 @@ def _extend(old: ir.Node, new: ir.Node) -> ir.Node:
     # a clause the extension adds points at the extension (e.g. an unknown task in its `train_on`)
     if isinstance(old, ir.Operator):
         return old.model_copy(update={
-            "pre": old.pre + new.pre, "eff": old.eff + new.eff, "train_on": old.train_on + new.train_on,
+            "pre": old.pre + new.pre, "eff": old.eff + new.eff, "side": old.side + new.side,
+            "train_on": old.train_on + new.train_on,
             "context": _merge_slots(old.context, new.context), "config": old.config + new.config,
             "frame": new.frame if new.frame is not None else old.frame,
             "train_from": new.train_from if new.train_from is not None else old.train_from,

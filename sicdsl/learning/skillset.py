@@ -40,7 +40,7 @@ def skill_hash(checked, op_name: str, starts=None) -> str:
     d = checked.domain
     op = d.operators[op_name]
     starts = starts if starts is not None else skill_starts(checked, op_name)
-    op_s = ir.structure(op)
+    op_s = ir.structure(op.model_copy(update={"side": []}))  # side effects are the planner's, not the MDP's
     tasks = sorted({st.task for st in starts})
     used = {pr for st in starts for pr, _, _ in st.literals} | {lit.atom.pred for lit in op.eff}
     text = repr(op_s) + "".join(repr(ir.structure(d.tasks[t])) for t in tasks)

@@ -141,10 +141,10 @@ def why_no_plan(domain: ir.Domain, task_name: str) -> str:
         grew = False
         for op, b, _ in ground:
             if all(_relaxed(f, reached, b, objs) for f in op.pre):
-                new = {(lit.atom.pred, tuple(b[a] for a in lit.atom.args)) for lit in op.eff if lit.positive} - reached
+                new = {(p, x) for p, x, pos in F.ground_outcome(op, b, objs) if pos} - reached
                 reached |= new
                 grew = grew or bool(new)
-    added = {lit.atom.pred for op in domain.operators.values() for lit in op.eff if lit.positive}
+    added = {lit.atom.pred for op in domain.operators.values() for lit in op.outcome() if lit.positive}
     never, blocked = [], []
     for op, b, act in ground:
         for f in op.pre:

@@ -59,3 +59,16 @@ def test_a_universal_side_effect_applies_to_every_object_of_its_type(retreat):
     assert effect_literals(op, {"g": "grip", "o": "b"}) == [("away_from", ("grip", "b"), True), ("close_to", ("grip", "b"), False)]
     with pytest.raises(ValueError, match="needs the task's objects"):
         F.apply(op, {"g": "grip", "o": "b"}, set())
+
+
+def test_retreat_starts_within_15_cm_of_its_cube(retreat):
+    """L⁻¹ realises `not away_from(g, o)`, a far condition negated, like a close_to of radius 15 cm."""
+    import numpy as np
+
+    import sicdsl
+
+    env = sicdsl.make_env(SPECS / "blocks_goalframe_no_reach_retreat.sic", skill="Retreat", seed=0, checked=retreat)
+    for seed in range(4):
+        obs, _ = env.reset(seed=seed)
+        rt, o = env.task.rt, env.task.start.action[2]
+        assert np.linalg.norm(obs["observation"][:3] - rt.snap().points[rt.idx.entity[o]]) < 0.15

@@ -9,7 +9,8 @@ not its predicate's name:
 - `contact(g.left_finger, o)` and `contact(g.right_finger, o)` -> a grasp: o between the pads, fingers closed
 - `height(o.pos) >= h` for a grasped o   -> the gripper lifts it to h + 2..12 cm
 - `distance(g.pos, o.pos) <= r`        -> the pinch point is put within 0.7 r of o, above its centre, fingers open
-- everything else (negations, far-from) is met by the init sampler's clearances and checked.
+  (also for `not far_from(g, o)`, `distance(g.pos, o.pos) >= r` negated)
+- everything else (other negations, far-from) is met by the init sampler's clearances and checked.
 
 Then the scene settles with the gripper holding still, L labels it, and every
 literal is checked; the attempt is retried within a budget, and a literal
@@ -186,10 +187,14 @@ class SceneSampler:
         near: dict[str, float] = {}
         g = self.idx.grip
         for pred_name, args, positive in literals:
-            if not positive:
-                continue
             pred = self.domain.predicates[pred_name]
             cs = G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, args)}) or []
+            if not positive:
+                # `not away_from(g, o)`: a far condition negated is a bounded distance, built like close_to
+                neg = G.negate(cs[0]) if len(cs) == 1 else None
+                if not (isinstance(neg, G.Distance) and neg.range.hi != G.INF):
+                    continue
+                cs = [neg]
             fingers = {}
             for c in cs:
                 if isinstance(c, G.Distance) and c.range.hi != G.INF:
@@ -199,7 +204,7 @@ class SceneSampler:
                         at_goal[goal_pts[0].var] = c.range.hi
                     elif any(p.var == g for p in pts):
                         other = next(p.var for p in pts if p.var != g)
-                        near[other] = c.range.hi
+                        near[other] = min(c.range.hi, near.get(other, G.INF))
                 elif isinstance(c, G.Contact) and c.positive:
                     for x, y in ((c.a, c.b), (c.b, c.a)):
                         if x.var == g and x.part in ("left_finger", "right_finger") and y.part is None and y.var in self.half:

@@ -33,6 +33,8 @@ ROWS = {
     "goal-frame w/o Reach, closed loop": ("specs/blocks_goalframe_no_reach.sic", "sicdsl/skills/blocks_goalframe_no_reach", []),
     "goal-frame w/o Reach + PutDown, closed loop": ("specs/blocks_goalframe_no_reach_putdown.sic",
                                                     "sicdsl/skills/blocks_goalframe_no_reach_putdown", []),
+    "goal-frame w/o Reach + PutDown + Retreat, closed loop": ("specs/blocks_goalframe_no_reach_retreat.sic",
+                                                              "sicdsl/skills/blocks_goalframe_no_reach_retreat", []),
 }
 PAPER = {"SIC (open loop)": [90.0, 68.0, 64.0, 54.0], "SIC w/o Reach (open loop)": [95.0, 85.0, 77.0, 63.0]}
 

@@ -38,12 +38,15 @@ def main() -> None:
     ap.add_argument("slot")
     ap.add_argument("--old-max", type=int, required=True, help="the K of the slot the skills were trained with")
     ap.add_argument("--to", type=Path, default=None, help="port training runs into this directory of seed<N>/ runs")
+    ap.add_argument("--seeds", type=int, nargs="*", default=None, help="only these seeds (default: every seed<N>/)")
     a = ap.parse_args()
     how = " ".join(shlex.quote(x) for x in ["python", "examples/port_mean_slot.py", *sys.argv[1:]])
     try:
         checked = check_spec(a.spec)
         drop = mean_slot_features(checked, a.operator, a.slot, a.old_max)
         for d in seed_dirs(a.skills):
+            if a.seeds is not None and d.name not in {f"seed{s}" for s in a.seeds}:
+                continue
             if a.to is None:
                 port_skill_dir(d / a.operator, checked, a.operator, drop, how)
                 print(f"{d / a.operator}: dropped observation features {drop[0]}..{drop[-1]}")

@@ -11,7 +11,8 @@
 # to 300k with a pool recorded from those skills, and to 400k with one recorded from the 300k skills. RECOVERY=1
 # trains specs/blocks_recovery.sic's Retreat and PutDown (the rest are blocks_goalframe's skills). NOREACH=1 and
 # GOALFRAME_NOREACH=1 train the no-Reach LiftUp of specs/blocks_no_reach.sic and specs/blocks_goalframe_no_reach.sic,
-# GOALFRAME_NOREACH_PUTDOWN=1 the PutDown of specs/blocks_goalframe_no_reach_putdown.sic.
+# GOALFRAME_NOREACH_PUTDOWN=1 the PutDown of specs/blocks_goalframe_no_reach_putdown.sic and its StackOn on to
+# 500k, GOALFRAME_NOREACH_RETREAT=1 the Retreat of specs/blocks_goalframe_no_reach_retreat.sic.
 # Full runs (checkpoints + replay buffers, needed by --resume) live in $SICDSL_RUNS (default ~/sicdsl-runs);
 # only policy.pt, manifest.json, progress.csv and learning_curve.png are copied into the package.
 set -euo pipefail
@@ -79,6 +80,10 @@ for seed in "$@"; do
   pool="$RUNS/pools/r2_seed$seed.npz"
   [ -f "$pool" ] || $SIC handoff specs/blocks.sic --skills "sicdsl/skills/blocks/seed$seed" --episodes 100 --out "$pool"
   train blocks "$seed" StackOn "${STACK_FT2_STEPS:-420000}" --handoff "$pool" --handoff-fraction 0.5
+  # stage 4: a pool recorded with the stage-3 skills, StackOn on to 520k
+  pool="$RUNS/pools/r3_seed$seed.npz"
+  [ -f "$pool" ] || $SIC handoff specs/blocks.sic --skills "sicdsl/skills/blocks/seed$seed" --episodes 100 --out "$pool"
+  train blocks "$seed" StackOn "${STACK_FT3_STEPS:-520000}" --handoff "$pool" --handoff-fraction 0.5
 done
 # "SIC w/o Reach": only LiftUp changes (it starts wherever the gripper is); StackOn is the same operator,
 # so the blocks StackOn skill of the same seed is shared, not retrained. From L⁻¹ starts alone (15+ cm from
@@ -127,10 +132,33 @@ if [ "${GOALFRAME_NOREACH:-0}" = "1" ]; then
 fi
 # specs/blocks_goalframe_no_reach_putdown.sic: the above plus PutDown (train_from: preconditions); LiftUp and
 # StackOn are blocks_goalframe_no_reach's.
+# Its StackOn then trains on from blocks_goalframe's 400k run (ported whole to the mean slot) to 500k, half of
+# its episodes from a pool of this spec's own chains (no Reach: LiftUp hands over from wherever it grasped),
+# and is shipped to blocks_goalframe_no_reach too (the same operator; the chains hand over the same way).
 if [ "${GOALFRAME_NOREACH_PUTDOWN:-0}" = "1" ]; then
   for seed in "$@"; do
     train blocks_goalframe_no_reach_putdown "$seed" PutDown "${PUTDOWN_STEPS:-40000}"
-    for op in LiftUp StackOn; do share blocks_goalframe_no_reach blocks_goalframe_no_reach_putdown "$seed" "$op"; done
+    share blocks_goalframe_no_reach blocks_goalframe_no_reach_putdown "$seed" LiftUp
+    out="$RUNS/blocks_goalframe_no_reach_putdown/seed$seed/StackOn"
+    if [ ! -f "$out/checkpoint.pt" ]; then
+      share blocks_goalframe_no_reach blocks_goalframe_no_reach_putdown "$seed" StackOn  # the pool's chains use it
+      "${PY:-.venv/bin/python}" examples/port_mean_slot.py specs/blocks_goalframe_no_reach_putdown.sic \
+        "$RUNS/blocks_goalframe" StackOn below --old-max 2 --to "$RUNS/blocks_goalframe_no_reach_putdown" --seeds "$seed"
+    fi
+    pool="$RUNS/pools/gfp_seed$seed.npz"
+    [ -f "$pool" ] || $SIC handoff specs/blocks_goalframe_no_reach_putdown.sic --skills "sicdsl/skills/blocks_goalframe_no_reach_putdown/seed$seed" --episodes 100 --out "$pool"
+    train blocks_goalframe_no_reach_putdown "$seed" StackOn "${GFP_STACK_STEPS:-500000}" --handoff "$pool" --handoff-fraction 0.5
+    share blocks_goalframe_no_reach_putdown blocks_goalframe_no_reach "$seed" StackOn
   done
   "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach_putdown
+  "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach
+fi
+# specs/blocks_goalframe_no_reach_retreat.sic: the above plus Retreat before each LiftUp that follows a placed
+# cube (train_from: preconditions); LiftUp, StackOn and PutDown are blocks_goalframe_no_reach_putdown's.
+if [ "${GOALFRAME_NOREACH_RETREAT:-0}" = "1" ]; then
+  for seed in "$@"; do
+    train blocks_goalframe_no_reach_retreat "$seed" Retreat "${RETREAT_STEPS:-15000}"
+    for op in LiftUp StackOn PutDown; do share blocks_goalframe_no_reach_putdown blocks_goalframe_no_reach_retreat "$seed" "$op"; done
+  done
+  "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach_retreat
 fi

@@ -120,10 +120,11 @@ def test_shipped_skills_match_the_spec(stem):
                 assert m["handoff"]["tasks"] == ["InTowerOfTwo"]
 
 
-@pytest.mark.parametrize("stem,base", [("blocks_no_reach", "blocks"), ("blocks_goalframe_no_reach", "blocks_goalframe")])
+@pytest.mark.parametrize("stem,base", [("blocks_no_reach", "blocks"), ("blocks_goalframe_no_reach", "blocks_goalframe_no_reach_putdown")])
 def test_shipped_no_reach_skills_match_the_spec(stem, base):
     """A no-Reach spec ships, for every seed, its own LiftUp (trained half from the base spec's LiftUp hand-offs,
-    a curriculum) and the base spec's StackOn of the same seed, unchanged."""
+    a curriculum) and another spec's StackOn of the same seed, unchanged: blocks' for blocks_no_reach, the one
+    trained on from blocks_goalframe's in blocks_goalframe_no_reach_putdown's chains for the goal-frame one."""
     import json
 
     from sicdsl.learning.skillset import PACKAGE_SKILLS, default_seed_dir, load_skill_set, seed_dirs
@@ -158,4 +159,28 @@ def test_shipped_no_reach_putdown_skills():
             assert json.loads((d / op / "manifest.json").read_text())["skill_hash"] == skill_hash(spec, op), (d.name, op)
         base = PACKAGE_SKILLS / "blocks_goalframe_no_reach" / d.name
         for op in ("LiftUp", "StackOn"):
+            assert (d / op / "policy.pt").read_bytes() == (base / op / "policy.pt").read_bytes()
+        # StackOn: blocks_goalframe's 400k run, ported whole to the mean slot and trained on in this spec's chains
+        m = json.loads((d / "StackOn" / "manifest.json").read_text())
+        assert m["skill_hash"] == skill_hash(spec, "StackOn") and m["steps"] >= 500_000
+        assert m["ported"][0]["run"].endswith(f"blocks_goalframe/{d.name}/StackOn") and [h["steps"] for h in m["history"]][2] == 400_000
+
+
+def test_shipped_no_reach_retreat_skills():
+    """blocks_goalframe_no_reach_retreat ships its own Retreat and blocks_goalframe_no_reach_putdown's other three."""
+    import json
+
+    from sicdsl.learning.skillset import PACKAGE_SKILLS, default_seed_dir, load_skill_set, seed_dirs
+
+    spec = check_spec(SPECS / "blocks_goalframe_no_reach_retreat.sic")
+    root = PACKAGE_SKILLS / "blocks_goalframe_no_reach_retreat"
+    dirs = seed_dirs(root)
+    assert [d.name for d in dirs] == [f"seed{i}" for i in range(5)]
+    assert default_seed_dir(root) in dirs
+    for d in dirs:
+        assert set(load_skill_set(d, spec)) == {"LiftUp", "StackOn", "PutDown", "Retreat"}
+        m = json.loads((d / "Retreat" / "manifest.json").read_text())
+        assert m["skill_hash"] == skill_hash(spec, "Retreat") and m["spec"].endswith("blocks_goalframe_no_reach_retreat.sic")
+        base = PACKAGE_SKILLS / "blocks_goalframe_no_reach_putdown" / d.name
+        for op in ("LiftUp", "StackOn", "PutDown"):
             assert (d / op / "policy.pt").read_bytes() == (base / op / "policy.pt").read_bytes()

@@ -50,6 +50,14 @@ train() {  # train SPEC_STEM SEED OPERATOR STEPS [EXTRA ARGS...]
   $SIC train "specs/$1.sic" --skills "$3" --steps "$4" --seed "$2" --out "$out" --no-progress $resume "${@:5}"
   ship "$1" "$2" "$3"
 }
+ship_set() {  # ship_set SPEC_STEM: the set manifest (default seed, ranking) of its shipped skills
+  "${PY:-.venv/bin/python}" examples/ship_skills.py "sicdsl/skills/$1"
+}
+pool_leg() {  # pool_leg SPEC_STEM SEED POOL_NAME STEPS: record a pool with the shipped skills, train StackOn on from it
+  local pool="$RUNS/pools/$3.npz"
+  [ -f "$pool" ] || $SIC handoff "specs/$1.sic" --skills "sicdsl/skills/$1/seed$2" --episodes 100 --out "$pool"
+  train "$1" "$2" StackOn "$4" --handoff "$pool" --handoff-fraction 0.5
+}
 handoff_trained() {  # handoff_trained RUN_DIR/OPERATOR: its manifest says it trained from a hand-off pool
   [ -f "$1/manifest.json" ] && grep -q '"handoff"' "$1/manifest.json"
 }
@@ -76,14 +84,9 @@ for seed in "$@"; do
   train blocks "$seed" StackOn "$STACK_STEPS"
   [ "$HANDOFF" = "1" ] || continue
   stage2 blocks "$seed" "$RUNS/pools/seed$seed.npz"
-  # stage 3: a pool recorded with the stage-2 skills, StackOn on to 420k
-  pool="$RUNS/pools/r2_seed$seed.npz"
-  [ -f "$pool" ] || $SIC handoff specs/blocks.sic --skills "sicdsl/skills/blocks/seed$seed" --episodes 100 --out "$pool"
-  train blocks "$seed" StackOn "${STACK_FT2_STEPS:-420000}" --handoff "$pool" --handoff-fraction 0.5
-  # stage 4: a pool recorded with the stage-3 skills, StackOn on to 520k
-  pool="$RUNS/pools/r3_seed$seed.npz"
-  [ -f "$pool" ] || $SIC handoff specs/blocks.sic --skills "sicdsl/skills/blocks/seed$seed" --episodes 100 --out "$pool"
-  train blocks "$seed" StackOn "${STACK_FT3_STEPS:-520000}" --handoff "$pool" --handoff-fraction 0.5
+  # stages 3 and 4: a pool recorded with the stage-2 (then stage-3) skills, StackOn on to 420k (then 520k)
+  pool_leg blocks "$seed" "r2_seed$seed" "${STACK_FT2_STEPS:-420000}"
+  pool_leg blocks "$seed" "r3_seed$seed" "${STACK_FT3_STEPS:-520000}"
 done
 # "SIC w/o Reach": only LiftUp changes (it starts wherever the gripper is); StackOn is the same operator,
 # so the blocks StackOn skill of the same seed is shared, not retrained. From L⁻¹ starts alone (15+ cm from
@@ -94,7 +97,7 @@ if [ "${NOREACH:-0}" = "1" ]; then
     train blocks_no_reach "$seed" LiftUp "$NOREACH_LIFT_STEPS" --handoff "$RUNS/pools/seed$seed.npz" --handoff-fraction 0.5
     share blocks blocks_no_reach "$seed" StackOn
   done
-  "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_no_reach
+  ship_set blocks_no_reach
 fi
 # specs/blocks_goalframe.sic: StackOn in its goal's frame, LiftUp to 7-17 cm; Reach is shared with blocks.
 if [ "${GOALFRAME:-0}" = "1" ]; then
@@ -104,11 +107,8 @@ if [ "${GOALFRAME:-0}" = "1" ]; then
     train blocks_goalframe "$seed" StackOn "${GF_STACK_STEPS:-200000}" $h
     share blocks blocks_goalframe "$seed" Reach
     # stages 2 and 3: a pool recorded with these skills themselves, StackOn continued on it, twice
-    for leg in "gf_seed$seed:${GF_STACK_FT_STEPS:-300000}" "gf2_seed$seed:${GF_STACK_FT2_STEPS:-400000}"; do
-      pool="$RUNS/pools/${leg%%:*}.npz"
-      [ -f "$pool" ] || $SIC handoff specs/blocks_goalframe.sic --skills "sicdsl/skills/blocks_goalframe/seed$seed" --episodes 100 --out "$pool"
-      train blocks_goalframe "$seed" StackOn "${leg##*:}" --handoff "$pool" --handoff-fraction 0.5
-    done
+    pool_leg blocks_goalframe "$seed" "gf_seed$seed" "${GF_STACK_FT_STEPS:-300000}"
+    pool_leg blocks_goalframe "$seed" "gf2_seed$seed" "${GF_STACK_FT2_STEPS:-400000}"
   done
 fi
 # specs/blocks_recovery.sic: blocks_goalframe plus the recovery operators Retreat and PutDown, trained from
@@ -119,7 +119,7 @@ if [ "${RECOVERY:-0}" = "1" ]; then
     train blocks_recovery "$seed" PutDown "${PUTDOWN_STEPS:-40000}"
     for op in Reach LiftUp StackOn; do share blocks_goalframe blocks_recovery "$seed" "$op"; done
   done
-  .venv/bin/python examples/ship_skills.py sicdsl/skills/blocks_recovery
+  ship_set blocks_recovery
 fi
 # specs/blocks_goalframe_no_reach.sic: the no-Reach LiftUp for blocks_goalframe (lifting to 7-17 cm), half of
 # its episodes from the goal-frame pool of LiftUp's hand-offs (run GOALFRAME=1 first); StackOn is blocks_goalframe's.
@@ -128,7 +128,7 @@ if [ "${GOALFRAME_NOREACH:-0}" = "1" ]; then
     train blocks_goalframe_no_reach "$seed" LiftUp "$NOREACH_LIFT_STEPS" --handoff "$RUNS/pools/gf2_seed$seed.npz" --handoff-fraction 0.5
     share blocks_goalframe blocks_goalframe_no_reach "$seed" StackOn
   done
-  "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach
+  ship_set blocks_goalframe_no_reach
 fi
 # specs/blocks_goalframe_no_reach_putdown.sic: the above plus PutDown (train_from: preconditions); LiftUp and
 # StackOn are blocks_goalframe_no_reach's.
@@ -145,13 +145,11 @@ if [ "${GOALFRAME_NOREACH_PUTDOWN:-0}" = "1" ]; then
       "${PY:-.venv/bin/python}" examples/port_mean_slot.py specs/blocks_goalframe_no_reach_putdown.sic \
         "$RUNS/blocks_goalframe" StackOn below --old-max 2 --to "$RUNS/blocks_goalframe_no_reach_putdown" --seeds "$seed"
     fi
-    pool="$RUNS/pools/gfp_seed$seed.npz"
-    [ -f "$pool" ] || $SIC handoff specs/blocks_goalframe_no_reach_putdown.sic --skills "sicdsl/skills/blocks_goalframe_no_reach_putdown/seed$seed" --episodes 100 --out "$pool"
-    train blocks_goalframe_no_reach_putdown "$seed" StackOn "${GFP_STACK_STEPS:-500000}" --handoff "$pool" --handoff-fraction 0.5
+    pool_leg blocks_goalframe_no_reach_putdown "$seed" "gfp_seed$seed" "${GFP_STACK_STEPS:-500000}"
     share blocks_goalframe_no_reach_putdown blocks_goalframe_no_reach "$seed" StackOn
   done
-  "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach_putdown
-  "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach
+  ship_set blocks_goalframe_no_reach_putdown
+  ship_set blocks_goalframe_no_reach
 fi
 # specs/blocks_goalframe_no_reach_retreat.sic: the above plus Retreat before each LiftUp that follows a placed
 # cube (train_from: preconditions); LiftUp, StackOn and PutDown are blocks_goalframe_no_reach_putdown's.
@@ -160,5 +158,5 @@ if [ "${GOALFRAME_NOREACH_RETREAT:-0}" = "1" ]; then
     train blocks_goalframe_no_reach_retreat "$seed" Retreat "${RETREAT_STEPS:-15000}"
     for op in LiftUp StackOn PutDown; do share blocks_goalframe_no_reach_putdown blocks_goalframe_no_reach_retreat "$seed" "$op"; done
   done
-  "${PY:-.venv/bin/python}" examples/ship_skills.py sicdsl/skills/blocks_goalframe_no_reach_retreat
+  ship_set blocks_goalframe_no_reach_retreat
 fi

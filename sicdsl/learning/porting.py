@@ -26,23 +26,34 @@ class PortError(SicError):
     pass
 
 
+def _first_layer_cols(state: dict, cols: torch.Tensor) -> dict:
+    """A network's state dict with its first Linear reading only the input columns `cols`."""
+    out = {k: v.clone() for k, v in state.items()}
+    out["0.weight"] = out["0.weight"][:, cols]
+    return out
+
+
+def _refuse_varied(norm: Normalizer, drop: list[int]) -> None:
+    """PortError unless the normaliser maps every feature of `drop` to 0 (it never varied in training)."""
+    varied = [i for i in drop if norm.inv_std[i] != 0.0]
+    if varied:
+        raise PortError(f"observation features {varied} varied in training, so the policy depends on them; "
+                        "dropping them would change the skill: retrain it")
+
+
 def drop_observation_features(policy: Policy, drop: list[int]) -> Policy:
     """The same policy on observations without the features `drop`, each one it normalises to 0."""
     drop = sorted(set(int(i) for i in drop))
     if any(i < 0 or i >= policy.obs_dim for i in drop):
         raise PortError(f"feature indices {drop} are outside the observation (size {policy.obs_dim})")
-    varied = [i for i in drop if policy.o_norm.inv_std[i] != 0.0]
-    if varied:
-        raise PortError(f"observation features {varied} varied in training, so the policy depends on them; "
-                        "dropping them would change the skill: retrain it")
+    _refuse_varied(policy.o_norm, drop)
     keep = np.setdiff1d(np.arange(policy.obs_dim), drop)
     o = policy.o_norm
     o_new = Normalizer(len(keep), o.eps, o.clip, o.clip_obs)
     o_new.load_state_dict({"count": o.count, "mean": torch.from_numpy(o.mean64[keep].copy()),
                            "m2": torch.from_numpy(o.m2[keep].copy()), "eps": o.eps, "clip": o.clip, "clip_obs": o.clip_obs})
     cols = torch.from_numpy(np.concatenate([keep, policy.obs_dim + np.arange(policy.goal_dim)]))
-    state = {k: v.clone() for k, v in policy.actor.state_dict().items()}
-    state["0.weight"] = state["0.weight"][:, cols]  # the first Linear's input columns
+    state = _first_layer_cols(policy.actor.state_dict(), cols)
     actor = build_mlp(len(keep) + policy.goal_dim, policy.hidden_sizes, policy.act_dim, tanh=True)
     actor.load_state_dict(state)
     meta = dict(policy.metadata, obs_dim=len(keep))
@@ -96,12 +107,6 @@ def port_skill_dir(skill_dir: Path, checked, op_name: str, drop: list[int], how:
     return manifest
 
 
-def _first_layer_cols(state: dict, cols: torch.Tensor) -> dict:
-    """A network's state dict with its first Linear reading only the input columns `cols`."""
-    out = {k: v.clone() for k, v in state.items()}
-    out["0.weight"] = out["0.weight"][:, cols]
-    return out
-
 
 def port_checkpoint_dir(src: Path, dst: Path, checked, op_name: str, drop: list[int], how: str) -> dict:
     """Write a resumable copy of the training run `src` (checkpoint.pt, its replay buffer, manifest and logs) to
@@ -134,10 +139,7 @@ def port_checkpoint_dir(src: Path, dst: Path, checked, op_name: str, drop: list[
                         f"but `{op_name}` in {checked.path} has {want['obs_dim']} and {want['goal_dim']}")
     o = Normalizer(obs_dim)
     o.load_state_dict(state["o_norm"])
-    varied = [i for i in drop if o.inv_std[i] != 0.0]
-    if varied:
-        raise PortError(f"observation features {varied} varied in training, so the skill depends on them; "
-                        "dropping them would change it: retrain it")
+    _refuse_varied(o, drop)
     actor_cols = torch.from_numpy(np.concatenate([keep, obs_dim + np.arange(goal_dim)]))
     critic_cols = torch.from_numpy(np.concatenate([keep, obs_dim + np.arange(goal_dim + act_dim)]))
     for net, cols in (("actor", actor_cols), ("actor_targ", actor_cols), ("critic", critic_cols), ("critic_targ", critic_cols)):

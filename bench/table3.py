@@ -33,6 +33,8 @@ ROWS = {
     "goal-frame w/o Reach, closed loop": ("specs/blocks_goalframe_no_reach.sic", "sicdsl/skills/blocks_goalframe_no_reach", []),
     "goal-frame w/o Reach + PutDown, closed loop": ("specs/blocks_goalframe_no_reach_putdown.sic",
                                                     "sicdsl/skills/blocks_goalframe_no_reach_putdown", []),
+    "goal-frame w/o Reach + Retreat (open loop)": ("specs/blocks_goalframe_no_reach_retreat.sic",
+                                                   "sicdsl/skills/blocks_goalframe_no_reach_retreat", ["--open-loop"]),
     "goal-frame w/o Reach + PutDown + Retreat, closed loop": ("specs/blocks_goalframe_no_reach_retreat.sic",
                                                               "sicdsl/skills/blocks_goalframe_no_reach_retreat", []),
 }

@@ -19,6 +19,8 @@ implies the literal:
 A predicate overrides ε, frame and span with `with { tol = 3 cm  frame = "absolute"  span = 10 cm }`,
 and the radius a ball's desired offsets are drawn from with `spread` (default r - ε; `spread = 0 cm`
 asks for the centre itself, e.g. a goal position that a stack needs exactly; spread + ε must not exceed r).
+A height or scalar condition's `ask` sets what a chain asks its skill for (default: the middle of the shrunk
+interval); training still draws desired goals from the whole interval, so the ask must lie inside it.
 Negative effects implied by a positive one (close_to excludes away_from) get no slice.
 
 An operator's `frame: o.goal` makes absolute slices relative to that point (achieved a - o.goal, desired
@@ -58,6 +60,7 @@ class GoalSlice:
     rows: tuple[int, ...] = ()  # point rows read (a, b) or (p,)
     mask: int = -1         # contact mask index
     sub: dict[str, str] = field(default_factory=dict)  # the literal's binding (scalar terms are evaluated under it)
+    ask: float | None = None  # height/scalar: what a chained skill is asked for (default: the middle of [lo, hi])
 
 
 def _prop(pred: ir.Predicate, name: str):
@@ -97,8 +100,10 @@ class GoalEncoding:
                 cs = [G.negate(cs[0])]
             tol_o, frame_o, span_o = _prop(pred, "tol"), _prop(pred, "frame"), _prop(pred, "span")
             spread_o = _prop(pred, "spread")
+            ask_o = _prop(pred, "ask") if positive else None  # what a chain asks for; a negated literal has none
             for c in cs:
-                sl = self._slice(text, c, start, row, tol_o, frame_o, span_o, spread_o)
+                sl = self._slice(text, c, start, row, tol_o, frame_o, span_o, spread_o,
+                                 ask_o if isinstance(c, (G.Height, G.Scalar)) else None)
                 sl.sub = {p.name: a for p, a in zip(pred.params, args)}
                 self.slices.append(sl)
                 start += sl.dim
@@ -108,7 +113,7 @@ class GoalEncoding:
         self.tols = np.array([s.tol for s in self.slices])
         self._contact_masks = np.array(self.masks, dtype=bool).reshape(len(self.masks), idx.n_parts, idx.n_parts)
 
-    def _slice(self, text, c, start, row, tol_o, frame_o, span_o, spread_o=None) -> GoalSlice:
+    def _slice(self, text, c, start, row, tol_o, frame_o, span_o, spread_o=None, ask_o=None) -> GoalSlice:
         r = c.range if not isinstance(c, G.Contact) else None
         if isinstance(c, G.Distance):
             a, b = c.a, c.b
@@ -131,16 +136,10 @@ class GoalEncoding:
                 return GoalSlice(text, c, "rel_shell", start, 3, tol, lo=r.lo + tol, hi=r.lo + tol + span, rows=(row(a), row(b)))
             raise EncodingError(f"effect `{text}`: a distance band ({r}) has no default goal encoding")
         if isinstance(c, (G.Height, G.Scalar)):
-            tol = tol_o or (0.02 if isinstance(c, G.Height) else 0.01)
-            span = span_o or 0.1
-            if r.hi == G.INF:
-                lo, hi = r.lo + tol, r.lo + tol + span
-            elif r.lo == -G.INF:
-                lo, hi = r.hi - tol - span, r.hi - tol
-            else:
-                lo, hi = r.lo + tol, r.hi - tol
-                if lo > hi:
-                    raise EncodingError(f"effect `{text}`: the interval {r} is narrower than twice its tolerance {tol:g}")
+            tol = tol_o or G.DEFAULT_TOL["height" if isinstance(c, G.Height) else "scalar"]
+            lo, hi = G.desired_range(c, tol, span_o)
+            if lo > hi:
+                raise EncodingError(f"effect `{text}`: the interval {r} is narrower than twice its tolerance {tol:g}")
             rows = (row(c.p),) if isinstance(c, G.Height) else ()
             if isinstance(c, G.Height) and c.p.var in self.idx.entity:
                 # a body's point cannot go below where it rests on the table: never ask for that
@@ -148,7 +147,11 @@ class GoalEncoding:
                 floor = {"pos": half, "top": 2 * half}.get(c.p.attr, 0.0)
                 if lo < floor <= hi:
                     lo = floor
-            return GoalSlice(text, c, "height" if isinstance(c, G.Height) else "scalar", start, 1, tol, lo=lo, hi=hi, rows=rows)
+            if ask_o is not None and not lo - 1e-9 <= ask_o <= hi + 1e-9:
+                raise EncodingError(f"effect `{text}`: ask {ask_o:g} is outside the goal set its skill is trained on, "
+                                    f"[{lo:g}, {hi:g}]")
+            return GoalSlice(text, c, "height" if isinstance(c, G.Height) else "scalar", start, 1, tol, lo=lo, hi=hi, rows=rows,
+                             ask=ask_o)
         # contact
         self.masks.append(contact_mask(self.idx, c))
         return GoalSlice(text, c, "contact", start, 1, 0.5, lo=float(c.positive), hi=float(c.positive), mask=len(self.masks) - 1)
@@ -190,7 +193,8 @@ class GoalEncoding:
         return out
 
     def nominal_desired(self, s: Snapshot) -> np.ndarray:
-        """The centre of the shrunk goal set: what a chained skill is asked for (no sampling noise)."""
+        """What a chained skill is asked for (no sampling noise): the centre of the shrunk goal set, or a
+        height's or scalar's `ask` where its predicate sets one."""
         out = np.empty(self.dim)
         for sl in self.slices:
             k = sl.start
@@ -199,7 +203,7 @@ class GoalEncoding:
             elif sl.kind == "rel_shell":
                 out[k:k + 3] = np.array([0.0, 0.0, 0.5 * (sl.lo + sl.hi)])
             elif sl.kind in ("height", "scalar"):
-                out[k] = 0.5 * (sl.lo + sl.hi)
+                out[k] = sl.ask if sl.ask is not None else 0.5 * (sl.lo + sl.hi)
             else:
                 out[k] = sl.lo
         return out

@@ -33,7 +33,7 @@ SETTINGS = {"episode_steps": NUM, "settle_steps": NUM, "settle_tolerance": NUM, 
 SHAPES = ("box",)
 
 
-ENCODING_FIELDS = ("tol", "frame", "span", "spread")
+ENCODING_FIELDS = ("tol", "frame", "span", "spread", "ask")
 TRAIN_FROM = ("plans", "preconditions")  # where an operator's initial states come from
 
 
@@ -264,7 +264,8 @@ class Checker:
                 if e.name not in ENCODING_FIELDS:
                     self.err(f"unknown goal-encoding field `{e.name}`{did_you_mean(e.name, ENCODING_FIELDS)}", e.span,
                              "fields: tol (tolerance), frame (relative | absolute), span (range above a height threshold), "
-                             "spread (radius desired goals are drawn from inside a distance ball)")
+                             "spread (radius desired goals are drawn from inside a distance ball), "
+                             "ask (the height or value a chain asks the skill for)")
                 elif e.name == "frame" and e.value not in ("relative", "absolute"):
                     self.err("`frame` is \"relative\" or \"absolute\"", e.span)
                 elif e.name in ("tol", "span") and (isinstance(e.value, str) or (G.const_value(e.value) or 0) <= 0):
@@ -272,6 +273,27 @@ class Checker:
                 elif e.name == "spread" and (isinstance(e.value, str) or G.const_value(e.value) is None
                                              or G.const_value(e.value) < 0):
                     self.err("`spread` must be a length of zero or more", e.span)
+                elif e.name == "ask":
+                    self.check_ask(p, e)
+
+    def check_ask(self, p: ir.Predicate, e: ir.Prop) -> None:
+        """`ask` names a point of the goal set of the predicate's one height or scalar condition."""
+        v = None if isinstance(e.value, str) else G.const_value(e.value)
+        if v is None:
+            self.err("`ask` must be a constant (a height or a value)", e.span)
+            return
+        cs = G.constraints(p.grounding) if p.grounding is not None else None
+        ones = [c for c in cs or [] if isinstance(c, (G.Height, G.Scalar))]
+        if len(ones) != 1:
+            self.err(f"`ask` needs a grounding with exactly one height or scalar condition; `{p.name}`'s has "
+                     f"{len(ones)}", e.span)
+            return
+        num = lambda name: next((G.const_value(q.value) for q in p.encoding  # noqa: E731
+                                 if q.name == name and not isinstance(q.value, str)), None)
+        lo, hi = G.desired_range(ones[0], num("tol"), num("span"))
+        if not lo - 1e-9 <= v <= hi + 1e-9:
+            self.err(f"`ask` {v:g} is outside the goal set `{p.name}`'s skills are trained on, [{lo:g}, {hi:g}] "
+                     "(the condition shrunk by its tol, with its span above a threshold)", e.span)
 
     # ---- formulas -----------------------------------------------------------
     def check_atom(self, a: ir.Atom, env: dict[str, str], where: str) -> bool:

@@ -125,6 +125,23 @@ class Contact:
 
 Constraint = Distance | Height | Scalar | Contact
 
+DEFAULT_TOL = {"height": 0.02, "scalar": 0.01}
+DEFAULT_SPAN = 0.1
+
+
+def desired_range(c: Height | Scalar, tol: float | None = None, span: float | None = None) -> tuple[float, float]:
+    """The interval a height or scalar condition's desired goals are drawn from: the condition shrunk by its
+    tolerance (a one-sided threshold extends `span` beyond it). Empty (lo > hi) when the interval is narrower
+    than twice the tolerance."""
+    tol = tol or DEFAULT_TOL["height" if isinstance(c, Height) else "scalar"]
+    span = span or DEFAULT_SPAN
+    r = c.range
+    if r.hi == INF:
+        return r.lo + tol, r.lo + tol + span
+    if r.lo == -INF:
+        return r.hi - tol - span, r.hi - tol
+    return r.lo + tol, r.hi - tol
+
 # Natural lower bounds of terms: a distance is never negative.
 FLOOR = {"distance": 0.0}
 

@@ -28,6 +28,10 @@ class SkillSetError(SicError):
     pass
 
 
+def _without_ask(pred: ir.Predicate) -> ir.Predicate:
+    return pred.model_copy(update={"encoding": [e for e in pred.encoding if e.name != "ask"]})
+
+
 def skill_hash(checked, op_name: str, starts=None) -> str:
     """Hash of what defines one skill's MDP: its operator, the predicates it and its initial set use, the
     types, the settings, its training tasks and the initial set read off their plans.
@@ -47,7 +51,8 @@ def skill_hash(checked, op_name: str, starts=None) -> str:
     used |= {n for n in d.predicates if re.search(rf"\b{re.escape(n)}\b", text)}
     payload = {
         "operator": op_s,
-        "predicates": {n: ir.structure(d.predicates[n]) for n in sorted(used) if n in d.predicates},
+        # `ask` is what a chain asks for, not what training draws from: it changes no skill
+        "predicates": {n: ir.structure(_without_ask(d.predicates[n])) for n in sorted(used) if n in d.predicates},
         "types": {n: ir.structure(t) for n, t in sorted(d.types.items())},
         "settings": {n: ir.structure(p) for n, p in sorted(d.settings.items())},
         "tasks": {t: ir.structure(d.tasks[t]) for t in tasks},

@@ -40,7 +40,7 @@ def test_ask_inside_the_goal_set_checks(tmp_path):
 
 
 @pytest.mark.parametrize("text, message", [
-    ("extend predicate in_air(o: cube) with { ask = 12 cm }\n", "`ask` 0.12 is outside the goal set `in_air`'s skills are trained on, [0.07, 0.1]"),
+    ("extend predicate in_air(o: cube) with { ask = 12 cm }\n", "`ask` 0.12 m is outside the goal set `in_air`'s skills are trained on, [0.07 m, 0.1 m]"),
     ("extend predicate in_air(o: cube) with { ask = 6 cm }\n", "outside the goal set"),
     ("extend predicate close_to(g: gripper, o: cube) with { ask = 2 cm }\n", "`ask` needs a grounding with exactly one height or scalar condition; `close_to`'s has 0"),
     ('extend predicate in_air(o: cube) with { ask = "high" }\n', "`ask` must be a constant"),

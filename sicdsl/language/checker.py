@@ -292,7 +292,7 @@ class Checker:
                                  if q.name == name and not isinstance(q.value, str)), None)
         lo, hi = G.desired_range(ones[0], num("tol"), num("span"))
         if not lo - 1e-9 <= v <= hi + 1e-9:
-            self.err(f"`ask` {v:g} is outside the goal set `{p.name}`'s skills are trained on, [{lo:g}, {hi:g}] "
+            self.err(f"`ask` {v:g} m is outside the goal set `{p.name}`'s skills are trained on, [{lo:g} m, {hi:g} m] "
                      "(the condition shrunk by its tol, with its span above a threshold)", e.span)
 
     # ---- formulas -----------------------------------------------------------

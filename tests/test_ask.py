@@ -37,6 +37,7 @@ def test_ask_inside_the_goal_set_checks(tmp_path):
     d = check_spec(spec(tmp_path, "extend predicate in_air(o: cube) with { ask = 9 cm }\n")).domain
     enc = {q.name for q in d.predicates["in_air"].encoding}
     assert enc == {"span", "ask"}
+    check_spec(spec(tmp_path, "predicate low(o: cube) := height(o.pos) <= 8 cm with { ask = 3 cm }\n"))
 
 
 @pytest.mark.parametrize("text, message", [
@@ -44,6 +45,8 @@ def test_ask_inside_the_goal_set_checks(tmp_path):
     ("extend predicate in_air(o: cube) with { ask = 6 cm }\n", "outside the goal set"),
     ("extend predicate close_to(g: gripper, o: cube) with { ask = 2 cm }\n", "`ask` needs a grounding with exactly one height or scalar condition; `close_to`'s has 0"),
     ('extend predicate in_air(o: cube) with { ask = "high" }\n', "`ask` must be a constant"),
+    # below 8 cm: 8 - tol - span reaches under the table, but a cube's centre rests at 2.5 cm at the lowest
+    ("predicate low(o: cube) := height(o.pos) <= 8 cm with { ask = 1 cm }\n", "[0.025 m, 0.06 m]"),
 ])
 def test_ask_outside_the_goal_set_or_on_another_form_is_an_error(tmp_path, text, message):
     assert any(message in m for m in errors(tmp_path, text)), errors(tmp_path, text)

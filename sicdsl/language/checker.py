@@ -290,7 +290,17 @@ class Checker:
             return
         num = lambda name: next((G.const_value(q.value) for q in p.encoding  # noqa: E731
                                  if q.name == name and not isinstance(q.value, str)), None)
-        lo, hi = G.desired_range(ones[0], num("tol"), num("span"))
+        c = ones[0]
+        lo, hi = G.desired_range(c, num("tol"), num("span"))
+        if isinstance(c, G.Height) and c.p.attr in ("pos", "top"):
+            # as the encoding does: never ask a body's point below where it rests on the table
+            ptype = next((q.type for q in p.params if q.name == c.p.var), None)
+            t = self.d.types.get(ptype) if ptype else None
+            half = next((G.const_value(q.value) for q in (t.props if t else []) if q.name == "half_size"), None)
+            if half is not None:
+                floor = half if c.p.attr == "pos" else 2 * half
+                if lo < floor <= hi:
+                    lo = floor
         if not lo - 1e-9 <= v <= hi + 1e-9:
             self.err(f"`ask` {v:g} m is outside the goal set `{p.name}`'s skills are trained on, [{lo:g} m, {hi:g} m] "
                      "(the condition shrunk by its tol, with its span above a threshold)", e.span)

@@ -102,8 +102,7 @@ class GoalEncoding:
             spread_o = _prop(pred, "spread")
             ask_o = _prop(pred, "ask") if positive else None  # what a chain asks for; a negated literal has none
             for c in cs:
-                sl = self._slice(text, c, start, row, tol_o, frame_o, span_o, spread_o,
-                                 ask_o if isinstance(c, (G.Height, G.Scalar)) else None)
+                sl = self._slice(text, c, start, row, tol_o, frame_o, span_o, spread_o, ask_o)
                 sl.sub = {p.name: a for p, a in zip(pred.params, args)}
                 self.slices.append(sl)
                 start += sl.dim
@@ -137,16 +136,13 @@ class GoalEncoding:
             raise EncodingError(f"effect `{text}`: a distance band ({r}) has no default goal encoding")
         if isinstance(c, (G.Height, G.Scalar)):
             tol = tol_o or G.DEFAULT_TOL["height" if isinstance(c, G.Height) else "scalar"]
-            lo, hi = G.desired_range(c, tol, span_o)
+            rows = (row(c.p),) if isinstance(c, G.Height) else ()
+            # a body's point cannot go below where it rests on the table: never ask for that (the floor only
+            # ever raises lo up to hi, so an interval is empty with it exactly when it is without)
+            body = isinstance(c, G.Height) and c.p.var in self.idx.entity
+            lo, hi = G.desired_range(c, tol, span_o, float(self.idx.half[self.idx.entity[c.p.var]]) if body else None)
             if lo > hi:
                 raise EncodingError(f"effect `{text}`: the interval {r} is narrower than twice its tolerance {tol:g}")
-            rows = (row(c.p),) if isinstance(c, G.Height) else ()
-            if isinstance(c, G.Height) and c.p.var in self.idx.entity:
-                # a body's point cannot go below where it rests on the table: never ask for that
-                half = float(self.idx.half[self.idx.entity[c.p.var]])
-                floor = {"pos": half, "top": 2 * half}.get(c.p.attr, 0.0)
-                if lo < floor <= hi:
-                    lo = floor
             if ask_o is not None and not lo - 1e-9 <= ask_o <= hi + 1e-9:
                 raise EncodingError(f"effect `{text}`: ask {ask_o:g} is outside the goal set its skill is trained on, "
                                     f"[{lo:g}, {hi:g}]")

@@ -291,16 +291,11 @@ class Checker:
         num = lambda name: next((G.const_value(q.value) for q in p.encoding  # noqa: E731
                                  if q.name == name and not isinstance(q.value, str)), None)
         c = ones[0]
-        lo, hi = G.desired_range(c, num("tol"), num("span"))
-        if isinstance(c, G.Height) and c.p.attr in ("pos", "top"):
-            # as the encoding does: never ask a body's point below where it rests on the table
-            ptype = next((q.type for q in p.params if q.name == c.p.var), None)
-            t = self.d.types.get(ptype) if ptype else None
+        half = None  # as the encoding does: never ask a body's point below where it rests on the table
+        if isinstance(c, G.Height):
+            t = self.d.types.get(next((q.type for q in p.params if q.name == c.p.var), ""))
             half = next((G.const_value(q.value) for q in (t.props if t else []) if q.name == "half_size"), None)
-            if half is not None:
-                floor = half if c.p.attr == "pos" else 2 * half
-                if lo < floor <= hi:
-                    lo = floor
+        lo, hi = G.desired_range(c, num("tol"), num("span"), half)
         if not lo - 1e-9 <= v <= hi + 1e-9:
             self.err(f"`ask` {v:g} m is outside the goal set `{p.name}`'s skills are trained on, [{lo:g} m, {hi:g} m] "
                      "(the condition shrunk by its tol, with its span above a threshold)", e.span)

@@ -129,18 +129,26 @@ DEFAULT_TOL = {"height": 0.02, "scalar": 0.01}
 DEFAULT_SPAN = 0.1
 
 
-def desired_range(c: Height | Scalar, tol: float | None = None, span: float | None = None) -> tuple[float, float]:
+def desired_range(c: Height | Scalar, tol: float | None = None, span: float | None = None,
+                  half: float | None = None) -> tuple[float, float]:
     """The interval a height or scalar condition's desired goals are drawn from: the condition shrunk by its
     tolerance (a one-sided threshold extends `span` beyond it). Empty (lo > hi) when the interval is narrower
-    than twice the tolerance."""
+    than twice the tolerance. With `half`, the half size of the body whose `pos` or `top` a height reads, the
+    interval starts no lower than where that point is with the body resting on the table."""
     tol = tol or DEFAULT_TOL["height" if isinstance(c, Height) else "scalar"]
     span = span or DEFAULT_SPAN
     r = c.range
     if r.hi == INF:
-        return r.lo + tol, r.lo + tol + span
-    if r.lo == -INF:
-        return r.hi - tol - span, r.hi - tol
-    return r.lo + tol, r.hi - tol
+        lo, hi = r.lo + tol, r.lo + tol + span
+    elif r.lo == -INF:
+        lo, hi = r.hi - tol - span, r.hi - tol
+    else:
+        lo, hi = r.lo + tol, r.hi - tol
+    if half is not None and isinstance(c, Height):
+        floor = {"pos": half, "top": 2 * half}.get(c.p.attr, 0.0)
+        if lo < floor <= hi:
+            lo = floor
+    return lo, hi
 
 # Natural lower bounds of terms: a distance is never negative.
 FLOOR = {"distance": 0.0}

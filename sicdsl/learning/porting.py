@@ -107,7 +107,6 @@ def port_skill_dir(skill_dir: Path, checked, op_name: str, drop: list[int], how:
     return manifest
 
 
-
 def port_checkpoint_dir(src: Path, dst: Path, checked, op_name: str, drop: list[int], how: str) -> dict:
     """Write a resumable copy of the training run `src` (checkpoint.pt, its replay buffer, manifest and logs) to
     `dst` for the spec `checked`: actor, critic, their targets and Adam moments read no `drop` features, the

@@ -13,7 +13,7 @@ Prints one JSON object:
       median wall time of --plan-reps satisficing plan_task calls (PDDL + Fast Downward
       translate + search), cpu_ms the median CPU time of this process and the planner
       processes together, with the plan length.
-Targets (issue 2): check+compile < 50 ms in-process; a 20-cube tower planned in < 2 s.
+Targets: check+compile < 50 ms in-process; a 20-cube tower planned in < 2 s.
 """
 
 from __future__ import annotations

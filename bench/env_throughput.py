@@ -10,6 +10,8 @@ Prints one JSON object. Run on an otherwise idle machine (no training in the bac
   so both see the same machine state; `ratio` = env / raw (target >= 0.8); `reading_fluents_every_step`
   repeats it with info["fluents"] read (L run) every step. `with_resets` also
   counts a reset every 50 steps (what the Fetch script below does).
+- `dm_env_vs_gymnasium`: the dm-control Environment of the same skill or task beside the Gymnasium env,
+  same actions, alternating rounds; `ratio` = dm_env / Gymnasium (target >= 0.95).
 - `sampler`: realised initial states per second and acceptance rate per operator.
 - `--fetch`: runs ../shared/peers/fetch_throughput.sh in the same run (gymnasium-robotics Fetch
   in its own venv with mujoco<3.4) for the side-by-side comparison.
@@ -62,6 +64,33 @@ def interleaved(env, steps: int, rounds: int = 10, read_fluents: bool = False) -
     return {"env_steps_per_s": round(n / t_env, 1), "raw_steps_per_s": round(n / t_raw, 1), "ratio": round(t_raw / t_env, 3)}
 
 
+def dm_vs_gym(steps: int, rounds: int = 10, **kw) -> dict:
+    """The dm-control `control.Environment` (sicdsl.runtime.dmc.make_dm_env) beside the Gymnasium env of the same
+    skill or task, same actions, in alternating rounds; `ratio` = dm_env rate / Gymnasium rate (target >= 0.95).
+    Neither resets inside a round (the dm env's time limit is set beyond the round)."""
+    from sicdsl.runtime.dmc import make_dm_env
+
+    gym_env = sicdsl.make_env(SPEC, seed=0, fluents_in_info=False, **kw)
+    dm_env = make_dm_env(SPEC, seed=0, time_limit_steps=10**9, **kw)
+    per = max(1, steps // rounds)
+    actions = np.random.default_rng(0).uniform(-1, 1, size=(per, 4))
+    t_gym = t_dm = 0.0
+    for _ in range(rounds):
+        gym_env.reset()
+        t = time.perf_counter()
+        for k in range(per):
+            gym_env.step(actions[k])
+        t_gym += time.perf_counter() - t
+        dm_env.reset()
+        t = time.perf_counter()
+        for k in range(per):
+            dm_env.step(actions[k])
+        t_dm += time.perf_counter() - t
+    n = per * rounds
+    return {"dm_env_steps_per_s": round(n / t_dm, 1), "gymnasium_steps_per_s": round(n / t_gym, 1),
+            "ratio": round(t_gym / t_dm, 3)}
+
+
 def with_resets(env, steps: int) -> float:
     env.reset(seed=1)
     t = time.perf_counter()
@@ -102,6 +131,8 @@ def main() -> None:
         r["reading_fluents_every_step"] = interleaved(env, a.steps, read_fluents=True)
         r["with_resets_steps_per_s"] = with_resets(env, a.steps)
         out["env"][name] = r
+    out["dm_env_vs_gymnasium"] = {"LiftUp skill": dm_vs_gym(a.steps, skill="LiftUp"),
+                                   "InTowerOfThree task": dm_vs_gym(a.steps, task="InTowerOfThree")}
     out["sampler"] = {op: sampler(op, a.sampler_states) for op in ("Reach", "LiftUp", "StackOn")}
     if a.fetch:
         script = ROOT.parent / "shared" / "peers" / "fetch_throughput.sh"

@@ -6,14 +6,14 @@ from __future__ import annotations
 from pathlib import Path
 
 from sicdsl import ir
+from sicdsl.language.formulas import Fact
 from sicdsl.language.nominal import nominal_facts
 
 REQUIREMENTS = ":strips :typing :negative-preconditions :disjunctive-preconditions :quantified-preconditions"
 
-Fact = tuple[str, tuple[str, ...]]
 
 
-def _v(name: str) -> str:
+def _variable(name: str) -> str:
     return f"?{name}"
 
 
@@ -21,7 +21,7 @@ def formula(f, bound: set[str] | None = None) -> str:
     """A formula in PDDL; names in `bound` are variables, the rest objects."""
     bound = bound or set()
     if isinstance(f, ir.Atom):
-        return "(" + " ".join([f.pred] + [_v(a) if a in bound else a for a in f.args]) + ")"
+        return "(" + " ".join([f.pred] + [_variable(a) if a in bound else a for a in f.args]) + ")"
     if isinstance(f, ir.FNot):
         return f"(not {formula(f.operand, bound)})"
     if isinstance(f, ir.FAnd):
@@ -31,7 +31,7 @@ def formula(f, bound: set[str] | None = None) -> str:
     if isinstance(f, ir.FImplies):
         return f"(imply {formula(f.left, bound)} {formula(f.right, bound)})"
     if isinstance(f, ir.FQuant):
-        return f"({f.quant} ({_v(f.var)} - {f.type}) {formula(f.body, bound | {f.var})})"
+        return f"({f.quant} ({_variable(f.var)} - {f.type}) {formula(f.body, bound | {f.var})})"
     raise AssertionError(f)
 
 
@@ -40,11 +40,11 @@ def effect(lit: ir.Literal, bound: set[str]) -> str:
     if lit.each is None:
         return formula(lit.atom if lit.positive else ir.FNot(operand=lit.atom), bound)
     inner = effect(lit.model_copy(update={"each": None}), bound | {lit.each.name})
-    return f"(forall ({_v(lit.each.name)} - {lit.each.type}) {inner})"
+    return f"(forall ({_variable(lit.each.name)} - {lit.each.type}) {inner})"
 
 
 def _params(params: list[ir.Param]) -> str:
-    return " ".join(f"{_v(p.name)} - {p.type}" for p in params)
+    return " ".join(f"{_variable(p.name)} - {p.type}" for p in params)
 
 
 def _conj(parts: list[str], indent: str) -> str:
@@ -62,7 +62,7 @@ def domain_pddl(domain: ir.Domain) -> str:
              f"  (:requirements {REQUIREMENTS}{' :conditional-effects' if universal else ''})", f"  (:types {' '.join(types)} - object)", "  (:predicates"]
     for p in sorted(domain.predicates.values(), key=lambda p: p.name):
         kind = "symbolic" if p.symbolic else "grounded"
-        lines.append(f"    ({' '.join([p.name] + [f'{_v(a.name)} - {a.type}' for a in p.params])})  ; {kind}")
+        lines.append(f"    ({' '.join([p.name] + [f'{_variable(a.name)} - {a.type}' for a in p.params])})  ; {kind}")
     lines.append("  )")
     for op in domain.operators.values():
         bound = {p.name for p in op.params}

@@ -14,6 +14,13 @@ def make_env(spec, skill=None, task=None, seed=None, **kwargs):
     return _make_env(spec, skill=skill, task=task, seed=seed, **kwargs)
 
 
+def make_dm_env(spec, skill=None, task=None, seed=None, **kwargs):
+    """A dm-control `control.Environment` for an operator's skill or a task of `spec` (see sicdsl.runtime.dmc)."""
+    from sicdsl.runtime.dmc import make_dm_env as _make_dm_env
+
+    return _make_dm_env(spec, skill=skill, task=task, seed=seed, **kwargs)
+
+
 def check(spec):
     """Parse and check a spec; returns a CheckedSpec or raises SpecError."""
     from sicdsl.language.checker import check_spec

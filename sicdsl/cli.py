@@ -1,180 +1,69 @@
-"""The `sicdsl` command line (tyro). Heavy libraries are imported inside the
-subcommands that need them, so `sicdsl check` answers at once."""
+"""The `sicdsl` command line: a static table of subcommands and one mapping from errors to exit codes.
+
+The command bodies live in `sicdsl/commands/`; they keep MuJoCo and torch imports inside the functions that
+need them, so `sicdsl check` answers at once. Exit codes: 0 success, 1 a mistake in the input (a bad spec,
+flag, name or file: one `error:` line, or the spec's diagnostics), 2 an internal error (a bug: one line, and a
+traceback with SICDSL_DEBUG=1), 130 interrupted.
+"""
 
 from __future__ import annotations
 
-import json
 import os
 import sys
-from pathlib import Path
-from typing import Annotated
+from collections.abc import Callable
 
 import tyro
 
+from sicdsl.commands import evaluate, language, simulate, spectests, training
+from sicdsl.diagnostics import SpecError
+from sicdsl.errors import SicError, UserError
 
-class UserError(Exception):
-    """An error the user can fix; printed as one line, exit code 1."""
+SUBCOMMANDS: dict[str, Callable[..., int]] = {
+    "check": language.check,
+    "compile": language.compile,
+    "plan": language.plan,
+    "fmt": language.fmt,
+    "render": simulate.render,
+    "run": simulate.run,
+    "train": training.train,
+    "handoff": training.handoff,
+    "eval": evaluate.eval_,
+    "test": spectests.test,
+}
 
+DESCRIPTION = ("sicdsl: declarative robot-skill domains. Check a spec, compile it to PDDL and MuJoCo, plan with Fast "
+               "Downward, train one DDPG+HER skill per operator, chain them.")
 
-def _load(spec: Path, quiet: bool = False):
-    from sicdsl.diagnostics import render_all
-    from sicdsl.language.checker import check_spec
-
-    checked = check_spec(spec)
-    if checked.warnings and not quiet:
-        print(render_all(checked.warnings, checked.sources), file=sys.stderr)
-    return checked
-
-
-def _task(checked, task: str):
-    from sicdsl.diagnostics import did_you_mean
-
-    if task not in checked.domain.tasks:
-        raise UserError(f"unknown task `{task}` in {checked.path}{did_you_mean(task, checked.domain.tasks)} "
-                        f"(tasks: {', '.join(checked.domain.tasks)})")
-    return task
-
-
-def check(spec: Path, /, quiet: bool = False) -> int:
-    """Parse and check a spec; print every error and warning with its location.
-
-    Args:
-        spec: The .sic file.
-        quiet: Print only errors.
-    """
-    checked = _load(spec, quiet=quiet)
-    d = checked.domain
-    print(f"{spec}: ok: {len(d.types)} types, {len(d.predicates)} predicates, {len(d.operators)} operators, "
-          f"{len(d.tasks)} tasks; {len(checked.warnings)} warnings")
-    return 0
+# OSErrors whose message names the path and the cause: a file the user named that is missing or of the wrong kind
+USER_OS_ERRORS = (FileNotFoundError, NotADirectoryError, IsADirectoryError, PermissionError)
 
 
-def compile(spec: Path, /, out: Path = Path("build"), mjcf: bool = True) -> int:  # noqa: A001 - the subcommand's name
-    """Compile a spec: domain.pddl, one problem per task, and (with MuJoCo) one MJCF scene per task.
-
-    Args:
-        spec: The .sic file.
-        out: Output directory.
-        mjcf: Also write each task's MuJoCo scene (needs dm-control).
-    """
-    from compilers.pddl import write_all
-
-    checked = _load(spec)
-    written = write_all(checked.domain, out / "pddl")
-    if mjcf:
-        from compilers.dmc import write_scenes
-
-        written += write_scenes(checked, out / "mjcf")
-    for p in written:
-        print(p)
-    return 0
-
-
-def plan(spec: Path, /, task: str, json_out: Annotated[bool, tyro.conf.arg(name="json")] = False,
-         optimal: bool = False) -> int:
-    """Plan a task with Fast Downward from its nominal initial state and print the plan.
-
-    Args:
-        spec: The .sic file.
-        task: The task to plan.
-        json_out: Print {"task", "plan", "planner", "seconds"} as JSON.
-        optimal: Use an optimal search (A* with the blind heuristic) instead of LAMA's first plan.
-    """
-    from sicdsl.planning import plan_task
-
-    checked = _load(spec, quiet=json_out)
-    result = plan_task(checked.domain, _task(checked, task), mode="optimal" if optimal else "satisficing")
-    if json_out:
-        print(json.dumps(result.to_json()))
-    else:
-        for i, a in enumerate(result.plan, 1):
-            print(f"{i:3d}. {a[0]}({', '.join(a[1:])})")
-        print(f"{len(result.plan)} actions, {result.planner}, {result.seconds:.2f} s")
-    return 0
-
-
-def fmt(specs: tuple[Path, ...], /, check: bool = False, write: bool = False) -> int:
-    """Print the spec(s) in the canonical layout, comments kept.
-
-    Args:
-        specs: One or more .sic files.
-        check: Print nothing; exit 1 if a file is not in canonical layout.
-        write: Rewrite the files in place.
-    """
-    from sicdsl.language.formatter import format_spec
-    from sicdsl.language.parser import parse_file
-
-    if not specs:
-        raise UserError("fmt needs at least one .sic file")
-    rc = 0
-    for spec in specs:
-        parsed = parse_file(spec)
-        text = spec.read_text()
-        out = format_spec(parsed, text)
-        if check:
-            if out != text:
-                print(f"{spec}: not in canonical layout (run `sicdsl fmt --write {spec}`)", file=sys.stderr)
-                rc = 1
-        elif write:
-            if out != text:
-                spec.write_text(out)
-                print(f"reformatted {spec}")
-        else:
-            sys.stdout.write(out)
-    return rc
-
-
-SUBCOMMANDS = {"check": check, "compile": compile, "plan": plan, "fmt": fmt}
-
-
-def _extra_subcommands() -> None:
-    """Subcommands that live in other modules (training, evaluation, rendering, spec tests)."""
-    for name, target in (("train", "sicdsl.commands:train"), ("eval", "sicdsl.commands:eval_"),
-                         ("run", "sicdsl.commands:run"), ("render", "sicdsl.commands:render"),
-                         ("handoff", "sicdsl.commands:handoff"),
-                         ("test", "sicdsl.commands:test")):
-        mod, fn = target.split(":")
-        try:
-            module = __import__(mod, fromlist=[fn])
-        except ModuleNotFoundError as e:
-            if e.name != mod:
-                raise
-            continue
-        if hasattr(module, fn):
-            SUBCOMMANDS[name] = getattr(module, fn)
+def exit_code(e: BaseException) -> tuple[int, str]:
+    """The exit code of a failure and what to print for it."""
+    if isinstance(e, SpecError):
+        return 1, e.render()
+    if isinstance(e, (SicError, *USER_OS_ERRORS)):
+        return 1, f"error: {e}"
+    if isinstance(e, KeyboardInterrupt):
+        return 130, "interrupted"
+    return 2, f"internal error: {type(e).__name__}: {e} (set SICDSL_DEBUG=1 for a traceback)"
 
 
 def main(argv: list[str] | None = None) -> int:
-    from sicdsl.diagnostics import SpecError
-
-    _extra_subcommands()
     try:
-        rc = tyro.extras.subcommand_cli_from_dict(
-            SUBCOMMANDS, args=argv, prog="sicdsl",
-            description="sicdsl: declarative robot-skill domains. Check a spec, compile it to PDDL and MuJoCo, "
-                        "plan with Fast Downward, train one DDPG+HER skill per operator, chain them.",
-        )
-    except SpecError as e:
-        print(e.render(), file=sys.stderr)
-        return 1
-    except (UserError, FileNotFoundError) as e:
-        print(f"error: {e}", file=sys.stderr)
-        return 1
-    except KeyboardInterrupt:
-        print("interrupted", file=sys.stderr)
-        return 130
-    except Exception as e:  # noqa: BLE001 - the one place that turns failures into one sentence
-        from sicdsl.errors import SicError
-
-        if isinstance(e, SicError):
-            print(f"error: {e}", file=sys.stderr)
-            return 1
-        if os.environ.get("SICDSL_DEBUG"):
+        rc = tyro.extras.subcommand_cli_from_dict(SUBCOMMANDS, args=argv, prog="sicdsl", description=DESCRIPTION)
+    except BaseException as e:  # noqa: BLE001 - the one place that turns failures into an exit code
+        if isinstance(e, SystemExit):
             raise
-        print(f"internal error: {type(e).__name__}: {e} (set SICDSL_DEBUG=1 for a traceback)", file=sys.stderr)
-        return 2
+        code, text = exit_code(e)
+        if code == 2 and os.environ.get("SICDSL_DEBUG"):
+            raise
+        print(text, file=sys.stderr)
+        return code
     return int(rc or 0)
 
+
+__all__ = ["SUBCOMMANDS", "UserError", "exit_code", "main"]
 
 if __name__ == "__main__":
     sys.exit(main())

@@ -2,12 +2,15 @@
 
 Every node carries the `Span` it came from, so later stages (checker, compilers,
 samplers) can point back at the source. `structure()` drops spans, for
-comparing the IR of two texts (the formatter's round-trip test).
+comparing the IR of two texts (the formatter's round-trip test) and hashing.
+A spec's own tests (`test NAME { ... }`) are IR too: the parser builds them and
+the checker, the formatter and the spec-test runner read them.
 """
 
 from __future__ import annotations
 
-from typing import Annotated, Any, Literal as L, Union
+import typing
+from typing import Annotated, Any, Union
 
 from pydantic import BaseModel, ConfigDict, Field
 
@@ -37,62 +40,62 @@ class Node(BaseModel):
 class Num(Node):
     """A numeric literal; `value` is in SI units (m, kg, rad), `unit` as written."""
 
-    kind: L["num"] = "num"
+    kind: typing.Literal["num"] = "num"
     value: float
     unit: str | None = None
     text: str = ""
 
 
 class Vec(Node):
-    kind: L["vec"] = "vec"
+    kind: typing.Literal["vec"] = "vec"
     items: list["Expr"]
 
 
 class Name(Node):
-    kind: L["name"] = "name"
+    kind: typing.Literal["name"] = "name"
     id: str
 
 
 class Attr(Node):
-    kind: L["attr"] = "attr"
+    kind: typing.Literal["attr"] = "attr"
     base: "Expr"
     attr: str
 
 
 class Call(Node):
-    kind: L["call"] = "call"
+    kind: typing.Literal["call"] = "call"
     func: str
     args: list["Expr"]
 
 
 class BinOp(Node):
-    kind: L["binop"] = "binop"
-    op: L["+", "-", "*", "/"]
+    kind: typing.Literal["binop"] = "binop"
+    op: typing.Literal["+", "-", "*", "/"]
     left: "Expr"
     right: "Expr"
 
 
 class Neg(Node):
-    kind: L["neg"] = "neg"
+    kind: typing.Literal["neg"] = "neg"
     operand: "Expr"
 
 
 class Compare(Node):
-    kind: L["compare"] = "compare"
-    op: L["<=", ">=", "<", ">", "==", "!="]
+    kind: typing.Literal["compare"] = "compare"
+    op: typing.Literal["<=", ">=", "<", ">", "==", "!="]
     left: "Expr"
     right: "Expr"
 
 
 class BoolOp(Node):
-    kind: L["boolop"] = "boolop"
-    op: L["and", "or"]
+    kind: typing.Literal["boolop"] = "boolop"
+    op: typing.Literal["and", "or"]
     left: "Expr"
     right: "Expr"
 
 
 class Not(Node):
-    kind: L["not"] = "not"
+    kind: typing.Literal["not"] = "not"
     operand: "Expr"
 
 
@@ -102,11 +105,32 @@ Expr = Annotated[
 ]
 
 
+def const_value(e: Any) -> float | None:
+    """The value of a constant numeric expression (numbers, unary minus and + - * /), or None.
+
+    A pure function of the IR, here so that every layer (settings, the checker, the compilers) reads
+    constants the same way without depending on the language layer.
+    """
+    if isinstance(e, Num):
+        return e.value
+    if isinstance(e, Neg):
+        v = const_value(e.operand)
+        return None if v is None else -v
+    if isinstance(e, BinOp):
+        a, b = const_value(e.left), const_value(e.right)
+        if a is None or b is None:
+            return None
+        if e.op == "/" and b == 0:
+            return None
+        return {"+": a + b, "-": a - b, "*": a * b, "/": a / b if b else 0.0}[e.op]
+    return None
+
+
 # ---- formulas over fluents (the planner's level) ------------------------------
 
 
 class Atom(Node):
-    kind: L["atom"] = "atom"
+    kind: typing.Literal["atom"] = "atom"
     pred: str
     args: list[str]
     arg_spans: list[Span] = []
@@ -116,31 +140,31 @@ class Atom(Node):
 
 
 class FNot(Node):
-    kind: L["fnot"] = "fnot"
+    kind: typing.Literal["fnot"] = "fnot"
     operand: "Formula"
 
 
 class FAnd(Node):
-    kind: L["fand"] = "fand"
+    kind: typing.Literal["fand"] = "fand"
     left: "Formula"
     right: "Formula"
 
 
 class FOr(Node):
-    kind: L["for"] = "for"
+    kind: typing.Literal["for"] = "for"
     left: "Formula"
     right: "Formula"
 
 
 class FImplies(Node):
-    kind: L["fimplies"] = "fimplies"
+    kind: typing.Literal["fimplies"] = "fimplies"
     left: "Formula"
     right: "Formula"
 
 
 class FQuant(Node):
-    kind: L["fquant"] = "fquant"
-    quant: L["forall", "exists"]
+    kind: typing.Literal["fquant"] = "fquant"
+    quant: typing.Literal["forall", "exists"]
     var: str
     type: str
     body: "Formula"
@@ -168,7 +192,7 @@ class Literal(Node):
 # ---- definitions -----------------------------------------------------------
 
 
-Mode = L["define", "replace", "extend"]
+Mode = typing.Literal["define", "replace", "extend"]
 
 
 class Prop(Node):
@@ -210,7 +234,7 @@ class ContextSlot(Node):
     pyramid top's two bases, where a tower's top has its one base."""
 
     name: str
-    form: L["nearest", "related", "mean"]
+    form: typing.Literal["nearest", "related", "mean"]
     type: str = ""
     pred: str = ""
     args: list[str] = []  # '*' marks the slot's object
@@ -253,14 +277,14 @@ class Box(Node):
 
 
 class PlaceTable(Node):
-    kind: L["place_table"] = "place_table"
+    kind: typing.Literal["place_table"] = "place_table"
     objects: list[str]
     box: Box
     separation: Expr | None = None
 
 
 class PlaceFree(Node):
-    kind: L["place_free"] = "place_free"
+    kind: typing.Literal["place_free"] = "place_free"
     obj: str
     box: Box
     clearance: Expr | None = None
@@ -270,13 +294,13 @@ InitStmt = Annotated[Union[PlaceTable, PlaceFree], Field(discriminator="kind")]
 
 
 class LayoutTable(Node):
-    kind: L["layout_table"] = "layout_table"
+    kind: typing.Literal["layout_table"] = "layout_table"
     obj: str
     box: Box
 
 
 class LayoutOffset(Node):
-    kind: L["layout_offset"] = "layout_offset"
+    kind: typing.Literal["layout_offset"] = "layout_offset"
     obj: str
     base: str
     offset: Vec
@@ -284,7 +308,7 @@ class LayoutOffset(Node):
 
 
 class LayoutSeparation(Node):
-    kind: L["layout_separation"] = "layout_separation"
+    kind: typing.Literal["layout_separation"] = "layout_separation"
     value: Expr
 
 
@@ -312,16 +336,155 @@ class Task(Node):
     clause_spans: dict[str, Span] = {}
 
 
+# ---- spec tests: `test NAME { ... }` blocks and the checks inside them --------------
+
+
+class PlanCheck(Node):
+    """`plan T: length N, starts A B, contains C` or `plan T: none`."""
+
+    kind: typing.Literal["plan"] = "plan"
+    task: str
+    none: bool = False
+    length: int | None = None
+    starts: list[Atom] = []
+    contains: list[Atom] = []
+    optimal: bool = False
+
+
+class Place(Node):
+    """`a at (x, y, z)`: an object's position (the gripper's pinch point, a body's centre)."""
+
+    kind: typing.Literal["at"] = "at"
+    obj: str
+    pos: Vec
+
+
+class GoalAt(Node):
+    """`goal a at (x, y, z)`: where an object's goal position is in a written configuration."""
+
+    kind: typing.Literal["goal_at"] = "goal_at"
+    obj: str
+    pos: Vec
+
+
+class Opening(Node):
+    """`opening 5 cm`: the gripper's opening in a written configuration."""
+
+    kind: typing.Literal["opening"] = "opening"
+    value: Expr
+
+
+class Touching(Node):
+    """`touching grip.left_finger, a`: these two bodies are in contact (only these pairs are)."""
+
+    kind: typing.Literal["touching"] = "touching"
+    a: str
+    a_part: str | None = None
+    b: str
+    b_part: str | None = None
+
+
+ConfigStmt = Annotated[Union[Place, GoalAt, Opening, Touching], Field(discriminator="kind")]
+
+
+class GroundingCheck(Node):
+    """In a written configuration, a (possibly negated) ground literal holds."""
+
+    kind: typing.Literal["holds"] = "holds"
+    literal: Literal
+
+
+class SceneBlock(Node):
+    """`scene TASK { config... }` followed by `holds` checks, which are evaluated in that configuration."""
+
+    kind: typing.Literal["scene"] = "scene"
+    task: str
+    config: list[ConfigStmt] = []
+    checks: list[GroundingCheck] = []
+
+
+class SamplingCheck(Node):
+    """`sample OP: rate >= 90%, episodes 50`: L⁻¹ realises OP's initial set, every state satisfies its preconditions."""
+
+    kind: typing.Literal["sample"] = "sample"
+    operator: str
+    rate: float = 1.0
+    episodes: int = 50
+
+
+class ComposeCheck(Node):
+    """`compose T: static` or `compose T: measured >= 90%, episodes 20[, skills scripted|trained]`.
+
+    `measured`: run the skills along T's plan and measure the rate at which each one's goal set lands in the
+    next one's initial set (the measured composability); otherwise check it on the plan's symbolic states.
+    """
+
+    kind: typing.Literal["compose"] = "compose"
+    task: str
+    measured: bool = False
+    rate: float = 1.0
+    episodes: int = 20
+    skills: typing.Literal["auto", "trained", "scripted"] = "auto"
+    # where the deprecated spelling `compose T: handoff ...` was written (its `handoff`), else None
+    old_spelling: Span | None = None
+
+
+class SkillCheck(Node):
+    """`skill OP: success >= 90%, episodes 20` (needs trained skills)."""
+
+    kind: typing.Literal["skill"] = "skill"
+    operator: str
+    rate: float = 0.9
+    episodes: int = 20
+
+
+class ChainCheck(Node):
+    """`chain A -> B: success >= 80%, episodes 20`: how often B's preconditions hold where A's trained skill
+    ended, where A is followed by B in a training task's plan (needs trained skills)."""
+
+    kind: typing.Literal["chain"] = "chain"
+    first: str
+    second: str
+    rate: float = 0.8
+    episodes: int = 20
+    # where the deprecated spelling `handoff A -> B: ...` was written (its `handoff`), else None
+    old_spelling: Span | None = None
+
+
+Check = Annotated[Union[PlanCheck, SceneBlock, SamplingCheck, ComposeCheck, SkillCheck, ChainCheck],
+                  Field(discriminator="kind")]
+
+
+class TestBlock(Node):
+    """`test NAME { ... }`: the spec's own tests, run by `sicdsl test` and the pytest plugin."""
+
+    __test__ = False  # not a pytest test class, though its name starts with `Test`
+
+    name: str
+    checks: list[Check] = []
+    mode: Mode = "define"
+
+
 class Import(Node):
     path: str
 
 
 class Drop(Node):
-    what: L["type", "predicate", "operator", "task", "test"]
+    what: typing.Literal["type", "predicate", "operator", "task", "test"]
     name: str
 
 
 Definition = Union[TypeDef, Predicate, Operator, Task]
+
+
+class Settings(Node):
+    """`settings { name = value ... }`: domain-wide numbers (episode length, table height...)."""
+
+    props: list[Prop] = []
+
+
+# What a file holds at the top level, in source order.
+Item = Union[Import, Drop, Settings, TypeDef, Predicate, Operator, Task, TestBlock]
 
 
 class Comment(BaseModel):
@@ -336,12 +499,8 @@ class SpecFile(BaseModel):
     path: str
     domain: str | None = None
     domain_span: Span = NOSPAN
-    items: list[Any] = []  # Import, Drop, Settings, TypeDef, Predicate, Operator, Task, spectest TestBlock
+    items: list[Item] = []
     comments: list[Comment] = []
-
-
-class Settings(Node):
-    props: list[Prop] = []
 
 
 class Domain(BaseModel):
@@ -353,7 +512,7 @@ class Domain(BaseModel):
     predicates: dict[str, Predicate] = {}
     operators: dict[str, Operator] = {}
     tasks: dict[str, Task] = {}
-    tests: dict[str, Any] = {}  # spectest.model.TestBlock by name
+    tests: dict[str, TestBlock] = {}
     settings: dict[str, Prop] = {}
     files: list[str] = []
 
@@ -371,21 +530,45 @@ BUILTIN_TYPES = ("gripper",)
 # Fields added after skills were shipped, left out of the structure while unset, so that the spec and skill
 # hashes of specs that do not use them (and so the runs and manifests keyed by them) stay what they were.
 _LATER_OPTIONAL = ("frame", "train_from", "side", "each")
+# Fields that say where a node was written or how, not what it means.
+_NOT_STRUCTURE = ("span", "arg_spans", "type_span", "base_span", "text", "clause_spans", "old_spelling")
+# Spec-test names changed after skills were shipped, by the node's `kind`: (the kind, {field: name}) the
+# structure gives them, the names the spec hashes were taken under, so that those hashes (which the shipped
+# skills are keyed by) stay what they were. The composability checks were called hand-off checks: the kind
+# "chain" (`chain A -> B`) was "handoff", the field `measured` of `compose T: measured` was `handoff`.
+_HASHED_AS: dict[str, tuple[str, dict[str, str]]] = {
+    "compose": ("compose", {"measured": "handoff"}),
+    "chain": ("handoff", {}),
+}
 
 
 def structure(model: BaseModel) -> Any:
-    """The model as plain data without spans, for comparing two parses (and hashing a spec or a skill)."""
+    """The model as plain data without spans, for comparing two parses (and hashing a spec or a skill).
+
+    Renamed spec-test kinds and fields appear under the names they had when the shipped specs were hashed
+    (`_HASHED_AS`), so a spelling's rename changes no spec hash.
+    """
 
     def strip(x: Any) -> Any:
+        # loops, not comprehensions: one Python frame per level of the IR, which expressions nest deeply
         if isinstance(x, dict):
-            return {
-                k: strip(v)
-                for k, v in x.items()
-                if k not in ("span", "arg_spans", "type_span", "base_span", "text", "clause_spans")
-                and not (k in _LATER_OPTIONAL and v in (None, []))
-            }
+            out: dict[str, Any] = {}
+            kind = x.get("kind")
+            hashed_as = _HASHED_AS.get(kind) if type(kind) is str else None
+            for k, v in x.items():
+                if k in _NOT_STRUCTURE or (k in _LATER_OPTIONAL and v in (None, [])):
+                    continue
+                if hashed_as is not None:
+                    if k == "kind":
+                        v = hashed_as[0]
+                    k = hashed_as[1].get(k, k)
+                out[k] = strip(v)
+            return out
         if isinstance(x, list):
-            return [strip(v) for v in x]
+            items = []
+            for v in x:
+                items.append(strip(v))
+            return items
         return x
 
     return strip(model.model_dump())

@@ -24,6 +24,8 @@ def pytest_collect_file(file_path: Path, parent):
     if file_path.suffix == ".sic":
         try:
             text = file_path.read_text()
+        except UnicodeDecodeError:  # collected, so that the checker's one-line diagnostic reports it
+            return SicFile.from_parent(parent, path=file_path)
         except OSError:
             return None
         if HAS_TESTS.search(text):

@@ -1,4 +1,4 @@
-"""Shared fixtures of the simulation-layer tests (issue 3): the checked blocks spec, compiled
+"""Shared fixtures of the simulation-layer tests: the checked blocks spec, compiled
 scenes, and helpers that put a scene in a hand-built physical state."""
 
 from __future__ import annotations

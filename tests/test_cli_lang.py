@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from cli_runner import both_entry_points, one_error_line, sicdsl  # noqa: F401 - the fixture runs every test both ways
 
 ROOT = Path(__file__).resolve().parents[1]
 SPECS = ROOT / "specs"
@@ -17,17 +18,11 @@ MALFORMED = Path(__file__).parent / "malformed"
 LOCATION = re.compile(r"^(?P<path>\S+\.sic):(?P<line>\d+):(?P<col>\d+): (?P<sev>error|warning): ", re.M)
 
 
-def sicdsl(*args: str, cwd: Path = ROOT) -> subprocess.CompletedProcess:
-    exe = Path(sys.executable).with_name("sicdsl")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "sicdsl.cli"]
-    return subprocess.run(cmd + list(args), capture_output=True, text=True, cwd=cwd, timeout=120)
-
-
 @pytest.mark.parametrize("spec", ["blocks.sic", "blocks_no_reach.sic", "blocks_table1.sic"])
 def test_check_good_specs(spec: str):
     r = sicdsl("check", f"specs/{spec}")
     assert r.returncode == 0, r.stderr
-    assert r.stdout.startswith(f"specs/{spec}: ok: 1 types, 7 predicates, ")
+    assert r.stdout.startswith(f"specs/{spec}: ok: 1 type, 7 predicates, ")
     if spec == "blocks_table1.sic":  # warnings go to stderr with location and caret, exit code stays 0
         assert len(LOCATION.findall(r.stderr)) == 4 and "4 warnings generated." in r.stderr
     else:
@@ -102,6 +97,29 @@ def test_compile_writes_domain_and_problems(tmp_path: Path):
     assert names == sorted(["domain.pddl", "InTowerOfTwo.pddl", "InTowerOfThree.pddl", "InPyramid.pddl", "InTwoTower.pddl"])
     assert sorted(Path(ln).name for ln in r.stdout.split()) == names
     assert (pddl / "domain.pddl").read_text() == (Path(__file__).parent / "golden" / "blocks_domain.pddl").read_text()
+
+
+def test_compile_with_its_defaults_writes_scenes_that_load_on_their_own(tmp_path: Path):
+    import mujoco
+
+    r = sicdsl("compile", str(ROOT / "specs" / "blocks.sic"), cwd=tmp_path)  # --out build, MJCF on
+    assert r.returncode == 0, r.stderr
+    listed = [Path(ln) for ln in r.stdout.split()]
+    scenes = [p for p in listed if p.parent.name == "mjcf"]
+    assert [p.stem for p in scenes] == ["InTowerOfTwo", "InTowerOfThree", "InPyramid", "InTwoTower"]
+    assert all(p.parts[0] == "build" for p in listed) and all((tmp_path / p).exists() for p in listed)
+    for p in scenes:
+        model = mujoco.MjModel.from_xml_path(str(tmp_path / p))  # self-contained: no assets beside it
+        names = {model.body(i).name for i in range(model.nbody)}
+        assert {"grip", "a", "b"} <= names
+
+
+def test_user_mistakes_are_one_line_errors(tmp_path: Path):
+    assert "NoSuchTask" in one_error_line(sicdsl("plan", "specs/blocks.sic", "--task", "NoSuchTask"))
+    assert "NoSuchTask" in one_error_line(sicdsl("run", "specs/blocks.sic", "--task", "NoSuchTask"))
+    assert "--check and --write" in one_error_line(sicdsl("fmt", "--check", "--write", "specs/blocks.sic"))
+    assert "--steps" in one_error_line(sicdsl("train", "specs/blocks.sic", "--steps", "-5", "--out", str(tmp_path / "r")))
+    assert not (tmp_path / "r").exists()
 
 
 def test_compile_bad_spec_writes_nothing(tmp_path: Path):

@@ -1,4 +1,4 @@
-"""The compiled MuJoCo scene (issue 3, "Scene"): names, physical properties, timing, action and observation."""
+"""The compiled MuJoCo scene ("Scene"): names, physical properties, timing, action and observation."""
 
 from __future__ import annotations
 
@@ -8,6 +8,7 @@ from conftest import set_state, step
 
 from compilers.dmc import scene as S
 from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS, rotation_vectors
+from sicdsl.runtime.dmc import skill_task
 
 
 def test_bodies_joints_and_sites_are_named_after_the_spec(runtimes):
@@ -134,9 +135,9 @@ def test_task_observation_sizes(checked, task, n):
 
 def test_observation_layout(checked):
     """Gripper: pinch position, velocity, fingers (10); object: pos, rotvec, vel, angvel, pos - gripper (15)."""
-    from compilers.dmc.tasks import SkillTask
+    from sicdsl.runtime.dmc import skill_task
 
-    t = SkillTask(checked, "LiftUp", random=np.random.RandomState(0))
+    t = skill_task(checked, "LiftUp", random=np.random.RandomState(0))
     t.initialize_episode()
     rt = t.rt
     o = t.start.binding["o"]
@@ -166,9 +167,9 @@ def test_rotation_vectors():
 
 def test_skill_observation_hides_object_identity(checked):
     """LiftUp of `b` in a scene sees `b` in the first object slot, exactly as LiftUp of `a` sees `a`."""
-    from compilers.dmc.tasks import SkillTask
+    from sicdsl.runtime.dmc import skill_task
 
-    t = SkillTask(checked, "LiftUp", random=np.random.RandomState(0))
+    t = skill_task(checked, "LiftUp", random=np.random.RandomState(0))
     seen = set()
     for k in range(12):
         t.initialize_episode()
@@ -181,10 +182,10 @@ def test_skill_observation_hides_object_identity(checked):
 
 def test_context_slots(checked):
     """Reach sees the nearest other cube (one slot); StackOn sees the cubes its goal rests on (zero-padded to 2)."""
-    from compilers.dmc.tasks import SkillTask
+    from sicdsl.runtime.dmc import skill_task
 
-    reach = SkillTask(checked, "Reach", random=np.random.RandomState(1))
-    stack = SkillTask(checked, "StackOn", random=np.random.RandomState(1))
+    reach = skill_task(checked, "Reach", random=np.random.RandomState(1))
+    stack = skill_task(checked, "StackOn", random=np.random.RandomState(1))
     seen = set()
     for _ in range(8):
         for t in (reach, stack):
@@ -210,7 +211,7 @@ def test_context_slots(checked):
 def test_write_scenes_gives_loadable_mjcf(checked, tmp_path):
     import mujoco
 
-    written = S.write_scenes(checked, tmp_path)
+    written = S.write_scenes(checked.domain, tmp_path)
     assert {p.name for p in written} == {f"{t}.xml" for t in checked.domain.tasks}
     m = mujoco.MjModel.from_xml_path(str(tmp_path / "InTwoTower.xml"))
     assert m.nu == 5 and m.opt.timestep == pytest.approx(0.002)

@@ -1,4 +1,4 @@
-"""Goal encodings and the goal-conditioned reward (issue 3, "Goal-conditioned rewards (Definition 1)")."""
+"""Goal encodings and the goal-conditioned reward ("Goal-conditioned rewards (Definition 1)")."""
 
 from __future__ import annotations
 
@@ -6,14 +6,15 @@ import numpy as np
 import pytest
 from conftest import set_state, step
 
-from compilers.dmc.tasks import SkillTask, effect_literals
+from compilers.dmc.tasks import effect_literals
+from sicdsl.runtime.dmc import skill_task
 
 OPERATORS = ("Reach", "LiftUp", "StackOn")
 
 
 @pytest.fixture(scope="module")
 def skill_tasks(checked):
-    return {op: SkillTask(checked, op, random=np.random.RandomState(5)) for op in OPERATORS}
+    return {op: skill_task(checked, op, random=np.random.RandomState(5)) for op in OPERATORS}
 
 
 def in_shrunk_goal_set(enc, s, g) -> bool:

@@ -1,12 +1,14 @@
-"""Skill and task environments: Gymnasium adapter, dm-control task classes, SB3 HER, rendering (issue 3)."""
+"""Skill and task environments: Gymnasium adapter, dm-control task classes, SB3 HER, rendering."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 import sicdsl
-from compilers.dmc.tasks import EvalTask, SkillTask, environment, skill_starts, task_classes, unfilled_context_slots
+from compilers.dmc.tasks import EvalTask, SkillTask, environment
 from sicdsl.language import formulas as F
+from sicdsl.planning import skill_starts, unfilled_context_slots
+from sicdsl.runtime.dmc import task_classes
 
 OPERATORS = ("Reach", "LiftUp", "StackOn")
 
@@ -185,7 +187,7 @@ def test_dm_env_and_gymnasium_agree(checked, blocks_path):
     env = environment(cls(random=np.random.RandomState(9)), 4)
     gym_env = sicdsl.make_env(blocks_path, skill="LiftUp", checked=checked)
     ts = env.reset()
-    gym_env.task._random = np.random.RandomState(9)
+    gym_env.task.reseed(9)
     obs, _ = gym_env.reset()
     rng = np.random.default_rng(0)
     for _ in range(3):

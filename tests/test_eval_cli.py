@@ -1,4 +1,4 @@
-"""`sicdsl eval` and `sicdsl run` (issue 5), run as a user runs them, on a tiny untrained skill set.
+"""`sicdsl eval` and `sicdsl run`, run as a user runs them, on a tiny untrained skill set.
 
 The skill set holds, for two "training seeds", one DDPG+HER `Policy` per operator with a randomly
 initialised actor of the right dimensions and the metadata `sicdsl train` writes: everything the
@@ -15,19 +15,12 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from cli_runner import both_entry_points, one_error_line, sicdsl  # noqa: F401 - the fixture runs every test both ways
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = "specs/blocks.sic"
 TASK = "InTowerOfTwo"
 HIDDEN = (16,)
-
-
-def sicdsl(*args: str, cwd: Path = ROOT, timeout: float = 240) -> subprocess.CompletedProcess:
-    exe = Path(sys.executable).with_name("sicdsl")
-    cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "sicdsl.cli"]
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    env.pop("SICDSL_DEBUG", None)
-    return subprocess.run(cmd + list(args), capture_output=True, text=True, cwd=cwd, timeout=timeout, env=env)
 
 
 class TinySkillSet:
@@ -184,23 +177,16 @@ def test_run_writes_gif_and_prints_its_path(skills, tmp_path):
     assert abs(total_ms - 40 * env_steps) <= 12 * 40 + 20, (total_ms, env_steps)
 
 
-def _one_error_line(r: subprocess.CompletedProcess) -> str:
-    assert r.returncode == 1, (r.returncode, r.stdout, r.stderr)
-    assert "Traceback" not in r.stderr and "internal error" not in r.stderr
-    errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
-    assert len(errors) == 1, r.stderr
-    return errors[0]
-
 
 def test_missing_operator_is_one_line_error(tiny, tmp_path):
     root = tiny.write(tmp_path / "skills")
     (root / "seed1" / "LiftUp" / "policy.pt").unlink()
     r = sicdsl("eval", SPEC, "--task", TASK, "--skills", str(root), "--episodes", "1")
-    err = _one_error_line(r)
+    err = one_error_line(r)
     assert "LiftUp" in err and "seed1" in err
     assert "seed0:" not in r.stdout  # checked before any episode runs
     r = sicdsl("run", SPEC, "--task", TASK, "--skills", str(root), "--video", str(tmp_path / "x.gif"))
-    err = _one_error_line(r)
+    err = one_error_line(r)
     assert "LiftUp" in err
     assert not (tmp_path / "x.gif").exists()
 
@@ -211,18 +197,18 @@ def test_wrong_obs_dims_is_one_line_error(tiny, tmp_path):
         wrong = tiny.meta[op]["obs_dim"] - 3 if op == "StackOn" else None
         tiny.policy(op, 0, obs_dim=wrong).save(root / op / "policy.pt")
     r = sicdsl("eval", SPEC, "--task", TASK, "--skills", str(root), "--episodes", "1")
-    err = _one_error_line(r)
+    err = one_error_line(r)
     assert "StackOn" in err and "obs_dim" in err
     assert str(tiny.meta["StackOn"]["obs_dim"] - 3) in err and str(tiny.meta["StackOn"]["obs_dim"]) in err
 
 
 def test_bad_arguments_are_one_line_errors(skills, tmp_path):
     r = sicdsl("eval", SPEC, "--task", "NoSuchTask", "--skills", str(skills))
-    assert "NoSuchTask" in _one_error_line(r)
+    assert "NoSuchTask" in one_error_line(r)
     r = sicdsl("eval", SPEC, "--task", TASK, "--skills", str(tmp_path / "nowhere"))
-    assert "does not exist" in _one_error_line(r)
+    assert "does not exist" in one_error_line(r)
     r = sicdsl("eval", SPEC, "--task", TASK, "--skills", str(skills), "--episodes", "0")
-    assert "--episodes" in _one_error_line(r)
+    assert "--episodes" in one_error_line(r)
     r = sicdsl("eval", SPEC, "--task", TASK, "--skills", str(skills), "--hold-steps", "0")
-    assert "--hold-steps" in _one_error_line(r)
+    assert "--hold-steps" in one_error_line(r)
 

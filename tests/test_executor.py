@@ -1,4 +1,4 @@
-"""Executor tests (issue 5): scripted skills chained on real physics.
+"""Executor tests: scripted skills chained on real physics.
 
 The scripted Reach/LiftUp/StackOn controllers read the same skill observation as learned skills. Recorders
 around them check that each skill sees its bound cube (and its context slots); the tests knock cubes about
@@ -499,7 +499,7 @@ class SlowApproach:
 def test_stop_rule_goal_or_effects(checked, stop, lo, hi):
     ex = Executor(checked, TASK, blocks_skills(), stop=stop)
     ex.runner.hold_steps = 1  # hand over at once: the place where the stop rule ended the skill is measured
-    ex.task._random = np.random.RandomState(SEEDS[0])
+    ex.task.reseed(SEEDS[0])
     ex.task.initialize_episode()
     rt = ex.rt
     assert ex.runner.missing([("close_to", ("grip", "a"), True)]), "the gripper starts away from a"
@@ -530,7 +530,7 @@ def test_skill_keeps_control_for_the_hold_window_after_its_goal(checked):
     a gripper hovering against the cube)."""
     ex = Executor(checked, TASK, blocks_skills())
     assert ex.runner.hold_steps == ex.runner.settle_window == 10
-    ex.task._random = np.random.RandomState(SEEDS[0])
+    ex.task.reseed(SEEDS[0])
     ex.task.initialize_episode()
     skill = ApproachThenWait()
     out = ex.runner.run_skill(("Reach", "grip", "a"), skill)
@@ -548,7 +548,7 @@ def test_effects_holding_when_the_budget_runs_out_count_after_settling(checked, 
     judged by them after settling under either stop rule."""
     ex = Executor(checked, TASK, blocks_skills(), stop=stop)
     ex.runner.hold_steps = 10_000
-    ex.task._random = np.random.RandomState(SEEDS[0])
+    ex.task.reseed(SEEDS[0])
     ex.task.initialize_episode()
     out = ex.runner.run_skill(("Reach", "grip", "a"), ApproachThenWait())
     assert out.success and out.missing == []

@@ -9,11 +9,12 @@ import numpy as np
 import pytest
 
 from compilers.dmc.handoff import HandoffError, capture, load_pool, restore, save_pool
-from compilers.dmc.tasks import SceneRuntime, SkillTask, effect_literals
+from compilers.dmc.tasks import SceneRuntime, effect_literals
 from sicdsl.chaining.handoff import collect_handoffs
 from sicdsl.chaining.scripted import blocks_skills
 from sicdsl.cli import main
 from sicdsl.language import formulas as F
+from sicdsl.runtime.dmc import skill_task
 
 TASK = "InTowerOfTwo"
 
@@ -61,7 +62,7 @@ def test_restore_reproduces_the_trajectory(checked, pool):
         u = rng.uniform(-1, 1, 4)
         for rt in (a, b):
             rt.apply_action(u)
-            rt.step_physics()
+            rt.physics.step(20)
     np.testing.assert_array_equal(a.physics.data.qpos, b.physics.data.qpos)
     assert a.state() == b.state()
 
@@ -83,7 +84,7 @@ def test_pool_round_trip_and_errors(checked, pool, tmp_path):
         load_pool(tmp_path / "missing.npz")
     bad = tmp_path / "bad.npz"
     bad.write_bytes(p.read_bytes()[: len(p.read_bytes()) // 2])
-    with pytest.raises(HandoffError, match="corrupt or truncated"):
+    with pytest.raises(HandoffError, match="truncated or corrupt"):
         load_pool(bad)
     other = tmp_path / "other.npz"
     np.savez(other, header=np.frombuffer(json.dumps({"format": "x"}).encode(), dtype=np.uint8))
@@ -102,19 +103,19 @@ def test_restore_refuses_another_scene(checked, pool, tmp_path):
 
     c2 = check_spec(other)
     assert c2.spec_hash() != checked.spec_hash()
-    SkillTask(c2, "StackOn", handoff=states, handoff_fraction=1.0).initialize_episode()
+    skill_task(c2, "StackOn", handoff=states, handoff_fraction=1.0).initialize_episode()
     # a changed scene (heavier cubes) is refused with the cause
     heavy = tmp_path / "heavy.sic"
     heavy.write_text(f'import "{checked.path}"\nextend type cube {{\n  mass = 0.5 kg\n}}\n')
     with pytest.raises(HandoffError, match="another scene"):
-        SkillTask(check_spec(heavy), "StackOn", handoff=states, handoff_fraction=1.0)
+        skill_task(check_spec(heavy), "StackOn", handoff=states, handoff_fraction=1.0)
 
 
 @pytest.mark.parametrize("fraction", [0.0, 1.0])
 def test_skill_task_starts_from_the_pool(checked, pool, fraction):
     states, _ = pool
     mine = [h for h in states if h.operator == "StackOn"]
-    t = SkillTask(checked, "StackOn", random=np.random.RandomState(3), handoff=states, handoff_fraction=fraction)
+    t = skill_task(checked, "StackOn", random=np.random.RandomState(3), handoff=states, handoff_fraction=fraction)
     assert len(t.handoff) == len(mine)  # other operators' states are not this skill's
     recorded = {h.state.tobytes() for h in mine}
     for _ in range(6):
@@ -132,7 +133,7 @@ def test_skill_task_starts_from_the_pool(checked, pool, fraction):
 
 def test_skill_task_rejects_bad_fraction(checked):
     with pytest.raises(ValueError, match="handoff_fraction"):
-        SkillTask(checked, "Reach", handoff=[], handoff_fraction=1.5)
+        skill_task(checked, "Reach", handoff=[], handoff_fraction=1.5)
 
 
 def test_cli_errors_name_the_cause(tmp_path, capsys, blocks_path):

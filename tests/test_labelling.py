@@ -1,4 +1,4 @@
-"""L against hand-computed distances and contacts on constructed states (issue 3, "Labelling L").
+"""L against hand-computed distances and contacts on constructed states ("Labelling L").
 
 blocks.sic: close_to <= 7.5 cm and away_from >= 15 cm of the pinch point from a cube's centre; in_air: the
 centre 5 cm above the tabletop; in_goal: the centre within 5 cm of the goal; grasped: both fingers touch the

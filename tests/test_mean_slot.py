@@ -8,12 +8,12 @@ import torch
 
 import sicdsl
 from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS
-from compilers.dmc.tasks import skill_starts, unfilled_context_slots
 from sicdsl.language.checker import check_spec
 from sicdsl.language.formatter import format_spec
 from sicdsl.language.parser import parse_text
 from sicdsl.learning.ddpg_her import Normalizer, Policy, build_mlp
 from sicdsl.learning.porting import PortError, drop_observation_features, mean_slot_features
+from sicdsl.planning import skill_starts, unfilled_context_slots
 
 SPECS = __import__("pathlib").Path(__file__).resolve().parents[1] / "specs"
 

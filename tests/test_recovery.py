@@ -8,13 +8,13 @@ import numpy as np
 import pytest
 
 import sicdsl
-from compilers.dmc.sampler import SamplerError
-from compilers.dmc.tasks import skill_starts
+from sicdsl.planning import NoStartsError
 from sicdsl.language import formulas as F
 from sicdsl.language.checker import check_spec
 from sicdsl.language.nominal import nominal_facts
 from sicdsl.learning.skillset import skill_hash
 from sicdsl.planning import PlanningError, plan_task
+from sicdsl.planning import skill_starts
 
 SPECS = Path(__file__).resolve().parents[1] / "specs"
 
@@ -49,7 +49,7 @@ def test_an_operator_no_plan_uses_asks_for_train_from(tmp_path):
     spec = tmp_path / "retreat.sic"
     spec.write_text(f'import "{SPECS / "blocks.sic"}"\n'
                     "operator Retreat(g: gripper, o: cube) {\n  pre: close_to(g, o)\n  eff: away_from(g, o), not close_to(g, o)\n}\n")
-    with pytest.raises(SamplerError, match=r"never appears in the plans .*`train_from: preconditions`"):
+    with pytest.raises(NoStartsError, match=r"never appears in the plans .*`train_from: preconditions`"):
         skill_starts(check_spec(spec), "Retreat")
 
 

@@ -1,4 +1,4 @@
-"""L⁻¹ and the skills' initial and goal sets (issue 3, "Labelling L and reverse labelling L⁻¹", "Tests")."""
+"""L⁻¹ and the skills' initial and goal sets ("Labelling L and reverse labelling L⁻¹", "Tests")."""
 
 from __future__ import annotations
 
@@ -10,11 +10,13 @@ import pytest
 from conftest import step
 
 from compilers.dmc.sampler import SamplerError
-from compilers.dmc.tasks import SkillTask, effect_literals, skill_starts
+from compilers.dmc.tasks import effect_literals
 from sicdsl.language import formulas as F
+from sicdsl.planning import skill_starts
+from sicdsl.runtime.dmc import skill_task
 
 OPERATORS = ("Reach", "LiftUp", "StackOn")
-N_STARTS = 200  # required by issue 3
+N_STARTS = 200  # enough starts that every start of every operator is drawn
 
 
 def _holds(rt, lits, state=None):
@@ -24,7 +26,7 @@ def _holds(rt, lits, state=None):
 
 @pytest.fixture(scope="module")
 def skill_tasks(checked):
-    return {op: SkillTask(checked, op, random=np.random.RandomState(17)) for op in OPERATORS}
+    return {op: skill_task(checked, op, random=np.random.RandomState(17)) for op in OPERATORS}
 
 
 def test_skill_starts_follow_the_training_plan(checked):
@@ -259,7 +261,7 @@ def test_goals_drawn_on_the_table_keep_the_separation_from_one_another(checked):
     two = EvalTask(checked, "InTwoTower", random=np.random.RandomState(0))
     gaps = []
     for seed in range(60):
-        two._random = np.random.RandomState(seed)
+        two.reseed(seed)
         two.initialize_episode()
         g = {n: two.rt.goals[two.rt.idx.entity[n]] for n in ("a", "c")}
         gaps.append(float(np.linalg.norm(g["a"][:2] - g["c"][:2])))

@@ -1,4 +1,4 @@
-"""Spec tests (issue 6): `test` blocks in the language, their checks, `sicdsl test` and the pytest plugin.
+"""Spec tests: `test` blocks in the language, their checks, `sicdsl test` and the pytest plugin.
 
 Deliberately broken specs must fail the right spec test with the right message.
 Every spec here is written into a temporary directory next to a copy of
@@ -23,7 +23,7 @@ from sicdsl.diagnostics import SpecError  # noqa: E402
 from sicdsl.language.checker import check_spec  # noqa: E402
 from sicdsl.language.formatter import format_spec  # noqa: E402
 from sicdsl.language.parser import SpannedError, ToIR, lark_parser, parse_text  # noqa: E402
-from sicdsl.spectest import model as M  # noqa: E402
+from sicdsl import ir as M  # noqa: E402
 from sicdsl.spectest.runner import run_tests  # noqa: E402
 
 pytest_plugins = ["pytester"]
@@ -107,10 +107,10 @@ test every_kind {
   sample Reach: rate >= 90%, episodes 30
   sample LiftUp: >= 75.5%
   compose InTowerOfTwo: static
-  compose InTowerOfTwo: handoff >= 80%, episodes 5, skills scripted
-  compose InTowerOfThree: handoff, skills trained
+  compose InTowerOfTwo: measured >= 80%, episodes 5, skills scripted
+  compose InTowerOfThree: measured, skills trained
   skill StackOn: success >= 70%, episodes 4
-  handoff Reach -> LiftUp: rate >= 60%, episodes 3
+  chain Reach -> LiftUp: rate >= 60%, episodes 3
 }
 """
 
@@ -125,7 +125,7 @@ def test_every_check_kind_parses_to_its_model():
     block, c = _checks(ALL_KINDS)
     assert block.name == "every_kind" and block.mode == "define" and block.span.line == 4
     assert [type(x).__name__ for x in c] == ["PlanCheck"] * 3 + ["SceneBlock"] + ["SamplingCheck"] * 2 + [
-        "ComposeCheck"] * 3 + ["SkillCheck", "HandoffCheck"]
+        "ComposeCheck"] * 3 + ["SkillCheck", "ChainCheck"]
     p = c[0]
     assert (p.task, p.length, p.none, p.optimal) == ("InTowerOfTwo", 6, False, False)
     assert [(a.pred, a.args) for a in p.starts] == [("Reach", ["grip", "a"]), ("LiftUp", ["grip", "a"])]
@@ -152,11 +152,12 @@ def test_every_check_kind_parses_to_its_model():
 
     assert (c[4].operator, c[4].rate, c[4].episodes) == ("Reach", pytest.approx(0.9), 30)
     assert (c[5].operator, c[5].rate, c[5].episodes) == ("LiftUp", pytest.approx(0.755), 50)  # default episodes
-    assert (c[6].task, c[6].handoff) == ("InTowerOfTwo", False)
-    assert (c[7].handoff, c[7].rate, c[7].episodes, c[7].skills) == (True, pytest.approx(0.8), 5, "scripted")
-    assert (c[8].task, c[8].handoff, c[8].rate, c[8].skills) == ("InTowerOfThree", True, 1.0, "trained")
+    assert (c[6].task, c[6].measured) == ("InTowerOfTwo", False)
+    assert (c[7].measured, c[7].rate, c[7].episodes, c[7].skills) == (True, pytest.approx(0.8), 5, "scripted")
+    assert (c[8].task, c[8].measured, c[8].rate, c[8].skills) == ("InTowerOfThree", True, 1.0, "trained")
     assert (c[9].operator, c[9].rate, c[9].episodes) == ("StackOn", pytest.approx(0.7), 4)
     assert (c[10].first, c[10].second, c[10].rate, c[10].episodes) == ("Reach", "LiftUp", pytest.approx(0.6), 3)
+    assert all(getattr(x, "old_spelling", None) is None for x in c)  # the current spellings: nothing to warn about
 
 
 def test_replace_extend_and_drop_of_tests(spec_dir):
@@ -180,9 +181,9 @@ plan InTowerOfTwo :length 6,starts Reach( grip,a )   # trailing
   }
   sample StackOn : rate>=90%,episodes 3
   compose InTowerOfTwo:static, episodes 7
-  compose InTowerOfTwo:  handoff >= 80% ,skills scripted
+  compose InTowerOfTwo:  measured >= 80% ,skills scripted
   skill Reach: success >= 50%
-  handoff LiftUp->StackOn: >= 40%, episodes 2
+  chain LiftUp->StackOn: >= 40%, episodes 2
   # before the closing brace
 }
 """
@@ -200,7 +201,8 @@ def test_fmt_round_trips_test_blocks_and_is_idempotent(spec_dir):
     out = format_spec(parse_text(MESSY), MESSY)
     assert "  plan InTowerOfTwo: length 6, starts Reach(grip, a)  # trailing\n" in out
     assert "  compose InTowerOfTwo: static, episodes 7\n" in out
-    assert "  handoff LiftUp -> StackOn: success >= 40%, episodes 2\n" in out
+    assert "  compose InTowerOfTwo: measured >= 80%, episodes 20, skills scripted\n" in out
+    assert "  chain LiftUp -> StackOn: success >= 40%, episodes 2\n" in out
     assert "    touching grip.right_finger, a\n" in out and "    opening 4 cm\n" in out
     # the CLI: `sicdsl fmt` prints the same canonical text, and --check accepts it
     p = spec_dir("messy.sic", MESSY)
@@ -219,7 +221,8 @@ BAD_TESTS = [
     ("sample Rech: rate >= 50%", "unknown operator `Rech`; did you mean `Reach`?", 3),
     ("compose InTowerOfThre: static", "unknown task `InTowerOfThre`; did you mean `InTowerOfThree`?", 3),
     ("skill LiftUpp: success >= 50%", "unknown operator `LiftUpp`; did you mean `LiftUp`?", 3),
-    ("handoff Reach -> StackOff: >= 50%", "unknown operator `StackOff`; did you mean `StackOn`?", 3),
+    ("chain Reach -> StackOff: >= 50%", "unknown operator `StackOff`; did you mean `StackOn`?", 3),
+    ("chain Reach -> LiftUp: >= 50%, skills scripted", "a chain check takes no `skills` option", 3),
     ("sample Reach: rate >= 50%, episodes 0", "`episodes` must be at least 1", 3),
     ("scene InTowerOfTwo { grap at (0, 0, 0.1) }", "unknown object `grap` in task `InTowerOfTwo`; did you mean `grip`?", 24),
     ("scene InTowerOfTwo { holds clse_to(grip, a) }", "unknown predicate `clse_to`; did you mean `close_to`?", 30),
@@ -231,8 +234,8 @@ BAD_TESTS = [
     # values the grammar takes but the language does not: errors from the parser, with line:col
     ("sample Reach: rate >= 150%", "a rate of 150% is more than 100%", 25),
     ("sample Reach: rate <= 50%", "a threshold is written `>= N%`, not `<= N%`", 22),
-    ("compose InTowerOfTwo: handoff <= 90%", "a threshold is written `>= N%`, not `<= N%`", 33),
-    ("compose InTowerOfTwo: handoff >= 80%, skills foo", "`skills foo`: choose trained, scripted or auto", 48),
+    ("compose InTowerOfTwo: measured <= 90%", "a threshold is written `>= N%`, not `<= N%`", 34),
+    ("compose InTowerOfTwo: measured >= 80%, skills foo", "`skills foo`: choose trained, scripted or auto", 49),
     ("sample Reach: rate >= 50%, skills scripted", "a sample check takes no `skills` option", 3),
 ]
 
@@ -273,7 +276,7 @@ test thresholds {
   }
 }
 
-test handoffs {
+test composability {
   compose InTowerOfTwo: static
 }
 
@@ -283,7 +286,7 @@ test plans {
 """
 
 
-def test_close_to_wider_than_away_from_fails_threshold_and_static_handoff(spec_dir):
+def test_close_to_wider_than_away_from_fails_threshold_and_static_composability(spec_dir):
     rc, lines, out = run_spec(spec_dir("wide.sic", WIDE_CLOSE))
     assert rc == 1
     th = out["thresholds"]
@@ -295,7 +298,7 @@ def test_close_to_wider_than_away_from_fails_threshold_and_static_handoff(spec_d
     assert result_at(th, 12).passed  # away_from still holds at 17 cm
     (f,) = th.failures()
 
-    comp = out["handoffs"]
+    comp = out["composability"]
     (r,) = comp.results
     assert not r.passed
     assert r.message.startswith("the initial scene -> Reach(grip, a): `not close_to(grip, a)` is not guaranteed by the init scene")
@@ -319,7 +322,7 @@ test plans {
   plan InTowerOfTwo: length 6
 }
 
-test handoffs {
+test composability {
   compose InTowerOfTwo: static
 }
 
@@ -345,7 +348,7 @@ def test_stack_on_precondition_lift_up_never_produces(spec_dir):
     (plan,) = out["plans"].results
     assert not plan.passed and plan.span.line == 12
     assert plan.message.startswith("task `InTowerOfTwo` has no plan: no sequence of operators reaches in_goal(a), in_goal(b)")
-    for name in ("plans", "handoffs", "samplers"):
+    for name in ("plans", "composability", "samplers"):
         (r,) = out[name].results
         assert not r.passed
         assert "`high(a)` (needed by StackOn(grip, a)) never holds: it is false in the initial state and no operator " \
@@ -364,7 +367,7 @@ test plans {
   plan InTowerOfTwo: length 6
 }
 
-test handoffs {
+test composability {
   compose InTowerOfTwo: static
 }
 
@@ -378,7 +381,7 @@ def test_stack_on_precondition_contradicting_lift_up_goal_set(spec_dir):
     rc, lines, out = run_spec(spec_dir("low.sic", LOW_STACK))
     assert rc == 1 and lines[-1].startswith("1 passed, 2 failed")
     assert out["plans"].passed
-    (r,) = out["handoffs"].results
+    (r,) = out["composability"].results
     assert r.message.startswith("LiftUp(grip, a) -> StackOn(grip, a): `low(a)`: LiftUp(grip, a)'s goal set gives height")
     assert "not inside <= 0.04 m" in r.message
     (s,) = out["samplers"].results
@@ -414,12 +417,12 @@ def test_k_selects_matching_tests_and_junit_records_failures(spec_dir, tmp_path:
     root = ET.parse(junit).getroot()
     assert (root.get("tests"), root.get("failures"), root.get("skipped")) == ("3", "2", "0")
     cases = {c.get("name"): c for c in root.findall("testcase")}
-    assert list(cases) == ["thresholds", "handoffs", "plans"]
+    assert list(cases) == ["thresholds", "composability", "plans"]
     assert cases["plans"].find("failure") is None
     f = cases["thresholds"].find("failure")
     assert f.get("message").startswith("`not close_to(grip, a)` does not hold") and "wide.sic:11:5: thresholds:" in f.text
     assert cases["thresholds"].get("line") == "7" and cases["thresholds"].get("file") == str(p)
-    assert "the initial scene -> Reach(grip, a)" in cases["handoffs"].find("failure").get("message")
+    assert "the initial scene -> Reach(grip, a)" in cases["composability"].find("failure").get("message")
 
 
 def test_cli_k_option_selects_by_name():
@@ -550,7 +553,7 @@ def test_cli_exit_codes(spec_dir):
 SKILLS = HEAD + """\
 test skills {
   skill Reach: success >= 50%, episodes 2
-  handoff Reach -> LiftUp: >= 50%, episodes 2
+  chain Reach -> LiftUp: >= 50%, episodes 2
 }
 
 test mixed {
@@ -558,8 +561,8 @@ test mixed {
   skill LiftUp: success >= 50%, episodes 2
 }
 
-test trained_handoff {
-  compose InTowerOfTwo: handoff >= 50%, episodes 2, skills trained
+test trained_composability {
+  compose InTowerOfTwo: measured >= 50%, episodes 2, skills trained
 }
 """
 
@@ -570,11 +573,11 @@ def test_skill_checks_without_skills_are_skipped(spec_dir, tmp_path: Path):
     p = spec_dir("skills.sic", SKILLS)
     rc, lines, out = run_spec(p, skills_dir=empty)
     assert rc == 0 and lines[-1].startswith("1 passed, 0 failed, 2 skipped")
-    assert out["skills"].skipped and out["trained_handoff"].skipped
+    assert out["skills"].skipped and out["trained_composability"].skipped
     assert [r.message for r in out["skills"].results] == [
         f"skill check needs trained skills: no trained skill for operator `Reach` in {empty} (missing {empty}/Reach/policy.pt)",
-        f"hand-off check needs trained skills: no trained skill for operator `Reach` in {empty} (missing {empty}/Reach/policy.pt)"]
-    assert out["trained_handoff"].results[0].message.startswith("cannot measure hand-offs: no trained skill for operator")
+        f"chain check needs trained skills: no trained skill for operator `Reach` in {empty} (missing {empty}/Reach/policy.pt)"]
+    assert out["trained_composability"].results[0].message.startswith("cannot measure composability: no trained skill for operator")
     # a skipped check does not fail the checks beside it
     m = out["mixed"]
     assert m.passed and not m.skipped and m.failures() == [] and [r.skipped for r in m.results] == [False, True]

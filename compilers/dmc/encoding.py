@@ -36,20 +36,16 @@ import numpy as np
 
 from compilers.dmc.evaluate import evaluate
 from compilers.dmc.labelling import contact_mask
+from compilers.dmc.layout import EncodingError, _prop, literal_constraints, slice_shape
 from compilers.dmc.state import POINT_ATTRS, SceneIndex, Snapshot
 from sicdsl import ir
-from sicdsl.errors import SicError
-from sicdsl.language import groundings as G
-
-
-class EncodingError(SicError):
-    pass
+from sicdsl.language import groundings
 
 
 @dataclass
 class GoalSlice:
     literal: str           # e.g. "close_to(grip, a)" or "not released(grip)"
-    constraint: G.Constraint
+    constraint: groundings.Constraint
     kind: str              # rel_ball | abs_ball | rel_shell | height | contact | scalar
     start: int
     dim: int
@@ -63,13 +59,6 @@ class GoalSlice:
     ask: float | None = None  # height/scalar: what a chained skill is asked for (default: the middle of [lo, hi])
 
 
-def _prop(pred: ir.Predicate, name: str):
-    for p in pred.encoding:
-        if p.name == name:
-            return p.value if isinstance(p.value, str) else float(G.const_value(p.value))
-    return None
-
-
 class GoalEncoding:
     """The goal vector of a set of ground literals in one scene."""
 
@@ -78,75 +67,53 @@ class GoalEncoding:
         self.idx = idx
         self.slices: list[GoalSlice] = []
         self.masks: list[np.ndarray] = []
-        E = len(idx.names)
-        row = lambda p: POINT_ATTRS.index(p.attr) * E + idx.entity[p.var]  # noqa: E731
-        cons = {}
-        for pred_name, args, positive in literals:
-            pred = domain.predicates[pred_name]
-            cs = G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, args)}) if pred.grounding else None
-            cons[(pred_name, args, positive)] = (pred, cs)
-        positives = [cs for (n, a, pos), (_, cs) in cons.items() if pos and cs]
+        n_entities = len(idx.names)
+        row = lambda p: POINT_ATTRS.index(p.attr) * n_entities + idx.entity[p.var]  # noqa: E731
         start = 0
-        for (pred_name, args, positive), (pred, cs) in cons.items():
-            text = f"{pred_name}({', '.join(args)})" if positive else f"not {pred_name}({', '.join(args)})"
-            if cs is None:
-                raise EncodingError(f"effect `{text}` has no goal encoding: the grounding of `{pred_name}` is not a conjunction "
-                                    "of distance, height, scalar and contact conditions")
-            if not positive:
-                if any(G.mutually_exclusive(p, cs) for p in positives):
-                    continue  # implied by a positive effect
-                if len(cs) != 1 or G.negate(cs[0]) is None:
-                    raise EncodingError(f"effect `{text}` has no goal encoding: only the negation of a single condition can be encoded")
-                cs = [G.negate(cs[0])]
+        for text, pred, sub, cs, positive in literal_constraints(domain, literals):
             tol_o, frame_o, span_o = _prop(pred, "tol"), _prop(pred, "frame"), _prop(pred, "span")
             spread_o = _prop(pred, "spread")
             ask_o = _prop(pred, "ask") if positive else None  # what a chain asks for; a negated literal has none
             for c in cs:
                 sl = self._slice(text, c, start, row, tol_o, frame_o, span_o, spread_o, ask_o)
-                sl.sub = {p.name: a for p, a in zip(pred.params, args)}
+                sl.sub = sub
                 self.slices.append(sl)
                 start += sl.dim
         self.dim = start
         # (entity, attr) of the frame's origin: its row of the snapshot's points
-        self.origin_row = row(G.Point(*origin)) if origin is not None else None
+        self.origin_row = row(groundings.Point(*origin)) if origin is not None else None
         self.tols = np.array([s.tol for s in self.slices])
         self._contact_masks = np.array(self.masks, dtype=bool).reshape(len(self.masks), idx.n_parts, idx.n_parts)
 
     def _slice(self, text, c, start, row, tol_o, frame_o, span_o, spread_o=None, ask_o=None) -> GoalSlice:
-        r = c.range if not isinstance(c, G.Contact) else None
-        if isinstance(c, G.Distance):
+        kind, _, tol = slice_shape(text, c, tol_o, frame_o)
+        r = c.range if not isinstance(c, groundings.Contact) else None
+        if isinstance(c, groundings.Distance):
             a, b = c.a, c.b
             if a.attr == "goal" and b.attr != "goal":
                 a, b = b, a
-            frame = frame_o or ("absolute" if b.attr == "goal" else "relative")
-            if r.hi != G.INF and r.lo <= 0:
-                tol = tol_o or min(0.05, r.hi)
+            if kind in ("abs_ball", "rel_ball"):
                 radius = max(r.hi - tol, 0.0)
                 if spread_o is not None:
                     if spread_o + tol > r.hi + 1e-12:
                         raise EncodingError(f"effect `{text}`: spread {spread_o:g} + tol {tol:g} exceeds the radius {r.hi:g}, "
                                             "so reaching a desired goal would not imply the literal")
                     radius = spread_o
-                return GoalSlice(text, c, "abs_ball" if frame == "absolute" else "rel_ball", start, 3, tol,
-                                 radius=radius, rows=(row(a), row(b)))
-            if r.hi == G.INF:
-                tol = tol_o or 0.05
-                span = span_o or 0.05
-                return GoalSlice(text, c, "rel_shell", start, 3, tol, lo=r.lo + tol, hi=r.lo + tol + span, rows=(row(a), row(b)))
-            raise EncodingError(f"effect `{text}`: a distance band ({r}) has no default goal encoding")
-        if isinstance(c, (G.Height, G.Scalar)):
-            tol = tol_o or G.DEFAULT_TOL["height" if isinstance(c, G.Height) else "scalar"]
-            rows = (row(c.p),) if isinstance(c, G.Height) else ()
+                return GoalSlice(text, c, kind, start, 3, tol, radius=radius, rows=(row(a), row(b)))
+            span = span_o or 0.05
+            return GoalSlice(text, c, "rel_shell", start, 3, tol, lo=r.lo + tol, hi=r.lo + tol + span, rows=(row(a), row(b)))
+        if isinstance(c, (groundings.Height, groundings.Scalar)):
+            rows = (row(c.p),) if isinstance(c, groundings.Height) else ()
             # a body's point cannot go below where it rests on the table: never ask for that (the floor only
             # ever raises lo up to hi, so an interval is empty with it exactly when it is without)
-            body = isinstance(c, G.Height) and c.p.var in self.idx.entity
-            lo, hi = G.desired_range(c, tol, span_o, float(self.idx.half[self.idx.entity[c.p.var]]) if body else None)
+            body = isinstance(c, groundings.Height) and c.p.var in self.idx.entity
+            lo, hi = groundings.desired_range(c, tol, span_o, float(self.idx.half[self.idx.entity[c.p.var]]) if body else None)
             if lo > hi:
                 raise EncodingError(f"effect `{text}`: the interval {r} is narrower than twice its tolerance {tol:g}")
             if ask_o is not None and not lo - 1e-9 <= ask_o <= hi + 1e-9:
                 raise EncodingError(f"effect `{text}`: ask {ask_o:g} is outside the goal set its skill is trained on, "
                                     f"[{lo:g}, {hi:g}]")
-            return GoalSlice(text, c, "height" if isinstance(c, G.Height) else "scalar", start, 1, tol, lo=lo, hi=hi, rows=rows,
+            return GoalSlice(text, c, "height" if isinstance(c, groundings.Height) else "scalar", start, 1, tol, lo=lo, hi=hi, rows=rows,
                              ask=ask_o)
         # contact
         self.masks.append(contact_mask(self.idx, c))

@@ -16,7 +16,6 @@ from __future__ import annotations
 
 import json
 import os
-import zipfile
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -90,21 +89,30 @@ def save_pool(path: str | os.PathLike, states: list[HandoffState], spec_hash: st
 
 
 def load_pool(path: str | os.PathLike) -> tuple[dict, list[HandoffState]]:
-    """(header, states) of a pool; HandoffError naming the cause for a missing or corrupt file."""
+    """(header, states) of a pool; HandoffError naming the file and the cause for a missing, empty or corrupt one."""
     path = Path(path)
+    again = "collect it again with `sicdsl handoff`"
     if not path.exists():
         raise HandoffError(f"hand-off pool {path} does not exist (collect one with `sicdsl handoff`)")
+    if path.is_dir():
+        raise HandoffError(f"hand-off pool {path} is a directory; give the .npz file `sicdsl handoff --out` wrote")
+    if path.stat().st_size == 0:
+        raise HandoffError(f"hand-off pool {path} is empty (0 bytes); {again}")
     try:
         with np.load(path, allow_pickle=False) as z:
+            if not hasattr(z, "files") or "header" not in z.files:
+                raise HandoffError(f"{path} is not a sicdsl hand-off pool; {again}")
             header = json.loads(bytes(z["header"]).decode())
-            if header.get("format") != POOL_FORMAT:
-                raise HandoffError(f"{path} is not a sicdsl hand-off pool (format {header.get('format')!r})")
+            if not isinstance(header, dict) or header.get("format") != POOL_FORMAT:
+                raise HandoffError(f"{path} is not a sicdsl hand-off pool (format {header.get('format')!r}); {again}")
             states = [HandoffState(r["task"], tuple(r["action"]), np.array(z[f"state_{i}"]), np.array(z[f"goals_{i}"]),
                                    r.get("source", ""), r.get("scene", "")) for i, r in enumerate(header["records"])]
     except HandoffError:
         raise
-    except (OSError, ValueError, KeyError, TypeError, zipfile.BadZipFile, json.JSONDecodeError) as e:
-        raise HandoffError(f"hand-off pool {path} is corrupt or truncated: {type(e).__name__}: {e}") from None
+    except Exception:  # noqa: BLE001 - zip, zlib, JSON and numpy each fail in their own words; one sentence for all
+        raise HandoffError(f"hand-off pool {path} is truncated or corrupt; {again}") from None
+    if not states:
+        raise HandoffError(f"hand-off pool {path} holds no state; {again} with more episodes")
     return header, states
 
 

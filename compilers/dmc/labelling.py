@@ -18,13 +18,15 @@ import numpy as np
 from compilers.dmc.evaluate import evaluate
 from compilers.dmc.state import POINT_ATTRS, SceneIndex, Snapshot
 from sicdsl import ir
-from sicdsl.language import groundings as G
+from sicdsl.language import groundings
+from sicdsl.language.formulas import Fact, fact_str
 
-Fluent = tuple[str, tuple[str, ...]]
+Fluent = Fact  # a ground fluent: one fact type across the layers
 
 
 def fluent_str(f: Fluent) -> str:
-    return f"{f[0]}({', '.join(f[1])})"
+    """`pred(a, b)` (the language's `fact_str`, under the name this module has always offered)."""
+    return fact_str(f)
 
 
 def ground_fluents(domain: ir.Domain, task: ir.Task) -> list[tuple[ir.Predicate, dict[str, str], Fluent]]:
@@ -47,16 +49,16 @@ class Labeller:
         self.entries = ground_fluents(domain, task)
         self.fluents: list[Fluent] = [e[2] for e in self.entries]
         self.position = {f: i for i, f in enumerate(self.fluents)}
-        E = len(idx.names)
-        row = lambda p: POINT_ATTRS.index(p.attr) * E + idx.entity[p.var]  # noqa: E731
+        n_entities = len(idx.names)
+        row = lambda p: POINT_ATTRS.index(p.attr) * n_entities + idx.entity[p.var]  # noqa: E731
         dist_a, dist_b, heights, scalars, contacts = [], [], [], [], []
         ranges = {"dist": [], "height": [], "scalar": []}
         self.constraint_of: dict = {}
         cons_per_fluent: list[list[tuple[str, int, bool]]] = []
         self.fallback: list[tuple[int, ir.Predicate, dict[str, str]]] = []
-        self.constraints: list[list[G.Constraint]] = []
+        self.constraints: list[list[groundings.Constraint]] = []
         for fi, (pred, sub, _) in enumerate(self.entries):
-            cs = G.constraints(pred.grounding, sub)
+            cs = groundings.constraints(pred.grounding, sub)
             self.constraints.append(cs or [])
             if cs is None:
                 self.fallback.append((fi, pred, sub))
@@ -66,16 +68,16 @@ class Labeller:
             for c in cs:
                 key = (type(c).__name__, str(c))
                 if key not in self.constraint_of:
-                    if isinstance(c, G.Distance):
+                    if isinstance(c, groundings.Distance):
                         self.constraint_of[key] = ("dist", len(dist_a))
                         dist_a.append(row(c.a))
                         dist_b.append(row(c.b))
                         ranges["dist"].append(c.range)
-                    elif isinstance(c, G.Height):
+                    elif isinstance(c, groundings.Height):
                         self.constraint_of[key] = ("height", len(heights))
                         heights.append(row(c.p))
                         ranges["height"].append(c.range)
-                    elif isinstance(c, G.Scalar):
+                    elif isinstance(c, groundings.Scalar):
                         self.constraint_of[key] = ("scalar", len(scalars))
                         scalars.append((c.expr, sub))
                         ranges["scalar"].append(c.range)
@@ -138,7 +140,7 @@ class Labeller:
         return [self._names[i] for i in self._name_order if v[i]]
 
 
-def _bounds(ranges: list[G.Interval]):
+def _bounds(ranges: list[groundings.Interval]):
     lo = np.array([r.lo for r in ranges], dtype=float)
     hi = np.array([r.hi for r in ranges], dtype=float)
     lo_open = np.array([r.lo_open for r in ranges], dtype=bool)
@@ -151,19 +153,19 @@ def _within(v: np.ndarray, bounds) -> np.ndarray:
     return np.where(lo_open, v > lo, v >= lo) & np.where(hi_open, v < hi, v <= hi)
 
 
-def contact_mask(idx: SceneIndex, c: G.Contact) -> np.ndarray:
+def contact_mask(idx: SceneIndex, c: groundings.Contact) -> np.ndarray:
     """Pairs of parts whose touching makes `contact(a, b)` true (`any`: any object but a itself, not the table)."""
-    M = np.zeros((idx.n_parts, idx.n_parts), dtype=bool)
-    if c.a in (G.ANY, G.TABLE):
-        c = G.Contact(c.b, c.a, c.positive)
+    mask = np.zeros((idx.n_parts, idx.n_parts), dtype=bool)
+    if c.a in (groundings.ANY, groundings.TABLE):
+        c = groundings.Contact(c.b, c.a, c.positive)
     pa = idx.parts_of(c.a.var, c.a.part)
-    if c.b == G.TABLE:
+    if c.b == groundings.TABLE:
         pb = [0]
-    elif c.b == G.ANY:
+    elif c.b == groundings.ANY:
         pb = sorted(idx.object_parts() - set(idx.parts_of(c.a.var, None)))
     else:
         pb = idx.parts_of(c.b.var, c.b.part)
     for i in pa:
         for j in pb:
-            M[i, j] = M[j, i] = True
-    return M
+            mask[i, j] = mask[j, i] = True
+    return mask

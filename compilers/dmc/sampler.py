@@ -30,7 +30,7 @@ from compilers.dmc.scene import FINGER_RANGE, MAX_DISPLACEMENT, N_SUBSTEPS, WORK
 from compilers.dmc.state import SceneIndex, snapshot
 from sicdsl import ir
 from sicdsl.errors import SicError
-from sicdsl.language import groundings as G
+from sicdsl.language import groundings
 from sicdsl.language.formulas import GroundLiteral, literal_str
 
 
@@ -47,12 +47,12 @@ class Placement:
     grasped: str | None = None
 
 
-def _c(e) -> float:
-    return float(G.const_value(e))
+def _number(e) -> float:
+    return float(groundings.const_value(e))
 
 
 def _box_sample(rng: np.random.Generator, box: ir.Box) -> np.ndarray:
-    return np.array([_c(r.center) + rng.uniform(-1, 1) * _c(r.half) for r in box.ranges])
+    return np.array([_number(r.center) + rng.uniform(-1, 1) * _number(r.half) for r in box.ranges])
 
 
 class SceneSampler:
@@ -76,7 +76,7 @@ class SceneSampler:
             for s in t.init:
                 if not isinstance(s, ir.PlaceTable):
                     continue
-                sep = _c(s.separation) if s.separation is not None else 0.0
+                sep = _number(s.separation) if s.separation is not None else 0.0
                 for n in s.objects:
                     for _k in range(200):
                         xy = _box_sample(rng, s.box)
@@ -105,7 +105,7 @@ class SceneSampler:
 
     def _layout(self, rng, pos) -> dict[str, np.ndarray] | str:
         goals: dict[str, np.ndarray] = {}
-        sep = next((_c(s.value) for s in self.task.layout if isinstance(s, ir.LayoutSeparation)), 0.0)
+        sep = next((_number(s.value) for s in self.task.layout if isinstance(s, ir.LayoutSeparation)), 0.0)
         placed: dict[str, np.ndarray] = {}  # goals drawn `on table within` a box so far
         for s in self.task.layout:
             if isinstance(s, ir.LayoutTable):
@@ -123,7 +123,7 @@ class SceneSampler:
                     return (f"the goal of `{s.obj}` could not be kept {sep * 100:g} cm from the other bodies' start "
                             "and the goals drawn before it")
             elif isinstance(s, ir.LayoutOffset):
-                g = goals[s.base] + np.array([_c(x) for x in s.offset.items])
+                g = goals[s.base] + np.array([_number(x) for x in s.offset.items])
                 if abs(g[2] - self.half[s.obj]) < 1e-6:  # on the table: keep it clear of other bodies' start
                     if any(np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m]) for m, q in pos.items()):
                         return f"the goal of `{s.obj}` lands on another body's start"
@@ -134,7 +134,7 @@ class SceneSampler:
         s = next((s for s in self.task.init if isinstance(s, ir.PlaceFree)), None)
         if s is None:
             return np.array([0.0, 0.0, 0.25])
-        clear = _c(s.clearance) if s.clearance is not None else 0.0
+        clear = _number(s.clearance) if s.clearance is not None else 0.0
         for _k in range(200):
             g = _box_sample(rng, s.box)
             g = np.clip(g, WORKSPACE_LO, WORKSPACE_HI)
@@ -188,28 +188,28 @@ class SceneSampler:
         g = self.idx.grip
         for pred_name, args, positive in literals:
             pred = self.domain.predicates[pred_name]
-            cs = G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, args)}) or []
+            cs = groundings.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, args)}) or []
             if not positive:
                 # `not away_from(g, o)`: a far condition negated is a bounded distance, built like close_to
-                neg = G.negate(cs[0]) if len(cs) == 1 else None
-                if not (isinstance(neg, G.Distance) and neg.range.hi != G.INF):
+                neg = groundings.negate(cs[0]) if len(cs) == 1 else None
+                if not (isinstance(neg, groundings.Distance) and neg.range.hi != groundings.INF):
                     continue
                 cs = [neg]
             fingers = {}
             for c in cs:
-                if isinstance(c, G.Distance) and c.range.hi != G.INF:
+                if isinstance(c, groundings.Distance) and c.range.hi != groundings.INF:
                     pts = {c.a, c.b}
                     goal_pts = [p for p in pts if p.attr == "goal"]
                     if goal_pts and any(p.var == goal_pts[0].var and p.attr == "pos" for p in pts):
                         at_goal[goal_pts[0].var] = c.range.hi
                     elif any(p.var == g for p in pts):
                         other = next(p.var for p in pts if p.var != g)
-                        near[other] = min(c.range.hi, near.get(other, G.INF))
-                elif isinstance(c, G.Contact) and c.positive:
+                        near[other] = min(c.range.hi, near.get(other, groundings.INF))
+                elif isinstance(c, groundings.Contact) and c.positive:
                     for x, y in ((c.a, c.b), (c.b, c.a)):
                         if x.var == g and x.part in ("left_finger", "right_finger") and y.part is None and y.var in self.half:
                             fingers.setdefault(y.var, set()).add(x.part)
-                elif isinstance(c, G.Height) and c.range.lo != -G.INF and c.p.var in self.half:
+                elif isinstance(c, groundings.Height) and c.range.lo != -groundings.INF and c.p.var in self.half:
                     lift[c.p.var] = c.range.lo + (self.half[c.p.var] if c.p.attr == "bottom" else -self.half[c.p.var] if c.p.attr == "top" else 0.0)
             for o, parts in fingers.items():
                 if parts == {"left_finger", "right_finger"}:
@@ -295,7 +295,7 @@ class SceneSampler:
             # keep the init sampler's clearance from the bodies as they are now
             s = next((s for s in self.task.init if isinstance(s, ir.PlaceFree)), None)
             if s is not None and s.clearance is not None:
-                clear = _c(s.clearance)
+                clear = _number(s.clearance)
                 if any(np.linalg.norm(pl.grip - q) < clear for q in pl.positions.values()):
                     g = self._place_gripper(rng, pl.positions)
                     if isinstance(g, str):

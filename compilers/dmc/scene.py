@@ -12,13 +12,12 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from pathlib import Path
 
-os.environ.setdefault("MUJOCO_GL", "egl")
+from dm_control import mjcf
 
-from dm_control import mjcf  # noqa: E402
-
-from sicdsl import ir  # noqa: E402
-from sicdsl.language import groundings as G  # noqa: E402
+from sicdsl import ir
+from sicdsl.language import groundings
 
 TIMESTEP = 0.002          # s, physics step
 N_SUBSTEPS = 20           # physics steps per control step: 25 Hz control
@@ -48,11 +47,11 @@ def type_props(domain: ir.Domain, typ: str) -> dict[str, object]:
     out: dict[str, object] = {}
     for p in t.props:
         if isinstance(p.value, ir.Vec):
-            out[p.name] = tuple(float(G.const_value(x)) for x in p.value.items)
+            out[p.name] = tuple(float(groundings.const_value(x)) for x in p.value.items)
         elif isinstance(p.value, str):
             out[p.name] = p.value
         else:
-            out[p.name] = float(G.const_value(p.value))
+            out[p.name] = float(groundings.const_value(p.value))
     return out
 
 
@@ -145,15 +144,14 @@ def build_scene(domain: ir.Domain, task: ir.Task) -> mjcf.RootElement:
     return root
 
 
-def write_scenes(checked, out) -> list:
-    """One `<Task>.xml` per task under `out` (for inspection in MuJoCo's viewer)."""
-    from pathlib import Path
-
+def write_scenes(domain: ir.Domain, out: str | os.PathLike) -> list[Path]:
+    """One self-contained `<Task>.xml` per task under `out`, in the spec's task order: each loads in MuJoCo on
+    its own (`mujoco.MjModel.from_xml_path`, or MuJoCo's viewer)."""
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     written = []
-    for t in checked.domain.tasks.values():
+    for t in domain.tasks.values():
         p = out / f"{t.name}.xml"
-        p.write_text(build_scene(checked.domain, t).to_xml_string())
+        p.write_text(build_scene(domain, t).to_xml_string())
         written.append(p)
     return written

@@ -16,11 +16,10 @@ from dataclasses import dataclass
 import mujoco
 import numpy as np
 
+from compilers.dmc.layout import GRIPPER_OBS, OBJECT_OBS  # re-exported: the observation's layout
 from compilers.dmc.scene import FINGER_RANGE, body_specs, gripper_name
 from sicdsl import ir
 
-GRIPPER_OBS = 10  # pinch point position 3, its velocity 3, finger positions 2, finger velocities 2
-OBJECT_OBS = 15   # position 3, rotation vector 3, linear velocity 3, angular velocity 3, position - gripper 3
 POINT_ATTRS = ("pos", "goal", "bottom", "top")
 GRIPPER_PARTS = ("palm", "left_finger", "right_finger")
 
@@ -114,13 +113,13 @@ def snapshot(physics, idx: SceneIndex, goals: np.ndarray) -> Snapshot:
     ang = np.zeros_like(vel)
     ang[1:] = qvel[idx.ang_idx].reshape(-1, 3)
     quat = d.xquat[idx.entity_bodies]
-    P = idx.n_parts
-    C = np.zeros((P + 1, P + 1), dtype=bool)  # row/column P collects geoms that are no part (the floor)
+    n_parts = idx.n_parts
+    contacts = np.zeros((n_parts + 1, n_parts + 1), dtype=bool)  # row/column n_parts collects geoms that are no part (the floor)
     if d.ncon:
         parts = idx.geom2part[d.contact.geom]
-        C[parts[:, 0], parts[:, 1]] = True
-        C[parts[:, 1], parts[:, 0]] = True
-    return Snapshot(points, vel, ang, quat, d.qpos[idx.finger_qpos], qvel[idx.finger_qvel], C[:P, :P], len(idx.names))
+        contacts[parts[:, 0], parts[:, 1]] = True
+        contacts[parts[:, 1], parts[:, 0]] = True
+    return Snapshot(points, vel, ang, quat, d.qpos[idx.finger_qpos], qvel[idx.finger_qvel], contacts[:n_parts, :n_parts], len(idx.names))
 
 
 def rotation_vectors(quat: np.ndarray) -> np.ndarray:

@@ -5,7 +5,9 @@ sampler. `SkillTask` and `EvalTask` are `dm_control.suite.base.Task`
 subclasses (`initialize_episode` samples with L⁻¹, `before_step` applies the
 action, `get_observation` and `get_reward` read the goal encoding), run by
 `dm_control.rl.control.Environment` or by the Gymnasium adapter in
-sicdsl/runtime/env.py. `task_classes(checked)` names a class per operator and
+sicdsl/runtime/env.py. A skill task is given its starts (the states along the
+training plans, read off them by sicdsl/planning/starts.py); the compiler
+itself plans nothing. sicdsl/runtime/dmc.py names a class per operator and
 task, as dm-control's factories do.
 """
 
@@ -14,7 +16,6 @@ from __future__ import annotations
 import collections
 import functools
 import hashlib
-from dataclasses import dataclass
 
 import mujoco
 import numpy as np
@@ -26,14 +27,23 @@ from dm_env import specs
 from compilers.dmc.encoding import GoalEncoding
 from compilers.dmc.handoff import HandoffError, HandoffState, restore
 from compilers.dmc.labelling import Labeller, fluent_str
-from compilers.dmc.sampler import Placement, SamplerError, SceneSampler
-from compilers.dmc.scene import (FINGER_RANGE, MAX_DISPLACEMENT, N_SUBSTEPS, TIMESTEP, WORKSPACE_HI, WORKSPACE_LO,
-                                 build_scene)
-from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS, SceneIndex, snapshot, write_obs
+from compilers.dmc.layout import observation_size, observed_objects
+from compilers.dmc.sampler import Placement, SceneSampler
+from compilers.dmc.scene import (
+    FINGER_RANGE,
+    MAX_DISPLACEMENT,
+    N_SUBSTEPS,
+    TIMESTEP,
+    WORKSPACE_HI,
+    WORKSPACE_LO,
+    build_scene,
+)
+from compilers.dmc.skillspec import SkillStart, effect_literals, related_objects
+from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS, SceneIndex, Snapshot, snapshot, write_obs
 from sicdsl import ir
-from sicdsl.language import formulas as F
-from sicdsl.language import groundings as G
-from sicdsl.language.nominal import nominal_facts
+from sicdsl.checked import CheckedSpec
+from sicdsl.compat import moved, resolve
+from sicdsl.language import formulas, groundings
 
 CONTROL_DT = TIMESTEP * N_SUBSTEPS
 _LO, _HI = np.array(WORKSPACE_LO), np.array(WORKSPACE_HI)
@@ -43,15 +53,32 @@ DEFAULT_EPISODE_STEPS = 50
 ACTION_SPEC = specs.BoundedArray(shape=(4,), dtype=np.float64, minimum=-1.0, maximum=1.0, name="action")
 
 
+class ScenePhysics(mjcf.Physics):
+    """The Physics of a compiled scene.
+
+    `step(n)` runs what dm-control's `Physics.step` runs for the legacy step (mj_step2, mj_step x (n-1),
+    mj_step1, so positions, contacts and sensors match the new state), without its per-call Python checks
+    for invalid states: every caller, the Gymnasium adapter, `control.Environment` and the chaining executor
+    alike, steps through this one function.
+    """
+
+    def step(self, nstep: int = 1) -> None:
+        m, d = self.model.ptr, self.data.ptr
+        mujoco.mj_step2(m, d)
+        if nstep > 1:
+            mujoco.mj_step(m, d, nstep - 1)
+        mujoco.mj_step1(m, d)
+
+
 class SceneRuntime:
     """One task's compiled scene with its L and sampler."""
 
-    def __init__(self, checked, task_name: str):
+    def __init__(self, checked: CheckedSpec, task_name: str):
         self.checked = checked
         self.domain: ir.Domain = checked.domain
         self.task: ir.Task = self.domain.tasks[task_name]
         self.mjcf_model = build_scene(self.domain, self.task)
-        self.physics = mjcf.Physics.from_mjcf_model(self.mjcf_model)
+        self.physics = ScenePhysics.from_mjcf_model(self.mjcf_model)
         self.idx = SceneIndex(self.physics, self.domain, self.task)
         self.labeller = Labeller(self.domain, self.task, self.idx)
         self.sampler = SceneSampler(self.domain, self.task, self.idx, self.labeller,
@@ -59,7 +86,7 @@ class SceneRuntime:
                                     settle_tolerance=checked.setting("settle_tolerance", 0.01),
                                     attempts=int(checked.setting("sampler_attempts", 50)))
         self.facts = {(a.pred, tuple(a.args)) for a in self.task.facts}
-        self.objs = F.objects_by_type(self.task)
+        self.objs = formulas.objects_by_type(self.task)
         self.goals = np.full((len(self.idx.names), 3), np.nan)
         self.placement: Placement | None = None
 
@@ -76,7 +103,7 @@ class SceneRuntime:
     def snap(self):
         return snapshot(self.physics, self.idx, self.goals)
 
-    def state(self, s=None) -> set[F.Fact]:
+    def state(self, s=None) -> set[formulas.Fact]:
         """L(s) plus the task's symbolic facts: the symbolic state the planner sees."""
         return self.labeller.true_fluents(s if s is not None else self.snap()) | self.facts
 
@@ -92,16 +119,11 @@ class SceneRuntime:
         d.ctrl[idx.ctrl_fingers] = np.minimum(np.maximum(d.ctrl[idx.ctrl_fingers] + a[3] * FINGER_RANGE, 0.0), FINGER_RANGE)
 
     def step_physics(self) -> None:
-        """One control step: N_SUBSTEPS physics steps, called the way dm-control's Physics.step calls them
-        (mj_step2, mj_step x (n-1), mj_step1, so positions, contacts and sensors match the new state),
-        without its per-call Python checks."""
-        m, d = self.physics.model.ptr, self.physics.data.ptr
-        mujoco.mj_step2(m, d)
-        mujoco.mj_step(m, d, N_SUBSTEPS - 1)
-        mujoco.mj_step1(m, d)
+        """The physics of one control step (N_SUBSTEPS physics steps); `SceneTask.step` is the whole step."""
+        self.physics.step(N_SUBSTEPS)
 
-    def goal_holds(self, state: set[F.Fact]) -> bool:
-        return all(F.holds(f, state, {}, self.objs) for f in self.task.goal)
+    def goal_holds(self, state: set[formulas.Fact]) -> bool:
+        return all(formulas.holds(f, state, {}, self.objs) for f in self.task.goal)
 
     def off_table(self, s=None) -> list[str]:
         """The bodies whose centre is below the tabletop: fallen off it, out of every skill's reach."""
@@ -109,114 +131,11 @@ class SceneRuntime:
         return [n for n in self.idx.names[1:] if s.points[self.idx.entity[n], 2] < 0.0]
 
 
-_PLANS: dict[tuple[str, str], list] = {}
-
-
-def _plan_cached(checked, task_name: str) -> list[tuple[str, ...]]:
-    from sicdsl.planning import plan_task
-
-    key = (checked.spec_hash(), task_name)
-    if key not in _PLANS:
-        _PLANS[key] = plan_task(checked.domain, task_name).plan
-    return _PLANS[key]
-
-
-@dataclass
-class SkillStart:
-    """One element of a skill's initial set: a state along a training task's plan."""
-
-    task: str
-    step: int
-    action: tuple[str, ...]
-    binding: dict[str, str]
-    state: frozenset
-    literals: list[F.GroundLiteral]
-
-
-def skill_starts(checked, op_name: str, tasks: list[str] | None = None) -> list[SkillStart]:
-    """States where `op_name` is applied along the plans of its training tasks (or of `tasks`), with the
-    literals to realise; with `train_from: preconditions`, every state along them where it is applicable."""
-    d = checked.domain
-    op = d.operators[op_name]
-    tasks = tasks or d.training_tasks_of(op_name)
-    if not tasks:
-        raise SamplerError(f"operator `{op_name}` has no training task: mark a task `training` or add `train_on:` to it")
-    from_pre = op.train_from == "preconditions"
-    starts = []
-    for t in tasks:
-        task = d.tasks[t]
-        plan = _plan_cached(checked, t)
-        states = F.progress(d, task, nominal_facts(d, task), plan)
-        objs = F.objects_by_type(task)
-        if from_pre:  # every state along the plan, every binding under which the operator is applicable there
-            actions = [(i, a) for i in range(len(states)) for a in F.ground_actions(op, objs)
-                       if F.applicable(op, F.binding_of(op, a), states[i], objs)]
-        else:
-            actions = [(i, a) for i, a in enumerate(plan) if a[0] == op_name]
-        for i, a in actions:
-            binding = F.binding_of(op, a)
-            lits: list[F.GroundLiteral] = []
-            for f in op.pre:
-                lits += F.needed_literals(f, states[i], binding, objs, d)
-            lits += F.goal_literals(task, d, states[i])
-            starts.append(SkillStart(t, i, a, binding, frozenset(states[i]), list(dict.fromkeys(lits))))
-    if not starts:
-        if from_pre:
-            raise SamplerError(f"operator `{op_name}` is applicable in no state along the plans of its training tasks "
-                               f"({', '.join(tasks)}), so it has no initial states")
-        raise SamplerError(f"operator `{op_name}` never appears in the plans of its training tasks ({', '.join(tasks)}), "
-                           "so it has no initial states; a recovery operator that no plan uses can train from the states "
-                           "where its preconditions hold (`train_from: preconditions`)")
-    return starts
-
-
-def related_objects(slot: ir.ContextSlot, binding: dict[str, str], facts) -> list[str]:
-    """The objects a `pred(o, *)` context slot holds: the `*` of every fact that matches it under `binding`."""
-    found = []
-    for pred, args in sorted(facts):
-        if pred != slot.pred or len(args) != len(slot.args):
-            continue
-        star = None
-        for want, got in zip(slot.args, args):
-            if want == "*":
-                star = got
-            elif binding.get(want, want) != got:
-                break
-        else:
-            if star is not None:
-                found.append(star)
-    return found
-
-
-def unfilled_context_slots(checked, op_name: str, starts: list[SkillStart]) -> list[str]:
-    """Context slots (`name[k]`, 1-based) that no start of `starts` fills: the skill sees zeros there in every
-    training episode, so it cannot learn what they hold where an evaluation task fills them."""
-    d = checked.domain
-    op = d.operators[op_name]
-    out = []
-    for slot in op.context:
-        most = 0
-        for st in starts:
-            task = d.tasks[st.task]
-            if slot.form in ("related", "mean"):  # what SkillView fills the slot with: the task's facts
-                n = len(related_objects(slot, st.binding, {(a.pred, tuple(a.args)) for a in task.facts}))
-            else:
-                bound = {st.binding[p.name] for p in op.params if p.type != "gripper"}
-                n = sum(1 for o in F.objects_by_type(task).get(slot.type, []) if o not in bound)
-            most = max(most, n)
-        out += [f"{slot.name}[{k}]" for k in range(most + 1, slot.max + 1)]
-    return out
-
-
-def effect_literals(op: ir.Operator, binding: dict[str, str]) -> list[F.GroundLiteral]:
-    return [(lit.atom.pred, tuple(binding[a] for a in lit.atom.args), lit.positive) for lit in op.eff]
-
-
-def episode_steps(checked, op: ir.Operator | None = None) -> int:
+def episode_steps(checked: CheckedSpec, op: ir.Operator | None = None) -> int:
     if op is not None:
         for p in op.config:
             if p.name == "episode_steps":
-                return int(G.const_value(p.value))
+                return int(groundings.const_value(p.value))
     return int(checked.setting("episode_steps", DEFAULT_EPISODE_STEPS))
 
 
@@ -241,8 +160,8 @@ class SkillView:
         self.op = op
         self.bodies = [p.name for p in op.params if p.type != "gripper"]
         self.slots = op.context
-        self.n_objects = len(self.bodies) + sum(s.max for s in op.context)
-        self.obs_dim = GRIPPER_OBS + OBJECT_OBS * self.n_objects
+        self.n_objects = observed_objects(op)
+        self.obs_dim = observation_size(op)
 
     def members(self, rt: SceneRuntime, binding: dict[str, str], s) -> list[list[int]]:
         """The entities behind each observed object: one per bound object and per filled slot, several
@@ -284,20 +203,101 @@ class SkillView:
         return out
 
 
-class SkillTask(base.Task):
+class SceneTask(base.Task):
+    """A dm-control Task on a compiled scene: the action, the one control step, the reward, reseeding.
+
+    `before_step` applies the action, the scene's `ScenePhysics.step` advances it, `after_step` reads the new
+    state once (`snapshot()`), which the observation, the reward and L then share. `control.Environment`,
+    the Gymnasium adapter and the chaining executor all step through `step()` or these same hooks.
+    Subclasses set `rt` (the scene the episode runs in), `encoding` and `desired` in `initialize_episode`.
+    """
+
+    rt: SceneRuntime
+    encoding: GoalEncoding
+    desired: np.ndarray
+    episode_steps: int
+
+    def __init__(self, rt: SceneRuntime | None = None, random=None):
+        super().__init__(random=random)
+        if rt is not None:
+            self.rt = rt
+        self._snapshot: Snapshot | None = None
+
+    @property
+    def physics(self) -> ScenePhysics:
+        return self.rt.physics
+
+    def action_spec(self, physics=None) -> specs.BoundedArray:
+        return ACTION_SPEC
+
+    def reseed(self, seed: int | None) -> None:
+        """Draw the following episodes' scenes from a fresh random stream seeded with `seed`."""
+        self._random = np.random.RandomState(seed)
+
+    def before_step(self, action, physics=None) -> None:
+        self._snapshot = None
+        self.rt.apply_action(action)
+
+    def after_step(self, physics=None) -> None:
+        self._snapshot = self.rt.snap()
+
+    def step(self, action) -> None:
+        """One control step, as `control.Environment` runs it: before_step, the physics, after_step."""
+        self.before_step(action, self.physics)
+        self.physics.step(N_SUBSTEPS)
+        self.after_step(self.physics)
+
+    def snapshot(self) -> Snapshot:
+        """The scene's state now, read once per step (and after each reset)."""
+        if self._snapshot is None:
+            self._snapshot = self.rt.snap()
+        return self._snapshot
+
+    def state_changed(self) -> None:
+        """Forget the snapshot: the state was set from outside a step (a reset, a restored state)."""
+        self._snapshot = None
+
+    def compute_reward(self, achieved, desired, info=None) -> np.ndarray:
+        return self.encoding.compute_reward(achieved, desired, info)
+
+
+class BareSceneTask(SceneTask):
+    """A scene stepped as a Task without an MDP of its own: what runs skills on a scene set up by hand
+    (the executor's skill runner and the spec tests), so that every step goes through the same hooks."""
+
+    def __init__(self, rt: SceneRuntime):
+        super().__init__(rt)
+        self.episode_steps = episode_steps(rt.checked)
+
+    def initialize_episode(self, physics=None) -> None:
+        self.state_changed()  # the caller sets the scene's state
+
+    def get_observation(self, physics=None) -> collections.OrderedDict:
+        raise NotImplementedError("a bare scene has no observation of its own; the skill's view reads it")
+
+    def get_reward(self, physics=None) -> float:
+        raise NotImplementedError("a bare scene has no reward of its own")
+
+
+class SkillTask(SceneTask):
     """The goal-conditioned MDP of one operator: ρ0 from L⁻¹ of states along training plans, G from its effects.
 
     With `handoff` (states recorded where chained skills invoked this operator, see compilers/dmc/handoff.py),
     a `handoff_fraction` of episodes starts from one of them instead of an L⁻¹ sample.
     """
 
-    def __init__(self, checked, op_name: str, random=None, runtimes: dict[str, SceneRuntime] | None = None,
-                 handoff: list[HandoffState] | None = None, handoff_fraction: float = 0.5,
-                 tasks: list[str] | None = None):
+    def __init__(self, checked: CheckedSpec, op_name: str, starts: list[SkillStart] | None = None, random=None,
+                 runtimes: dict[str, SceneRuntime] | None = None, handoff: list[HandoffState] | None = None,
+                 handoff_fraction: float = 0.5, tasks: list[str] | None = None):
         super().__init__(random=random)
         self.checked = checked
         self.op = checked.domain.operators[op_name]
-        self.starts = skill_starts(checked, op_name, tasks)  # `tasks`: other tasks' plans, to measure generalisation
+        if starts is None:  # deprecated: without starts, the task reads them off the training plans itself
+            starts = resolve("sicdsl.planning.starts", "skill_starts", "SkillTask(checked, op) without starts")(
+                checked, op_name, tasks)
+        if not starts:
+            raise ValueError(f"skill task `{op_name}` needs at least one start")
+        self.starts = list(starts)
         self.runtimes = runtimes or {}
         if not 0.0 <= handoff_fraction <= 1.0:
             raise ValueError(f"handoff_fraction must be in [0, 1], not {handoff_fraction}")
@@ -325,18 +325,12 @@ class SkillTask(base.Task):
         self.desired = np.zeros(self.encoding.dim)
         self.goal_dim = self.encoding.dim
 
-    def action_spec(self, physics=None):
-        return ACTION_SPEC
-
-    @property
-    def physics(self):
-        return self.rt.physics
-
     def _encoding(self, st: SkillStart) -> GoalEncoding:
         return GoalEncoding(self.checked.domain, effect_literals(self.op, st.binding), self.runtimes[st.task].idx,
                             origin=frame_origin(self.op, st.binding))
 
     def initialize_episode(self, physics=None) -> None:
+        self.state_changed()
         rng = self.random
         if self.handoff_fraction and rng.uniform() < self.handoff_fraction:
             self._start_from_handoff(self.handoff[rng.randint(len(self.handoff))])
@@ -350,44 +344,37 @@ class SkillTask(base.Task):
         self.desired = self.encoding.sample_desired(self.rt.snap(), np.random.default_rng(rng.randint(2**31)))
 
     def _start_from_handoff(self, h: HandoffState) -> None:
-        st = SkillStart(h.task, -1, h.action, F.binding_of(self.op, h.action), frozenset(), [])
+        st = SkillStart(h.task, -1, h.action, formulas.binding_of(self.op, h.action), frozenset(), [])
         self.start, self.rt = st, self.runtimes[h.task]
         self.encoding = self._encoding(st)
         restore(self.rt, h)
         self.desired = self.encoding.sample_desired(self.rt.snap(), np.random.default_rng(self.random.randint(2**31)))
 
-    def before_step(self, action, physics=None) -> None:
-        self.rt.apply_action(action)
-
-    def get_observation(self, physics=None, s=None) -> collections.OrderedDict:
-        s = s if s is not None else self.rt.snap()
+    def get_observation(self, physics=None, s: Snapshot | None = None) -> collections.OrderedDict:
+        s = s if s is not None else self.snapshot()
         return collections.OrderedDict(
             observation=self.view.observation(self.rt, self.start.binding, s),
             achieved_goal=self.encoding.achieved(s),
             desired_goal=self.desired.copy(),
         )
 
-    def get_reward(self, physics=None) -> float:
-        s = self.rt.snap()
+    def get_reward(self, physics=None, s: Snapshot | None = None) -> float:
+        s = s if s is not None else self.snapshot()
         return float(self.encoding.compute_reward(self.encoding.achieved(s), self.desired))
 
-    def compute_reward(self, achieved, desired, info=None):
-        return self.encoding.compute_reward(achieved, desired, info)
 
-
-class EvalTask(base.Task):
+class EvalTask(SceneTask):
     """A whole task: its init scene and goal layout; success is its goal formula under L."""
 
-    def __init__(self, checked, task_name: str, random=None):
-        super().__init__(random=random)
+    def __init__(self, checked: CheckedSpec, task_name: str, random=None):
+        super().__init__(SceneRuntime(checked, task_name), random=random)
         self.checked = checked
-        self.rt = SceneRuntime(checked, task_name)
         t = self.rt.task
         self.bodies = [o.name for o in t.objects if o.type != "gripper"]
         objs = self.rt.objs
         lits = []
         for f in t.goal:
-            full = {(p, a) for p, a, _ in F.needed_literals(f, set(), {}, objs, checked.domain)}
+            full = {(p, a) for p, a, _ in formulas.needed_literals(f, set(), {}, objs, checked.domain)}
             lits += [(p, a, True) for p, a in sorted(full)]
         self.goal_literals = list(dict.fromkeys(lits))
         self.encoding = GoalEncoding(checked.domain, self.goal_literals, self.rt.idx)
@@ -396,14 +383,8 @@ class EvalTask(base.Task):
         self.episode_steps = episode_steps(checked) * max(1, len(self.bodies)) * 3
         self.desired = np.zeros(self.goal_dim)
 
-    def action_spec(self, physics=None):
-        return ACTION_SPEC
-
-    @property
-    def physics(self):
-        return self.rt.physics
-
     def initialize_episode(self, physics=None) -> None:
+        self.state_changed()
         rng = np.random.default_rng(self.random.randint(2**31))
         pl = self.rt.sampler.sample_scene(rng)
         self.rt.sampler.apply(self.rt.physics, pl)
@@ -411,21 +392,15 @@ class EvalTask(base.Task):
         self.rt.sampler.settle(self.rt.physics)
         self.desired = self.encoding.sample_desired(self.rt.snap(), rng)
 
-    def before_step(self, action, physics=None) -> None:
-        self.rt.apply_action(action)
-
-    def get_observation(self, physics=None, s=None) -> collections.OrderedDict:
-        s = s if s is not None else self.rt.snap()
+    def get_observation(self, physics=None, s: Snapshot | None = None) -> collections.OrderedDict:
+        s = s if s is not None else self.snapshot()
         ents = [self.rt.idx.entity[n] for n in self.bodies]
         return collections.OrderedDict(
             observation=write_obs(s, ents, np.empty(self.obs_dim)),
             achieved_goal=self.encoding.achieved(s), desired_goal=self.desired.copy())
 
-    def get_reward(self, physics=None, s=None) -> float:
-        return 0.0 if self.rt.goal_holds(self.rt.state(s)) else -1.0
-
-    def compute_reward(self, achieved, desired, info=None):
-        return self.encoding.compute_reward(achieved, desired, info)
+    def get_reward(self, physics=None, s: Snapshot | None = None) -> float:
+        return 0.0 if self.rt.goal_holds(self.rt.state(s if s is not None else self.snapshot())) else -1.0
 
 
 class _Environment(control.Environment):
@@ -444,19 +419,8 @@ def environment(task: base.Task, time_limit_steps: int) -> control.Environment:
                         flat_observation=False)
 
 
-def task_classes(checked) -> dict[str, type]:
-    """One named Task class per operator (`ReachSkill`) and per task (`InTowerOfThreeTask`)."""
-    out: dict[str, type] = {}
-    for name in checked.domain.operators:
-        out[f"{name}Skill"] = type(f"{name}Skill", (SkillTask,), {
-            "__init__": lambda self, random=None, _n=name: SkillTask.__init__(self, checked, _n, random=random),
-            "__doc__": f"Skill task of operator {checked.domain.operators[name].signature()}."})
-    for name in checked.domain.tasks:
-        out[f"{name}Task"] = type(f"{name}Task", (EvalTask,), {
-            "__init__": lambda self, random=None, _n=name: EvalTask.__init__(self, checked, _n, random=random),
-            "__doc__": f"Evaluation task {name}."})
-    return out
-
-
-__all__ = ["SceneRuntime", "SkillTask", "frame_origin", "EvalTask", "SkillView", "SkillStart", "skill_starts", "task_classes",
+__all__ = ["SceneRuntime", "ScenePhysics", "SceneTask", "BareSceneTask", "SkillTask", "frame_origin", "EvalTask", "SkillView", "SkillStart",
            "environment", "effect_literals", "fluent_str", "episode_steps", "CONTROL_DT"]
+
+__getattr__ = moved(__name__, {"skill_starts": "sicdsl.planning.starts", "unfilled_context_slots": "sicdsl.planning.starts",
+                               "task_classes": "sicdsl.runtime.dmc"})

@@ -24,13 +24,23 @@ from typing import Callable, Literal, Protocol
 import numpy as np
 
 from compilers.dmc.encoding import GoalEncoding
-from compilers.dmc.tasks import EvalTask, SkillView, effect_literals, episode_steps, frame_origin
-from sicdsl.language import formulas as F
+from compilers.dmc.tasks import (
+    BareSceneTask,
+    EvalTask,
+    SceneRuntime,
+    SceneTask,
+    SkillView,
+    effect_literals,
+    episode_steps,
+    frame_origin,
+)
+from sicdsl.checked import CheckedSpec
+from sicdsl.language import formulas
 from sicdsl.language.formatter import format_formula
+from sicdsl.language.formulas import action_str
 from sicdsl.planning import PlanningError, plan_task
 
-
-REPLANS_PER_BODY = 3  # default re-plan budget per body of the task (6 for InTowerOfTwo, 12 for InTwoTower)
+REPLANS_PER_BODY = 3  # default re-plan budget per body of the task: every body adds subgoals that can fail
 
 
 class Skill(Protocol):
@@ -61,10 +71,6 @@ class EpisodeResult:
         return asdict(self)
 
 
-def _lit(lit: F.GroundLiteral) -> str:
-    return F.literal_str(lit)
-
-
 StopRule = Literal["goal", "effects"]
 
 
@@ -73,19 +79,21 @@ class SkillRunner:
 
     A skill stops early at its `stop` rule: "goal" (default) once it reaches the goal it was asked for, within
     the tolerance its training reward used, which is never looser than its effects; "effects" as soon as
-    its effect fluents hold. The stricter rule hands the next skill the states it was trained from (a Reach
-    stopped at the 7.5 cm edge of close_to leaves LiftUp a gripper farther off than any it learned from).
-    After that the skill keeps control until its effects have held over `hold_steps` consecutive steps of
-    its own actions (default: the settle window), then the runner holds still, lets the scene settle and
-    requires the effects over the settle window. (Taking over the instant StackOn let go left the gripper
-    hovering against the cube; `hold_steps=1` is that old behaviour, see BENCHMARKS.md.) Success is judged
-    by the effect fluents after settling, also when the budget runs out.
+    its effect fluents hold. The stricter rule hands the next skill states like those it was trained from
+    (a skill stopped at the edge of its effect's threshold leaves the next one a state at the edge of its
+    initial set). After that the skill keeps control until its effects have held over `hold_steps`
+    consecutive steps of its own actions (default: the settle window), so that it can finish the motion it
+    is in (let go, move clear), then the runner holds still, lets the scene settle and requires the effects
+    over the settle window; `hold_steps=1` hands over at once. Success is judged by the effect fluents after
+    settling, also when the budget runs out. Every step goes through the scene Task's hooks, as in training.
     """
 
-    def __init__(self, checked, rt, settle_window: int | None = None, frame_hook: Callable[[object], None] | None = None,
-                 stop: StopRule = "goal", hold_steps: int | None = None,
+    def __init__(self, checked: CheckedSpec, scene: SceneTask | SceneRuntime, settle_window: int | None = None,
+                 frame_hook: Callable[[object], None] | None = None, stop: StopRule = "goal", hold_steps: int | None = None,
                  start_hook: Callable[[tuple[str, ...]], None] | None = None):
-        self.checked, self.domain, self.rt = checked, checked.domain, rt
+        # every step goes through a Task's hooks, as in training: a bare scene gets the base Task around it
+        self.task = scene if isinstance(scene, SceneTask) else BareSceneTask(scene)
+        self.checked, self.domain, self.rt = checked, checked.domain, self.task.rt
         self.start_hook = start_hook  # called with the ground action before its skill acts (hand-off recording)
         self.stop = stop
         self.settle_window = settle_window if settle_window is not None else int(checked.setting("settle_steps", 10))
@@ -95,15 +103,14 @@ class SkillRunner:
         self.env_steps = 0
 
     def _step(self, action: np.ndarray) -> None:
-        self.rt.apply_action(action)
-        self.rt.step_physics()
+        self.task.step(action)
         self.env_steps += 1
         if self.frame_hook is not None:
             self.frame_hook(self.rt.physics)
 
-    def missing(self, lits: list[F.GroundLiteral], s=None) -> list[F.GroundLiteral]:
+    def missing(self, lits: list[formulas.GroundLiteral], s=None) -> list[formulas.GroundLiteral]:
         """The literals of `lits` that do not hold now (in snapshot `s` when given)."""
-        return F.unmet(lits, self.rt.state(s))
+        return formulas.unmet(lits, self.rt.state(s))
 
     def settle(self, grip_cmd: float) -> None:
         hold = np.array([0.0, 0.0, 0.0, grip_cmd])
@@ -112,7 +119,7 @@ class SkillRunner:
             if np.abs(self.rt.physics.data.ptr.qvel).max() < 0.05:
                 break
 
-    def settled_hold(self, lits: list[F.GroundLiteral], grip_cmd: float) -> list[F.GroundLiteral]:
+    def settled_hold(self, lits: list[formulas.GroundLiteral], grip_cmd: float) -> list[formulas.GroundLiteral]:
         """Hold still until the scene settles, then require `lits` over the settle window; returns what failed."""
         self.settle(grip_cmd)
         hold = np.array([0.0, 0.0, 0.0, grip_cmd])
@@ -126,11 +133,14 @@ class SkillRunner:
     def run_skill(self, action: tuple[str, ...], policy: Skill, max_steps: int | None = None) -> SkillOutcome:
         """Run `action`'s skill for at most its budget T, stopping once its effects hold after settling."""
         op = self.domain.operators[action[0]]
-        binding = F.binding_of(op, action)
+        binding = formulas.binding_of(op, action)
         lits = effect_literals(op, binding)
         view = self.views[op.name]
         enc = GoalEncoding(self.domain, lits, self.rt.idx, origin=frame_origin(op, binding))
-        s = self.rt.snap()  # one snapshot per step serves the goal test, the effects and the next observation
+        # the caller may have set the scene's state: read it afresh; after that, the snapshot each step takes
+        # serves the goal test, the effects and the next observation
+        self.task.state_changed()
+        s = self.task.snapshot()
         desired = enc.nominal_desired(s)
         budget = episode_steps(self.checked, op)
         if max_steps is not None:
@@ -144,7 +154,7 @@ class SkillRunner:
             grip_cmd = float(np.clip(a[3], -1, 1))
             self._step(a)
             steps += 1
-            s = self.rt.snap()
+            s = self.task.snapshot()
             if not held and self.stop == "goal" and not bool(enc.success(enc.achieved(s), desired)):
                 continue
             missing = self.missing(lits, s)
@@ -160,13 +170,13 @@ class SkillRunner:
             missing = self.settled_hold(lits, grip_cmd)
             if not missing:
                 return SkillOutcome(list(action), True, steps)
-        return SkillOutcome(list(action), False, steps, [_lit(m) for m in missing])
+        return SkillOutcome(list(action), False, steps, [formulas.literal_str(m) for m in missing])
 
 
 class Executor:
     """Runs one task with a skill per operator."""
 
-    def __init__(self, checked, task_name: str, skills: dict[str, Skill], mode: Literal["open", "closed"] = "closed",
+    def __init__(self, checked: CheckedSpec, task_name: str, skills: dict[str, Skill], mode: Literal["open", "closed"] = "closed",
                  max_replans: int | None = None, step_budget: int | None = None, settle_window: int | None = None,
                  frame_hook: Callable[[object], None] | None = None, log: Callable[[str], None] | None = None,
                  stop_on_repeat: bool = True, stop: StopRule = "goal", hold_steps: int | None = None,
@@ -182,7 +192,7 @@ class Executor:
         n_bodies = len(self.task.bodies)
         # both budgets grow with the task: every body adds subgoals, and so places where a skill can fail
         self.max_replans = max_replans if max_replans is not None else REPLANS_PER_BODY * n_bodies
-        self.runner = SkillRunner(checked, self.rt, settle_window, frame_hook, stop=stop, hold_steps=hold_steps,
+        self.runner = SkillRunner(checked, self.task, settle_window, frame_hook, stop=stop, hold_steps=hold_steps,
                                   start_hook=start_hook)
         self.step_budget = step_budget or 3 * episode_steps(checked) * 3 * n_bodies
         self.log = log or (lambda s: None)
@@ -196,7 +206,7 @@ class Executor:
         return self.runner.run_skill(action, self.skills[action[0]], max_steps=self.step_budget - self.env_steps)
 
     # ---- plans -----------------------------------------------------------------
-    def _plan(self, state: set[F.Fact]) -> list[tuple[str, ...]]:
+    def _plan(self, state: set[formulas.Fact]) -> list[tuple[str, ...]]:
         """Fast Downward's plan from `state`, memoised: the planner is deterministic, episodes of one task mostly
         start from the same symbolic state, and each call costs ~0.3 s of driver and translator start-up."""
         key = frozenset(state)
@@ -210,13 +220,13 @@ class Executor:
             raise got
         return list(got)
 
-    def _applicable(self, state: set[F.Fact]) -> list[tuple[str, ...]]:
+    def _applicable(self, state: set[formulas.Fact]) -> list[tuple[str, ...]]:
         """Every ground action applicable in `state`."""
         objs = self.rt.objs
-        return [a for op in self.domain.operators.values() for a in F.ground_actions(op, objs)
-                if F.applicable(op, F.binding_of(op, a), state, objs)]
+        return [a for op in self.domain.operators.values() for a in formulas.ground_actions(op, objs)
+                if formulas.applicable(op, formulas.binding_of(op, a), state, objs)]
 
-    def _plan_avoiding(self, state: set[F.Fact], banned: set[tuple[str, ...]]) -> list[tuple[str, ...]]:
+    def _plan_avoiding(self, state: set[formulas.Fact], banned: set[tuple[str, ...]]) -> list[tuple[str, ...]]:
         """The planner's plan from `state`, or, if it starts with a `banned` action (one that failed twice from
         this state), the shortest plan that starts with another applicable action; PlanningError if none."""
         plan = self._plan(state)
@@ -228,7 +238,7 @@ class Executor:
                 continue
             op = self.domain.operators[b[0]]
             try:
-                rest = self._plan(F.apply(op, F.binding_of(op, b), state, self.rt.objs))
+                rest = self._plan(formulas.apply(op, formulas.binding_of(op, b), state, self.rt.objs))
             except PlanningError:
                 continue
             if best is None or 1 + len(rest) < len(best):
@@ -237,22 +247,22 @@ class Executor:
             raise PlanningError("every plan starts with an action that failed twice from this state")
         return best
 
-    def _still_valid(self, plan: list[tuple[str, ...]], state: set[F.Fact]) -> str | None:
+    def _still_valid(self, plan: list[tuple[str, ...]], state: set[formulas.Fact]) -> str | None:
         """None if `plan` applies from `state` and reaches the goal; else why not."""
         objs = self.rt.objs
         s = set(state)
         for a in plan:
             op = self.domain.operators[a[0]]
-            b = F.binding_of(op, a)
-            if not F.applicable(op, b, s, objs):
-                return f"{a[0]}({', '.join(a[1:])}) no longer applies"
-            s = F.apply(op, b, s, objs)
+            b = formulas.binding_of(op, a)
+            if not formulas.applicable(op, b, s, objs):
+                return f"{action_str(a)} no longer applies"
+            s = formulas.apply(op, b, s, objs)
         if not self.rt.goal_holds(s):
             return "the rest of the plan no longer reaches the goal"
         return None
 
     def run(self, seed: int) -> EpisodeResult:
-        self.task._random = np.random.RandomState(seed)
+        self.task.reseed(seed)
         self.task.initialize_episode()
         self.runner.env_steps = 0
         if self.runner.frame_hook is not None:
@@ -266,19 +276,19 @@ class Executor:
         except PlanningError as e:
             return EpisodeResult(self.rt.task.name, seed, False, [], [], [], f"no plan from the initial state: {e}", 0, 0)
         first_plan = [list(a) for a in plan]
-        self.log("plan: " + ", ".join(f"{a[0]}({', '.join(a[1:])})" for a in plan))
+        self.log("plan: " + ", ".join(map(action_str, plan)))
         completed = 0
         goal_settled = False
         goal_facts = self._goal_facts()
         failed_from: set = set()
         banned: dict[frozenset, set[tuple[str, ...]]] = {}  # symbolic state -> actions that failed twice from it
-        achieved_goals: set[F.Fact] = goal_facts & state  # goals that hold: undoing one is a reason to re-plan
+        achieved_goals: set[formulas.Fact] = goal_facts & state  # goals that hold: undoing one is a reason to re-plan
         i = 0
         while i < len(plan):
             a = plan[i]
             out = self.run_skill(a)
             outcomes.append(out)
-            self.log(f"  {a[0]}({', '.join(a[1:])}): {'ok' if out.success else 'FAILED, missing ' + ', '.join(out.missing)} "
+            self.log(f"  {action_str(a)}: {'ok' if out.success else 'FAILED, missing ' + ', '.join(out.missing)} "
                      f"in {out.steps} steps")
             completed += out.success
             if self.env_steps >= self.step_budget:
@@ -286,27 +296,27 @@ class Executor:
                 break
             fallen = self.rt.off_table()
             if fallen:  # no skill can bring it back: name the cause instead of trying on
-                failure = f"{', '.join(fallen)} fell off the table during {a[0]}({', '.join(a[1:])})"
+                failure = f"{', '.join(fallen)} fell off the table during {action_str(a)}"
                 break
             if self.mode == "open":
                 if not out.success:
-                    failure = f"skill {a[0]}({', '.join(a[1:])}) did not achieve {', '.join(out.missing)}"
+                    failure = f"skill {action_str(a)} did not achieve {', '.join(out.missing)}"
                     break
                 i += 1
                 continue
             # closed loop: compare what is observed with what the plan expects
             state = self.rt.state()
             if out.success:  # its goal effects held after settling, whatever the state is now
-                b = F.binding_of(self.domain.operators[a[0]], a)
+                b = formulas.binding_of(self.domain.operators[a[0]], a)
                 achieved_goals |= {(p, x) for p, x, pos in effect_literals(self.domain.operators[a[0]], b)
                                    if pos and (p, x) in goal_facts}
             undone = sorted(achieved_goals - state)
             achieved_goals |= goal_facts & state
             why = None
             if not out.success:
-                why = f"{a[0]}({', '.join(a[1:])}) missed {', '.join(out.missing)}"
+                why = f"{action_str(a)} missed {', '.join(out.missing)}"
             elif undone:
-                why = "goal undone: " + ", ".join(f"{p}({', '.join(x)})" for p, x in undone)
+                why = "goal undone: " + ", ".join(formulas.fact_str(f) for f in undone)
             rest = plan[i + 1:]
             invalid = self._still_valid(rest, state)
             if not rest and self.rt.goal_holds(state):
@@ -328,7 +338,7 @@ class Executor:
                 key = (tuple(a), frozenset(state))
                 if key in failed_from:  # the same skill from the same symbolic state: it would fail again
                     banned.setdefault(key[1], set()).add(key[0])
-                    twice = f"skill {a[0]}({', '.join(a[1:])}) did not achieve {', '.join(out.missing)}, twice from the same observed state"
+                    twice = f"skill {action_str(a)} did not achieve {', '.join(out.missing)}, twice from the same observed state"
                     why = twice
                 failed_from.add(key)
             try:
@@ -337,14 +347,14 @@ class Executor:
                 if twice is not None:
                     failure = f"{twice}, and no plan starts otherwise"
                     break
-                observed = sorted(f"{p}({', '.join(x)})" for p, x in state
+                observed = sorted(formulas.fact_str((p, x)) for p, x in state
                                   if p in self.domain.predicates and not self.domain.predicates[p].symbolic)
-                failure = (f"no plan from the observed state after {a[0]}({', '.join(a[1:])})"
+                failure = (f"no plan from the observed state after {action_str(a)}"
                            f" ({why or invalid}); observed: {', '.join(observed)}")
                 break
             replans.append({"after": list(a), "reason": why or invalid, "env_steps": self.env_steps,
                             "new_plan": [list(x) for x in plan]})
-            self.log(f"  re-plan ({why or invalid}): " + ", ".join(f"{x[0]}({', '.join(x[1:])})" for x in plan))
+            self.log(f"  re-plan ({why or invalid}): " + ", ".join(map(action_str, plan)))
             achieved_goals = goal_facts & state  # the new plan starts from what is observed
             i = 0
         success = False
@@ -356,8 +366,8 @@ class Executor:
         completed = len(first_plan) if success else min(completed, len(first_plan))
         return EpisodeResult(self.rt.task.name, seed, success, first_plan, outcomes, replans, failure, self.env_steps, completed)
 
-    def _goal_facts(self) -> set[F.Fact]:
-        lits = [lit for f in self.rt.task.goal for lit in F.needed_literals(f, set(), {}, self.rt.objs, self.domain)]
+    def _goal_facts(self) -> set[formulas.Fact]:
+        lits = [lit for f in self.rt.task.goal for lit in formulas.needed_literals(f, set(), {}, self.rt.objs, self.domain)]
         return {(p, a) for p, a, _ in lits}
 
     def _goal_missing_after_settle(self) -> list[str]:
@@ -368,7 +378,7 @@ class Executor:
             r._step(hold)
             state = self.rt.state()
             if not self.rt.goal_holds(state):
-                return [format_formula(f) for f in self.rt.task.goal if not F.holds(f, state, {}, self.rt.objs)]
+                return [format_formula(f) for f in self.rt.task.goal if not formulas.holds(f, state, {}, self.rt.objs)]
         return []
 
 

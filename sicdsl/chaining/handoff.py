@@ -14,15 +14,18 @@ from typing import Callable, Literal
 from compilers.dmc.handoff import HandoffState, capture
 from compilers.dmc.tasks import effect_literals
 from sicdsl.chaining.executor import Executor
-from sicdsl.language import formulas as F
+from sicdsl.checked import CheckedSpec
+from sicdsl.language import formulas
 
 DEFAULT_FIRST_SEED = 100_000
 
 
-def collect_handoffs(checked, skills: dict, tasks: list[str], episodes: int, mode: Literal["open", "closed"] = "closed",
+def collect_handoffs(checked: CheckedSpec, skills: dict, tasks: list[str], episodes: int, mode: Literal["open", "closed"] = "closed",
                      first_seed: int = DEFAULT_FIRST_SEED, operators: list[str] | None = None,
-                     log: Callable[[str], None] | None = None, **executor_kw) -> tuple[list[HandoffState], dict]:
-    """(states, stats): the hand-off states of `episodes` chained episodes of each task."""
+                     log: Callable[[str], None] | None = None, on_episode: Callable[[], None] | None = None,
+                     **executor_kw) -> tuple[list[HandoffState], dict]:
+    """(states, stats): the hand-off states of `episodes` chained episodes of each task; `on_episode` is called
+    after each episode (a progress bar's update)."""
     d = checked.domain
     wanted = set(operators or d.operators)
     states: list[HandoffState] = []
@@ -38,11 +41,11 @@ def collect_handoffs(checked, skills: dict, tasks: list[str], episodes: int, mod
                 return
             rt = ex.rt
             state = rt.state()
-            b = F.binding_of(op, action)
-            if not F.applicable(op, b, state, rt.objs):
+            b = formulas.binding_of(op, action)
+            if not formulas.applicable(op, b, state, rt.objs):
                 stats["skipped_preconditions"][op.name] += 1
                 return
-            if not F.unmet(effect_literals(op, b), state):
+            if not formulas.unmet(effect_literals(op, b), state):
                 stats["skipped_effects_hold"][op.name] += 1
                 return
             states.append(capture(rt, action, f"{task} episode seed {where['episode']}, {ex.env_steps} env steps in"))
@@ -53,6 +56,8 @@ def collect_handoffs(checked, skills: dict, tasks: list[str], episodes: int, mod
         for k in range(episodes):
             where["episode"] = first_seed + k
             wins += ex.run(first_seed + k).success
+            if on_episode is not None:
+                on_episode()
         stats["episodes"][task] = episodes
         stats["success"][task] = wins / max(1, episodes)
         if log:

@@ -2,7 +2,7 @@
 
 They read the same skill observation and desired goal as learned skills, so
 the executor and the spec tests can chain them where no trained skill exists
-(executor tests, hand-off rates of issue 6). Layout of the observation:
+(executor tests, measured composability in spec tests). Layout of the observation:
 grip pos [0:3], grip vel [3:6], fingers [6:8], finger vels [8:10], then the
 first bound object: pos [10:13], rotation vector [13:16], velocity [16:19], ..., position relative to the
 grip [22:25].

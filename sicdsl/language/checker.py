@@ -1,19 +1,18 @@
 """Static checks of a resolved Domain: names, arity, types, bindings, groundings.
 
-`check_spec(path)` returns a `CheckedSpec` or raises `SpecError` carrying
-every error and warning found in one pass.
+`check_spec(path)` returns a `sicdsl.checked.CheckedSpec` or raises `SpecError`
+carrying every error and warning found in one pass.
 """
 
 from __future__ import annotations
 
-import hashlib
-from dataclasses import dataclass, field
 from itertools import product
 from pathlib import Path
 
-from sicdsl import ir
+from sicdsl import checked, ir
+from sicdsl.compat import REMOVED_IN, moved
 from sicdsl.diagnostics import Diagnostic, SpecError, did_you_mean
-from sicdsl.language import groundings as G
+from sicdsl.language import groundings
 from sicdsl.language.resolve import resolve
 
 # Attributes an expression may read, by the type of the object (T = body types).
@@ -35,32 +34,6 @@ SHAPES = ("box",)
 
 ENCODING_FIELDS = ("tol", "frame", "span", "spread", "ask")
 TRAIN_FROM = ("plans", "preconditions")  # where an operator's initial states come from
-
-
-@dataclass
-class CheckedSpec:
-    """A domain that passed the checker, with its warnings and source texts."""
-
-    domain: ir.Domain
-    warnings: list[Diagnostic] = field(default_factory=list)
-    sources: dict[str, str] = field(default_factory=dict)
-
-    @property
-    def path(self) -> str:
-        return self.domain.path
-
-    def spec_hash(self) -> str:
-        """Hash of the resolved domain's structure (spans, comments and file paths excluded:
-        the same spec checked from another directory or copied elsewhere hashes the same)."""
-        s = ir.structure(self.domain)
-        s.pop("path", None)
-        s.pop("files", None)
-        h = hashlib.sha256(repr(s).encode())
-        return h.hexdigest()[:16]
-
-    def setting(self, name: str, default: float) -> float:
-        p = self.domain.settings.get(name)
-        return default if p is None else float(G.const_value(p.value))
 
 
 class Checker:
@@ -122,7 +95,7 @@ class Checker:
                 self.err(f"unknown shape \"{v}\"; supported: {', '.join(SHAPES)}", p.span)
             return
         if want == NUM:
-            c = None if isinstance(v, str) else G.const_value(v)
+            c = None if isinstance(v, str) else groundings.const_value(v)
             if c is None:
                 self.err(f"`{p.name}` must be a number", getattr(v, "span", p.span))
             elif p.name in ("half_size", "mass") and c <= 0:
@@ -131,16 +104,16 @@ class Checker:
                 self.err("`friction` must not be negative", v.span)
             return
         if want == VEC:
-            if not isinstance(v, ir.Vec) or any(G.const_value(x) is None for x in v.items):
+            if not isinstance(v, ir.Vec) or any(groundings.const_value(x) is None for x in v.items):
                 self.err(f"`{p.name}` must be a tuple of numbers, e.g. (0.8, 0.2, 0.2, 1)", getattr(v, "span", p.span))
-            elif p.name == "color" and (len(v.items) not in (3, 4) or not all(0 <= G.const_value(x) <= 1 for x in v.items)):
+            elif p.name == "color" and (len(v.items) not in (3, 4) or not all(0 <= groundings.const_value(x) <= 1 for x in v.items)):
                 self.err("`color` is (r, g, b) or (r, g, b, a) with each in [0, 1]", v.span)
 
     def check_settings(self):
         for p in self.d.settings.values():
             if p.name not in SETTINGS:
                 self.err(f"unknown setting `{p.name}`{did_you_mean(p.name, SETTINGS)}", p.span, f"settings: {', '.join(SETTINGS)}")
-            elif isinstance(p.value, str) or G.const_value(p.value) is None:
+            elif isinstance(p.value, str) or groundings.const_value(p.value) is None:
                 self.err(f"setting `{p.name}` must be a number", p.span)
 
     # ---- grounding expressions ------------------------------------------------
@@ -199,11 +172,13 @@ class Checker:
                 if t not in ok or (t == ANYT and k != "body_or_any"):
                     self.err(f"argument of `{e.func}` must be {'a position or an object' if k == 'point' else 'a body' if k.startswith('body') else 'a ' + k}, not {'`' + a.id + '`' if t == ANYT else 'a ' + t}", a.span)
                 elif k == "point" and t == BODY and isinstance(a, ir.Attr):
-                    self.err(f"`{G.term_text(a, {})}` is a body part; use a position such as `.pos`", a.span)
+                    self.err(f"`{groundings.term_text(a, {})}` is a body part; use a position such as `.pos`", a.span)
             return result
         if isinstance(e, (ir.BinOp, ir.Neg)):
             parts = [e.left, e.right] if isinstance(e, ir.BinOp) else [e.operand]
-            ts = [self.expr_type(x, env) for x in parts]
+            ts = []
+            for x in parts:  # a loop, not a comprehension: one Python frame per level of nesting
+                ts.append(self.expr_type(x, env))
             if None in ts:
                 return None
             if any(t not in (NUM, VEC) for t in ts):
@@ -255,9 +230,9 @@ class Checker:
                 if prm.name not in used:
                     self.warn(f"parameter `{prm.name}` of `{p.name}` is not used by its grounding", prm.span)
             if len(self.errors()) == before:
-                cs = G.constraints(p.grounding)
+                cs = groundings.constraints(p.grounding)
                 if cs is not None:
-                    why = G.never_holds(cs)
+                    why = groundings.never_holds(cs)
                     if why:
                         self.err(f"the grounding of `{p.name}` can never hold: {why}", p.grounding.span)
             for e in p.encoding:
@@ -268,34 +243,34 @@ class Checker:
                              "ask (the height or value a chain asks the skill for)")
                 elif e.name == "frame" and e.value not in ("relative", "absolute"):
                     self.err("`frame` is \"relative\" or \"absolute\"", e.span)
-                elif e.name in ("tol", "span") and (isinstance(e.value, str) or (G.const_value(e.value) or 0) <= 0):
+                elif e.name in ("tol", "span") and (isinstance(e.value, str) or (groundings.const_value(e.value) or 0) <= 0):
                     self.err(f"`{e.name}` must be a positive length", e.span)
-                elif e.name == "spread" and (isinstance(e.value, str) or G.const_value(e.value) is None
-                                             or G.const_value(e.value) < 0):
+                elif e.name == "spread" and (isinstance(e.value, str) or groundings.const_value(e.value) is None
+                                             or groundings.const_value(e.value) < 0):
                     self.err("`spread` must be a length of zero or more", e.span)
                 elif e.name == "ask":
                     self.check_ask(p, e)
 
     def check_ask(self, p: ir.Predicate, e: ir.Prop) -> None:
         """`ask` names a point of the goal set of the predicate's one height or scalar condition."""
-        v = None if isinstance(e.value, str) else G.const_value(e.value)
+        v = None if isinstance(e.value, str) else groundings.const_value(e.value)
         if v is None:
             self.err("`ask` must be a constant (a height or a value)", e.span)
             return
-        cs = G.constraints(p.grounding) if p.grounding is not None else None
-        ones = [c for c in cs or [] if isinstance(c, (G.Height, G.Scalar))]
+        cs = groundings.constraints(p.grounding) if p.grounding is not None else None
+        ones = [c for c in cs or [] if isinstance(c, (groundings.Height, groundings.Scalar))]
         if len(ones) != 1:
             self.err(f"`ask` needs a grounding with exactly one height or scalar condition; `{p.name}`'s has "
                      f"{len(ones)}", e.span)
             return
-        num = lambda name: next((G.const_value(q.value) for q in p.encoding  # noqa: E731
+        num = lambda name: next((groundings.const_value(q.value) for q in p.encoding  # noqa: E731
                                  if q.name == name and not isinstance(q.value, str)), None)
         c = ones[0]
         half = None  # as the encoding does: never ask a body's point below where it rests on the table
-        if isinstance(c, G.Height):
+        if isinstance(c, groundings.Height):
             t = self.d.types.get(next((q.type for q in p.params if q.name == c.p.var), ""))
-            half = next((G.const_value(q.value) for q in (t.props if t else []) if q.name == "half_size"), None)
-        lo, hi = G.desired_range(c, num("tol"), num("span"), half)
+            half = next((groundings.const_value(q.value) for q in (t.props if t else []) if q.name == "half_size"), None)
+        lo, hi = groundings.desired_range(c, num("tol"), num("span"), half)
         if not lo - 1e-9 <= v <= hi + 1e-9:
             self.err(f"`ask` {v:g} m is outside the goal set `{p.name}`'s skills are trained on, [{lo:g} m, {hi:g} m] "
                      "(the condition shrunk by its tol, with its span above a threshold)", e.span)
@@ -311,12 +286,12 @@ class Checker:
                      f"({', '.join(p.name + ': ' + p.type for p in pred.params)}), got {len(a.args)}", a.span)
             return False
         ok = True
-        for arg, sp, prm in zip(a.args, a.arg_spans or [a.span] * len(a.args), pred.params):
+        for arg, span, prm in zip(a.args, a.arg_spans or [a.span] * len(a.args), pred.params):
             if arg not in env:
-                self.err(f"`{arg}` is not bound {where}{did_you_mean(arg, list(env))}", sp)
+                self.err(f"`{arg}` is not bound {where}{did_you_mean(arg, list(env))}", span)
                 ok = False
             elif env[arg] != prm.type:
-                self.err(f"`{arg}` is a {env[arg]}, but `{a.pred}` expects a {prm.type} for `{prm.name}`", sp)
+                self.err(f"`{arg}` is a {env[arg]}, but `{a.pred}` expects a {prm.type} for `{prm.name}`", span)
                 ok = False
         return ok
 
@@ -417,11 +392,11 @@ class Checker:
             self.err(f"`frame: {var}.{attr}`: only `{var}.goal` can be a frame (a point that does not move while the skill "
                      "acts, so that positions relative to it still tell where things are)", span)
 
-    def ground_constraints(self, atom: ir.Atom) -> list[G.Constraint] | None:
+    def ground_constraints(self, atom: ir.Atom) -> list[groundings.Constraint] | None:
         pred = self.d.predicates.get(atom.pred)
         if pred is None or pred.grounding is None or len(pred.params) != len(atom.args):
             return None
-        return G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, atom.args)})
+        return groundings.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, atom.args)})
 
     def check_mutex(self, op: ir.Operator, env: dict[str, str]):
         """Warn where an operator adds a literal whose grounding excludes another it does not delete."""
@@ -441,10 +416,10 @@ class Checker:
                 for args in product(*choices):
                     if (q.name, args) == (lit.atom.pred, tuple(lit.atom.args)) or (q.name, args) in deleted or (q.name, args) in pre_neg:
                         continue
-                    other = G.constraints(q.grounding, dict(zip([p.name for p in q.params], args)))
+                    other = groundings.constraints(q.grounding, dict(zip([p.name for p in q.params], args)))
                     if not other:
                         continue
-                    pair = G.mutually_exclusive(mine, other)
+                    pair = groundings.mutually_exclusive(mine, other)
                     if pair:
                         qa = f"{q.name}({', '.join(args)})"
                         self.warn(f"`{op.name}` adds `{lit.atom}` but does not delete `{qa}`, and their groundings exclude each other "
@@ -526,7 +501,7 @@ class Checker:
                     if need(s.base, s.base_span, "body") and s.base not in goals:
                         self.err(f"the goal of `{s.obj}` is placed relative to `{s.base}`, whose goal is set later or not at all", s.base_span,
                                  "set the base's goal first, as in `a on table within (...)` then `b = a + (0, 0, 5 cm)`")
-                    if len(s.offset.items) != 3 or any(G.const_value(x) is None for x in s.offset.items):
+                    if len(s.offset.items) != 3 or any(groundings.const_value(x) is None for x in s.offset.items):
                         self.err("a goal offset is a vector of three numbers", s.offset.span)
             for f in t.facts:
                 if self.check_atom(f, env, where) and not self.d.predicates[f.pred].symbolic:
@@ -550,7 +525,7 @@ class Checker:
         if len(box.ranges) != dims:
             self.err(f"this region needs {dims} ranges ({'x, y' if dims == 2 else 'x, y, z'}), got {len(box.ranges)}", box.span)
         for r in box.ranges:
-            c, h = G.const_value(r.center), G.const_value(r.half)
+            c, h = groundings.const_value(r.center), groundings.const_value(r.half)
             if c is None or h is None:
                 self.err("a range is `centre +- half-width` with numbers", r.span)
             elif h < 0:
@@ -559,14 +534,12 @@ class Checker:
     def check_length(self, e, what: str):
         if e is None:
             return
-        v = G.const_value(e)
+        v = groundings.const_value(e)
         if v is None or v < 0:
             self.err(f"`{what}` must be a non-negative length", e.span)
 
     # ---- spec tests ------------------------------------------------------------
     def check_tests(self):
-        from sicdsl.spectest import model as M
-
         d = self.d
         ops, tasks = d.operators, d.tasks
 
@@ -578,29 +551,29 @@ class Checker:
 
         for t in d.tests.values():
             for c in t.checks:
-                if isinstance(c, M.PlanCheck):
+                if isinstance(c, ir.PlanCheck):
                     if need(tasks, c.task, "task", c.span):
                         objs = {o.name for o in tasks[c.task].objects}
                         for a in c.starts + c.contains:
                             if need(ops, a.pred, "operator", a.span):
                                 if len(a.args) != len(ops[a.pred].params):
                                     self.err(f"`{a.pred}` takes {len(ops[a.pred].params)} arguments, got {len(a.args)}", a.span)
-                                for x, sp in zip(a.args, a.arg_spans):
+                                for x, span in zip(a.args, a.arg_spans):
                                     if x not in objs:
-                                        self.err(f"`{x}` is not an object of task `{c.task}`{did_you_mean(x, objs)}", sp)
+                                        self.err(f"`{x}` is not an object of task `{c.task}`{did_you_mean(x, objs)}", span)
                     if c.none and (c.length is not None or c.starts or c.contains):
                         self.err("`none` (no plan) cannot be combined with length, starts or contains", c.span)
-                elif isinstance(c, M.SceneBlock):
+                elif isinstance(c, ir.SceneBlock):
                     if not need(tasks, c.task, "task", c.span):
                         continue
                     env = {o.name: o.type for o in tasks[c.task].objects}
                     for s in c.config:
-                        if isinstance(s, (M.Place, M.GoalAt)):
+                        if isinstance(s, (ir.Place, ir.GoalAt)):
                             need(env, s.obj, "object", s.span, f" in task `{c.task}`")
-                            if len(s.pos.items) != 3 or any(G.const_value(x) is None for x in s.pos.items):
+                            if len(s.pos.items) != 3 or any(groundings.const_value(x) is None for x in s.pos.items):
                                 self.err("a position is a vector of three numbers", s.pos.span)
-                        elif isinstance(s, M.Opening):
-                            v = G.const_value(s.value)
+                        elif isinstance(s, ir.Opening):
+                            v = groundings.const_value(s.value)
                             if v is None or v < 0:
                                 self.err("`opening` is a non-negative length", s.span)
                         else:
@@ -612,22 +585,42 @@ class Checker:
                                         self.err(f"`{obj}.{part}` is not a body part; the gripper has palm, left_finger, right_finger", s.span)
                     for h in c.checks:
                         self.check_atom(h.literal.atom, env, f"in task `{c.task}` (objects: {', '.join(env)})")
-                elif isinstance(c, (M.SamplingCheck, M.SkillCheck)):
+                elif isinstance(c, (ir.SamplingCheck, ir.SkillCheck)):
                     need(ops, c.operator, "operator", c.span)
-                elif isinstance(c, M.ComposeCheck):
+                elif isinstance(c, ir.ComposeCheck):
                     need(tasks, c.task, "task", c.span)
                     if c.skills not in ("auto", "trained", "scripted"):
                         self.err(f"`skills {c.skills}`: choose trained, scripted or auto", c.span)
-                elif isinstance(c, M.HandoffCheck):
+                    if c.old_spelling is not None:
+                        self.deprecated(f"compose {c.task}: handoff", f"compose {c.task}: measured", c.old_spelling)
+                elif isinstance(c, ir.ChainCheck):
                     need(ops, c.first, "operator", c.span)
                     need(ops, c.second, "operator", c.span)
+                    if c.old_spelling is not None:
+                        self.deprecated(f"handoff {c.first} -> {c.second}", f"chain {c.first} -> {c.second}",
+                                        c.old_spelling)
                 if getattr(c, "episodes", 1) < 1:
                     self.err("`episodes` must be at least 1", c.span)
+
+    def deprecated(self, old: str, new: str, span: ir.Span) -> None:
+        """Warn about a deprecated spelling of a spec test (`handoff` for the composability checks)."""
+        self.warn(f"`{old}` is deprecated and goes in sicdsl {REMOVED_IN}: write `{new}` (`sicdsl fmt` rewrites it)",
+                  span, "a hand-off is now a start state recorded by `sicdsl handoff`; consecutive skills are "
+                  "checked by `chain A -> B`, along a plan by `compose T: measured`")
 
     def errors(self) -> list[Diagnostic]:
         return [d for d in self.diags if d.severity == "error"]
 
+    def check_not_empty(self) -> None:
+        """Warn about a spec with no definitions (an empty file, only comments, only settings): it checks, but
+        there is nothing to compile, plan or train, which is more likely a wrong file than the intent."""
+        d = self.d
+        if not (d.types or d.predicates or d.operators or d.tasks or d.tests):
+            self.warn("spec defines nothing: no types, predicates, operators, tasks or tests",
+                      ir.Span(path=d.path, line=1, col=1, end_line=1, end_col=1))
+
     def run(self) -> list[Diagnostic]:
+        self.check_not_empty()
         self.check_settings()
         self.check_types()
         self.check_predicates()
@@ -668,7 +661,7 @@ def check_domain(domain: ir.Domain) -> list[Diagnostic]:
     return Checker(domain).run()
 
 
-def check_spec(path: str | Path) -> CheckedSpec:
+def check_spec(path: str | Path) -> checked.CheckedSpec:
     """Parse, resolve and check; raise SpecError (with warnings too) if any error was found."""
     domain, diags, sources = resolve(path)
     if not any(d.severity == "error" for d in diags):
@@ -680,4 +673,8 @@ def check_spec(path: str | Path) -> CheckedSpec:
             pass
     if any(d.severity == "error" for d in diags):
         raise SpecError(diags, sources)
-    return CheckedSpec(domain=domain, warnings=diags, sources=sources)
+    return checked.CheckedSpec(domain=domain, warnings=diags, sources=sources)
+
+
+# `CheckedSpec` moved to the IR layer (`sicdsl.checked`); the old name resolves for one release, with a warning.
+__getattr__ = moved(__name__, {"CheckedSpec": "sicdsl.checked"})

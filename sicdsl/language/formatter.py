@@ -34,10 +34,10 @@ def format_expr(e, parent: int = 0, right: bool = False) -> str:
         s = e.id
     elif isinstance(e, ir.Attr):
         s = f"{format_expr(e.base, 9)}.{e.attr}"
-    elif isinstance(e, ir.Call):
-        s = f"{e.func}({', '.join(format_expr(a) for a in e.args)})"
+    elif isinstance(e, ir.Call):  # map, not a generator: no extra Python frame per level of nesting
+        s = f"{e.func}({', '.join(map(format_expr, e.args))})"
     elif isinstance(e, ir.Vec):
-        s = f"({', '.join(format_expr(a) for a in e.items)})"
+        s = f"({', '.join(map(format_expr, e.items))})"
     elif isinstance(e, ir.Neg):
         s = f"-{format_expr(e.operand, p)}"
     elif isinstance(e, ir.Not):
@@ -104,16 +104,16 @@ def _props(out: _Out, ind: int, props: list[ir.Prop]):
 
 def _list_clause(out: _Out, ind: int, head: str, items: list, fmt, spans: list[ir.Span]):
     one = f"{head}: " + ", ".join(fmt(it) for it in items)
-    lines = {ln for sp in spans for ln in range(sp.line, sp.end_line + 1)}
+    lines = {ln for span in spans for ln in range(span.line, span.end_line + 1)}
     # one line if it fits, has no comments inside, and was not written one item per line
-    written_on_one_line = len({sp.line for sp in spans}) <= 1
+    written_on_one_line = len({span.line for span in spans}) <= 1
     if len(one) + 2 * ind <= 80 and not (lines & out.comment_lines) and written_on_one_line:
         out.add(ind, one, spans[0], spans[-1].end_line)
         return
     pad = " " * (len(head) + 2)
-    for i, (it, sp) in enumerate(zip(items, spans)):
+    for i, (it, span) in enumerate(zip(items, spans)):
         sep = "," if i < len(items) - 1 else ""
-        out.add(ind, (f"{head}: " if i == 0 else pad) + fmt(it) + sep, sp)
+        out.add(ind, (f"{head}: " if i == 0 else pad) + fmt(it) + sep, span)
 
 
 def _object_groups(objs: list[ir.ObjectDecl]) -> list[list[ir.ObjectDecl]]:
@@ -190,14 +190,14 @@ def _emit_item(out: _Out, it):
         if it.training:
             out.add(1, "training", cs.get("training"))
         if it.objects:
-            sp = cs.get("objects")
-            out.add(1, "objects {", ir.Span(line=sp.line, end_line=sp.line) if sp else None)
+            span = cs.get("objects")
+            out.add(1, "objects {", ir.Span(line=span.line, end_line=span.line) if span else None)
             for g in _object_groups(it.objects):
                 out.add(2, f"{', '.join(o.name for o in g)}: {g[0].type}", g[0].span, g[-1].type_span.end_line)
-            out.add(1, "}", _closer(sp) if sp else None)
+            out.add(1, "}", _closer(span) if span else None)
         if it.init:
-            sp = cs.get("init")
-            out.add(1, "init {", ir.Span(line=sp.line, end_line=sp.line) if sp else None)
+            span = cs.get("init")
+            out.add(1, "init {", ir.Span(line=span.line, end_line=span.line) if span else None)
             for s in it.init:
                 if isinstance(s, ir.PlaceTable):
                     t = f"place {', '.join(s.objects)} on table within {_box(s.box)}"
@@ -208,10 +208,10 @@ def _emit_item(out: _Out, it):
                     if s.clearance is not None:
                         t += f" clearance {format_expr(s.clearance)}"
                 out.add(2, t, s.span)
-            out.add(1, "}", _closer(sp) if sp else None)
+            out.add(1, "}", _closer(span) if span else None)
         if it.layout:
-            sp = cs.get("layout")
-            out.add(1, "layout {", ir.Span(line=sp.line, end_line=sp.line) if sp else None)
+            span = cs.get("layout")
+            out.add(1, "layout {", ir.Span(line=span.line, end_line=span.line) if span else None)
             for s in it.layout:
                 if isinstance(s, ir.LayoutTable):
                     t = f"{s.obj} on table within {_box(s.box)}"
@@ -220,18 +220,18 @@ def _emit_item(out: _Out, it):
                 else:
                     t = f"separation {format_expr(s.value)}"
                 out.add(2, t, s.span)
-            out.add(1, "}", _closer(sp) if sp else None)
+            out.add(1, "}", _closer(span) if span else None)
         if "facts" in cs:
             out.add(1, "facts { " + ", ".join(str(a) for a in it.facts) + " }", cs.get("facts"))
         if it.goal:
             _list_clause(out, 1, "goal", it.goal, format_formula, [f.span for f in it.goal])
         if it.config:
-            sp = cs.get("config")
-            out.add(1, "config {", ir.Span(line=sp.line, end_line=sp.line) if sp else None)
+            span = cs.get("config")
+            out.add(1, "config {", ir.Span(line=span.line, end_line=span.line) if span else None)
             _props(out, 2, it.config)
-            out.add(1, "}", _closer(sp) if sp else None)
+            out.add(1, "}", _closer(span) if span else None)
         out.add(0, "}", _closer(it.span))
-    elif type(it).__name__ == "TestBlock":
+    elif isinstance(it, ir.TestBlock):
         _emit_test(out, it, mode)
     else:
         raise AssertionError(it)
@@ -241,12 +241,10 @@ def _pct(x: float) -> str:
     return f"{x * 100:g}%"
 
 
-def _emit_test(out: "_Out", t, mode: str) -> None:
-    from sicdsl.spectest import model as M
-
+def _emit_test(out: _Out, t: ir.TestBlock, mode: str) -> None:
     out.add(0, f"{mode}test {t.name} {{", ir.Span(line=t.span.line, end_line=t.span.line))
     for c in t.checks:
-        if isinstance(c, M.PlanCheck):
+        if isinstance(c, ir.PlanCheck):
             opts = []
             if c.none:
                 opts.append("none")
@@ -259,17 +257,17 @@ def _emit_test(out: "_Out", t, mode: str) -> None:
             if c.contains:
                 opts.append("contains " + " ".join(str(a) for a in c.contains))
             out.add(1, f"plan {c.task}: " + ", ".join(opts), c.span)
-        elif isinstance(c, M.SceneBlock):
+        elif isinstance(c, ir.SceneBlock):
             out.add(1, f"scene {c.task} {{", ir.Span(line=c.span.line, end_line=c.span.line))
             stmts = sorted(list(c.config) + list(c.checks), key=lambda x: (x.span.line, x.span.col))
             for s in stmts:
-                if isinstance(s, M.Place):
+                if isinstance(s, ir.Place):
                     txt = f"{s.obj} at {format_expr(s.pos)}"
-                elif isinstance(s, M.GoalAt):
+                elif isinstance(s, ir.GoalAt):
                     txt = f"goal {s.obj} at {format_expr(s.pos)}"
-                elif isinstance(s, M.Opening):
+                elif isinstance(s, ir.Opening):
                     txt = f"opening {format_expr(s.value)}"
-                elif isinstance(s, M.Touching):
+                elif isinstance(s, ir.Touching):
                     a = s.a + (f".{s.a_part}" if s.a_part else "")
                     b = s.b + (f".{s.b_part}" if s.b_part else "")
                     txt = f"touching {a}, {b}"
@@ -279,25 +277,25 @@ def _emit_test(out: "_Out", t, mode: str) -> None:
             out.add(1, "}", _closer(c.span))
         else:
             opts = []
-            if isinstance(c, M.ComposeCheck):
-                opts.append(("handoff >= " + _pct(c.rate)) if c.handoff else "static")
-                if c.handoff or c.episodes != M.ComposeCheck.model_fields["episodes"].default:
+            if isinstance(c, ir.ComposeCheck):
+                opts.append(("measured >= " + _pct(c.rate)) if c.measured else "static")  # never the old `handoff`
+                if c.measured or c.episodes != ir.ComposeCheck.model_fields["episodes"].default:
                     opts.append(f"episodes {c.episodes}")
                 if c.skills != "auto":
                     opts.append(f"skills {c.skills}")
                 head = f"compose {c.task}"
             else:
-                word = "rate" if isinstance(c, M.SamplingCheck) else "success"
+                word = "rate" if isinstance(c, ir.SamplingCheck) else "success"
                 opts.append(f"{word} >= {_pct(c.rate)}")
                 opts.append(f"episodes {c.episodes}")
-                head = {M.SamplingCheck: "sample", M.SkillCheck: "skill"}.get(type(c))
-                head = f"{head} {c.operator}" if head else f"handoff {c.first} -> {c.second}"
+                head = {ir.SamplingCheck: "sample", ir.SkillCheck: "skill"}.get(type(c))
+                head = f"{head} {c.operator}" if head else f"chain {c.first} -> {c.second}"  # never the old `handoff`
             out.add(1, f"{head}: " + ", ".join(opts), c.span)
     out.add(0, "}", _closer(t.span))
 
 
 def _multiline(it) -> bool:
-    return isinstance(it, (ir.Settings, ir.TypeDef, ir.Operator, ir.Task)) or type(it).__name__ == "TestBlock"
+    return isinstance(it, (ir.Settings, ir.TypeDef, ir.Operator, ir.Task, ir.TestBlock))
 
 
 def format_spec(spec: ir.SpecFile, source: str) -> str:

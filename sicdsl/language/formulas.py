@@ -142,6 +142,17 @@ def goal_literals(task: ir.Task, domain: ir.Domain, state: set[Fact]) -> list[Gr
     return out
 
 
+def fact_str(fact: Fact) -> str:
+    """`pred(a, b)`: how a ground fluent is printed everywhere."""
+    return f"{fact[0]}({', '.join(fact[1])})"
+
+
 def literal_str(lit: GroundLiteral) -> str:
-    s = f"{lit[0]}({', '.join(lit[1])})"
-    return s if lit[2] else f"not {s}"
+    """`pred(a, b)` or `not pred(a, b)`."""
+    text = fact_str((lit[0], lit[1]))
+    return text if lit[2] else f"not {text}"
+
+
+def action_str(action: tuple[str, ...] | list[str]) -> str:
+    """`Op(grip, a)`: how a ground action (operator name, then its arguments) is printed everywhere."""
+    return f"{action[0]}({', '.join(action[1:])})"

@@ -14,6 +14,7 @@ import math
 from dataclasses import dataclass, replace
 
 from sicdsl import ir
+from sicdsl.ir import const_value  # re-exported: groundings.const_value is ir.const_value
 
 INF = math.inf
 
@@ -161,23 +162,6 @@ def interval_of(op: str, c: float, const_on_right: bool) -> Interval | None:
         "<=": Interval(hi=c), "<": Interval(hi=c, hi_open=True),
         ">=": Interval(lo=c), ">": Interval(lo=c, lo_open=True), "==": Interval(c, c),
     }.get(op)
-
-
-def const_value(e) -> float | None:
-    """The value of a constant numeric expression, or None."""
-    if isinstance(e, ir.Num):
-        return e.value
-    if isinstance(e, ir.Neg):
-        v = const_value(e.operand)
-        return None if v is None else -v
-    if isinstance(e, ir.BinOp):
-        a, b = const_value(e.left), const_value(e.right)
-        if a is None or b is None:
-            return None
-        if e.op == "/" and b == 0:
-            return None
-        return {"+": a + b, "-": a - b, "*": a * b, "/": a / b if b else 0.0}[e.op]
-    return None
 
 
 def _point(e, sub: dict[str, str]) -> Point | None:

@@ -15,14 +15,12 @@ from dataclasses import dataclass
 from itertools import product
 
 from sicdsl import ir
-from sicdsl.language import groundings as G
-
-
+from sicdsl.language import groundings
 def _half_size(domain: ir.Domain, typ: str) -> float:
     t = domain.types.get(typ)
     for p in t.props if t else []:
         if p.name == "half_size":
-            return float(G.const_value(p.value))
+            return float(groundings.const_value(p.value))
     return 0.0
 
 
@@ -44,52 +42,52 @@ class SceneBounds:
             if isinstance(s, ir.PlaceTable):
                 for n in s.objects:
                     b.on_table[n] = _half_size(domain, types.get(n, ""))
-                    b.sep[n] = float(G.const_value(s.separation)) if s.separation is not None else 0.0
+                    b.sep[n] = float(groundings.const_value(s.separation)) if s.separation is not None else 0.0
             else:
-                b.clearance[s.obj] = float(G.const_value(s.clearance)) if s.clearance is not None else 0.0
+                b.clearance[s.obj] = float(groundings.const_value(s.clearance)) if s.clearance is not None else 0.0
                 if len(s.box.ranges) == 3:
-                    c, h = G.const_value(s.box.ranges[2].center), G.const_value(s.box.ranges[2].half)
+                    c, h = groundings.const_value(s.box.ranges[2].center), groundings.const_value(s.box.ranges[2].half)
                     b.zrange[s.obj] = (c - h, c + h)
-        sep = next((float(G.const_value(s.value)) for s in task.layout if isinstance(s, ir.LayoutSeparation)), 0.0)
+        sep = next((float(groundings.const_value(s.value)) for s in task.layout if isinstance(s, ir.LayoutSeparation)), 0.0)
         shift: dict[str, float] = {}
         for s in task.layout:
             if isinstance(s, ir.LayoutTable):
                 shift[s.obj] = 0.0
             elif isinstance(s, ir.LayoutOffset) and s.base in shift:
-                v = [G.const_value(x) or 0.0 for x in s.offset.items]
+                v = [groundings.const_value(x) or 0.0 for x in s.offset.items]
                 shift[s.obj] = shift[s.base] + (v[0] ** 2 + v[1] ** 2) ** 0.5
         for o, d in shift.items():
             b.goal_clear[o] = max(0.0, sep - d)
         return b
 
-    def distance(self, p: G.Point, q: G.Point) -> G.Interval:
+    def distance(self, p: groundings.Point, q: groundings.Point) -> groundings.Interval:
         if {p.attr, q.attr} == {"pos", "goal"} and p.var == q.var and p.var in self.on_table:
-            return G.Interval(lo=self.goal_clear.get(p.var, 0.0))
+            return groundings.Interval(lo=self.goal_clear.get(p.var, 0.0))
         if p.attr != "pos" or q.attr != "pos":
-            return G.Interval(lo=0.0)
+            return groundings.Interval(lo=0.0)
         for x, y in ((p.var, q.var), (q.var, p.var)):
             if x in self.clearance and y in self.on_table:
-                return G.Interval(lo=self.clearance[x])
+                return groundings.Interval(lo=self.clearance[x])
         if p.var in self.on_table and q.var in self.on_table and p.var != q.var:
-            return G.Interval(lo=min(self.sep[p.var], self.sep[q.var]))
+            return groundings.Interval(lo=min(self.sep[p.var], self.sep[q.var]))
         if p.var == q.var:
-            return G.Interval(0.0, 0.0)
-        return G.Interval(lo=0.0)
+            return groundings.Interval(0.0, 0.0)
+        return groundings.Interval(lo=0.0)
 
-    def height(self, p: G.Point) -> G.Interval:
+    def height(self, p: groundings.Point) -> groundings.Interval:
         if p.var in self.on_table:
             h = self.on_table[p.var]
             z = {"pos": h, "bottom": 0.0, "top": 2 * h}.get(p.attr)
             if z is not None:
-                return G.Interval(z, z)
+                return groundings.Interval(z, z)
         if p.var in self.zrange and p.attr == "pos":
-            return G.Interval(*self.zrange[p.var])
-        return G.Interval()
+            return groundings.Interval(*self.zrange[p.var])
+        return groundings.Interval()
 
-    def contact(self, a: G.Body, b: G.Body) -> bool | None:
+    def contact(self, a: groundings.Body, b: groundings.Body) -> bool | None:
         """Known truth of contact(a, b) at the start, or None."""
-        if G.TABLE in (a, b):
-            other = b if a == G.TABLE else a
+        if groundings.TABLE in (a, b):
+            other = b if a == groundings.TABLE else a
             if other.var in self.on_table:
                 return True
             if other.var in self.clearance and self.zrange.get(other.var, (0.0, 0.0))[0] > 0.05:
@@ -97,20 +95,20 @@ class SceneBounds:
             return None
         biggest = 2 * max(self.on_table.values(), default=0.0)
         for x, y in ((a, b), (b, a)):
-            if x.var in self.clearance and self.clearance[x.var] > biggest and (y == G.ANY or y.var in self.on_table):
+            if x.var in self.clearance and self.clearance[x.var] > biggest and (y == groundings.ANY or y.var in self.on_table):
                 return False
         if a.var in self.on_table and b.var in self.on_table and a.var != b.var:
             return False if self.sep[a.var] > self.on_table[a.var] + self.on_table[b.var] else None
         return None
 
-    def guaranteed(self, c: G.Constraint) -> bool:
+    def guaranteed(self, c: groundings.Constraint) -> bool:
         """Does every start the init scene can produce satisfy `c`?"""
-        if isinstance(c, G.Contact):
+        if isinstance(c, groundings.Contact):
             v = self.contact(c.a, c.b)
             return v is not None and v == c.positive
-        if isinstance(c, G.Distance):
+        if isinstance(c, groundings.Distance):
             iv = self.distance(c.a, c.b)
-        elif isinstance(c, G.Height):
+        elif isinstance(c, groundings.Height):
             iv = self.height(c.p)
         else:
             return False
@@ -118,12 +116,12 @@ class SceneBounds:
 
 
 def literal_guaranteed(domain: ir.Domain, bounds: SceneBounds, pred: ir.Predicate, args: tuple[str, ...], positive: bool) -> bool:
-    cs = G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, args)}) if pred.grounding else None
+    cs = groundings.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, args)}) if pred.grounding else None
     if not cs:
         return False
     if positive:
         return all(bounds.guaranteed(c) for c in cs)
-    return any((n := G.negate(c)) is not None and bounds.guaranteed(n) for c in cs)
+    return any((n := groundings.negate(c)) is not None and bounds.guaranteed(n) for c in cs)
 
 
 def nominal_facts(domain: ir.Domain, task: ir.Task) -> set[tuple[str, tuple[str, ...]]]:

@@ -3,6 +3,14 @@
 Syntax errors are collected per top-level item: the file is cut where a line
 starts with an item keyword, and each piece is parsed on its own, so one bad
 operator does not hide the errors of the next.
+
+Input limits: a spec file holds at most `MAX_FILE_BYTES` bytes of UTF-8, and an
+expression or formula nests at most `MAX_DEPTH` levels and has at most
+`MAX_TERMS` terms. The parser itself is iterative, but the passes over the IR
+(the Transformer, the checker, the formatter, hashing, the compilers) recurse
+along an expression, so these limits, checked on the parse tree before any of
+them runs, are what keeps a pathological spec from exhausting Python's stack;
+each gets a diagnostic of its own where the limit is crossed.
 """
 
 from __future__ import annotations
@@ -19,6 +27,10 @@ from sicdsl.diagnostics import Diagnostic, SpecError
 
 GRAMMAR = Path(__file__).with_name("sic.lark")
 
+MAX_FILE_BYTES = 1_000_000  # a spec is text a person writes; blocks.sic is about 6 kB
+MAX_DEPTH = 100  # levels of nesting of one expression or formula (see `_limit_diagnostics`)
+MAX_TERMS = 100  # numbers and names of one expression, atoms of one formula
+
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "kg": 1.0, "deg": 3.141592653589793 / 180.0, "rad": 1.0}
 ITEM_START = re.compile(r"^(domain|import|drop|settings|type|predicate|operator|task|test|replace|extend)\b", re.M)
 
@@ -27,15 +39,21 @@ TERMINAL_NAMES = {
     "NAME": "a name", "NUMBER": "a number", "INT": "an integer", "STRING": "a string",
     "LPAR": "'('", "RPAR": "')'", "LBRACE": "'{'", "RBRACE": "'}'", "COMMA": "','",
     "COLON": "':'", "DOT": "'.'", "EQUAL": "'='", "PLUS": "'+'", "MINUS": "'-'",
-    "STAR": "'*'", "SLASH": "'/'", "COMP": "a comparison", "PM": "'+-'", "__ANON_0": "':='",
+    "STAR": "'*'", "SLASH": "'/'", "COMP": "a comparison", "PM": "'+-'",
     "$END": "end of file",
 }
+# Readable names for anonymous terminals (Lark numbers them `__ANON_n` in grammar order), by their text;
+# other anonymous terminals are left out of "expected ..." lists.
+ANONYMOUS_NAMES = {":=": "':='"}
+# Keywords of deprecated spellings (`handoff A -> B`, `compose T: handoff`): they parse, with a warning from the
+# checker, but "expected ..." lists offer the new spellings only.
+DEPRECATED_TERMINALS = frozenset({"HANDOFF"})
 
 
 @lru_cache(maxsize=1)
 def lark_parser() -> Lark:
-    return Lark(
-        GRAMMAR.read_text(),
+    return Lark.open(
+        str(GRAMMAR),  # opened by path, so that its `%import .spectests` is found next to it
         parser="lalr",
         propagate_positions=True,
         maybe_placeholders=True,
@@ -81,7 +99,9 @@ class ToIR(Transformer):
         return self._node(tree)
 
     def _node(self, t: Tree):
-        kids = [self._node(c) if isinstance(c, Tree) else c for c in t.children]
+        kids = []
+        for c in t.children:  # a loop, not a comprehension: one Python frame per tree level, not two
+            kids.append(self._node(c) if isinstance(c, Tree) else c)
         f = getattr(self, t.data, None)
         if f is None:
             return Tree(t.data, kids, t.meta)
@@ -90,52 +110,52 @@ class ToIR(Transformer):
         except Exception as e:  # reported by parse_text, as Lark's own transform would
             raise VisitError(t.data, t, e) from e
 
-    def sp(self, meta) -> ir.Span:
+    def span_of(self, meta) -> ir.Span:
         return _span(self.path, meta)
 
-    def tsp(self, tok: Token) -> ir.Span:
+    def token_span(self, tok: Token) -> ir.Span:
         return _span(self.path, tok)
 
     # -- expressions
     def number(self, meta, c):
         value, unit = parse_number(str(c[0]))
-        return ir.Num(value=value, unit=unit, text=" ".join(str(c[0]).split()), span=self.sp(meta))
+        return ir.Num(value=value, unit=unit, text=" ".join(str(c[0]).split()), span=self.span_of(meta))
 
     def name(self, meta, c):
-        return ir.Name(id=str(c[0]), span=self.sp(meta))
+        return ir.Name(id=str(c[0]), span=self.span_of(meta))
 
     def attr(self, meta, c):
-        return ir.Attr(base=c[0], attr=str(c[1]), span=self.sp(meta))
+        return ir.Attr(base=c[0], attr=str(c[1]), span=self.span_of(meta))
 
     def call(self, meta, c):
         args = [a for a in c[1:] if a is not None]
-        return ir.Call(func=str(c[0]), args=args, span=self.sp(meta))
+        return ir.Call(func=str(c[0]), args=args, span=self.span_of(meta))
 
     def vector(self, meta, c):
-        return ir.Vec(items=list(c), span=self.sp(meta))
+        return ir.Vec(items=list(c), span=self.span_of(meta))
 
     def _bin(op):  # noqa: N805 - factory for the four arithmetic rules
         def rule(self, meta, c):
-            return ir.BinOp(op=op, left=c[0], right=c[1], span=self.sp(meta))
+            return ir.BinOp(op=op, left=c[0], right=c[1], span=self.span_of(meta))
 
         return rule
 
     add, sub, mul, div = _bin("+"), _bin("-"), _bin("*"), _bin("/")
 
     def neg(self, meta, c):
-        return ir.Neg(operand=c[0], span=self.sp(meta))
+        return ir.Neg(operand=c[0], span=self.span_of(meta))
 
     def compare(self, meta, c):
-        return ir.Compare(op=str(c[1]), left=c[0], right=c[2], span=self.sp(meta))
+        return ir.Compare(op=str(c[1]), left=c[0], right=c[2], span=self.span_of(meta))
 
     def e_and(self, meta, c):
-        return ir.BoolOp(op="and", left=c[0], right=c[1], span=self.sp(meta))
+        return ir.BoolOp(op="and", left=c[0], right=c[1], span=self.span_of(meta))
 
     def e_or(self, meta, c):
-        return ir.BoolOp(op="or", left=c[0], right=c[1], span=self.sp(meta))
+        return ir.BoolOp(op="or", left=c[0], right=c[1], span=self.span_of(meta))
 
     def e_not(self, meta, c):
-        return ir.Not(operand=c[0], span=self.sp(meta))
+        return ir.Not(operand=c[0], span=self.span_of(meta))
 
     def string_value(self, meta, c):
         return str(c[0])[1:-1]
@@ -144,44 +164,44 @@ class ToIR(Transformer):
     def atom(self, meta, c):
         args = [a for a in c[1:] if a is not None]
         return ir.Atom(
-            pred=str(c[0]), args=[str(a) for a in args], arg_spans=[self.tsp(a) for a in args], span=self.sp(meta)
+            pred=str(c[0]), args=[str(a) for a in args], arg_spans=[self.token_span(a) for a in args], span=self.span_of(meta)
         )
 
     def f_not(self, meta, c):
-        return ir.FNot(operand=c[0], span=self.sp(meta))
+        return ir.FNot(operand=c[0], span=self.span_of(meta))
 
     def f_and(self, meta, c):
-        return ir.FAnd(left=c[0], right=c[1], span=self.sp(meta))
+        return ir.FAnd(left=c[0], right=c[1], span=self.span_of(meta))
 
     def f_or(self, meta, c):
-        return ir.FOr(left=c[0], right=c[1], span=self.sp(meta))
+        return ir.FOr(left=c[0], right=c[1], span=self.span_of(meta))
 
     def implies(self, meta, c):
-        return ir.FImplies(left=c[0], right=c[1], span=self.sp(meta))
+        return ir.FImplies(left=c[0], right=c[1], span=self.span_of(meta))
 
     def forall(self, meta, c):
-        return ir.FQuant(quant="forall", var=str(c[0]), type=str(c[1]), body=c[2], type_span=self.tsp(c[1]), span=self.sp(meta))
+        return ir.FQuant(quant="forall", var=str(c[0]), type=str(c[1]), body=c[2], type_span=self.token_span(c[1]), span=self.span_of(meta))
 
     def exists(self, meta, c):
-        return ir.FQuant(quant="exists", var=str(c[0]), type=str(c[1]), body=c[2], type_span=self.tsp(c[1]), span=self.sp(meta))
+        return ir.FQuant(quant="exists", var=str(c[0]), type=str(c[1]), body=c[2], type_span=self.token_span(c[1]), span=self.span_of(meta))
 
     def literal(self, meta, c):
-        return ir.Literal(atom=c[0], positive=True, span=self.sp(meta))
+        return ir.Literal(atom=c[0], positive=True, span=self.span_of(meta))
 
     def neg_literal(self, meta, c):
-        return ir.Literal(atom=c[0], positive=False, span=self.sp(meta))
+        return ir.Literal(atom=c[0], positive=False, span=self.span_of(meta))
 
     def each_literal(self, meta, c):
         var, typ, lit = c
-        return lit.model_copy(update={"each": ir.Param(name=str(var), type=str(typ), type_span=self.tsp(typ), span=self.tsp(var)),
-                                      "span": self.sp(meta)})
+        return lit.model_copy(update={"each": ir.Param(name=str(var), type=str(typ), type_span=self.token_span(typ), span=self.token_span(var)),
+                                      "span": self.span_of(meta)})
 
     # -- definitions
     def prop(self, meta, c):
-        return ir.Prop(name=str(c[0]), value=c[1], span=self.sp(meta))
+        return ir.Prop(name=str(c[0]), value=c[1], span=self.span_of(meta))
 
     def param(self, meta, c):
-        return ir.Param(name=str(c[0]), type=str(c[1]), type_span=self.tsp(c[1]), span=self.sp(meta))
+        return ir.Param(name=str(c[0]), type=str(c[1]), type_span=self.token_span(c[1]), span=self.span_of(meta))
 
     def params(self, meta, c):
         return list(c)
@@ -193,19 +213,19 @@ class ToIR(Transformer):
         return str(c[0])
 
     def header(self, meta, c):
-        return ("header", str(c[0]), self.tsp(c[0]))
+        return ("header", str(c[0]), self.token_span(c[0]))
 
     def import_stmt(self, meta, c):
-        return ir.Import(path=str(c[0])[1:-1], span=self.sp(meta))
+        return ir.Import(path=str(c[0])[1:-1], span=self.span_of(meta))
 
     def drop_stmt(self, meta, c):
-        return ir.Drop(what=c[0], name=str(c[1]), span=self.sp(meta))
+        return ir.Drop(what=c[0], name=str(c[1]), span=self.span_of(meta))
 
     def settings_def(self, meta, c):
-        return ir.Settings(props=list(c), span=self.sp(meta))
+        return ir.Settings(props=list(c), span=self.span_of(meta))
 
     def type_def(self, meta, c):
-        return ir.TypeDef(mode=c[0] or "define", name=str(c[1]), props=list(c[2:]), span=self.sp(meta))
+        return ir.TypeDef(mode=c[0] or "define", name=str(c[1]), props=list(c[2:]), span=self.span_of(meta))
 
     def encoding(self, meta, c):
         return list(c)
@@ -214,41 +234,41 @@ class ToIR(Transformer):
         mode, name, params, grounding, enc = c
         return ir.Predicate(
             mode=mode or "define", name=str(name), params=params or [], grounding=grounding,
-            encoding=enc or [], span=self.sp(meta),
+            encoding=enc or [], span=self.span_of(meta),
         )
 
     def pre_clause(self, meta, c):
-        return ("pre", self.sp(meta), list(c))
+        return ("pre", self.span_of(meta), list(c))
 
     def eff_clause(self, meta, c):
-        return ("eff", self.sp(meta), list(c))
+        return ("eff", self.span_of(meta), list(c))
 
     def side_clause(self, meta, c):
-        return ("side", self.sp(meta), list(c))
+        return ("side", self.span_of(meta), list(c))
 
     def train_clause(self, meta, c):
-        return ("train_on", self.sp(meta), [str(x) for x in c])
+        return ("train_on", self.span_of(meta), [str(x) for x in c])
 
     def train_from_clause(self, meta, c):
-        return ("train_from", self.sp(meta), str(c[0]))
+        return ("train_from", self.span_of(meta), str(c[0]))
 
     def config_clause(self, meta, c):
-        return ("config", self.sp(meta), list(c))
+        return ("config", self.span_of(meta), list(c))
 
     def frame_clause(self, meta, c):
-        return ("frame", self.sp(meta), f"{c[0]}.{c[1]}")
+        return ("frame", self.span_of(meta), f"{c[0]}.{c[1]}")
 
     def context_clause(self, meta, c):
-        return ("context", self.sp(meta), list(c))
+        return ("context", self.span_of(meta), list(c))
 
     def nearest_slot(self, meta, c):
-        return ir.ContextSlot(name=str(c[0]), form="nearest", type=str(c[1]), max=int(c[2]), span=self.sp(meta))
+        return ir.ContextSlot(name=str(c[0]), form="nearest", type=str(c[1]), max=int(c[2]), span=self.span_of(meta))
 
     def related_slot(self, meta, c):
-        return ir.ContextSlot(name=str(c[0]), form="related", pred=str(c[1]), args=c[2], max=int(c[3]), span=self.sp(meta))
+        return ir.ContextSlot(name=str(c[0]), form="related", pred=str(c[1]), args=c[2], max=int(c[3]), span=self.span_of(meta))
 
     def mean_slot(self, meta, c):
-        return ir.ContextSlot(name=str(c[0]), form="mean", pred=str(c[1]), args=c[2], max=1, span=self.sp(meta))
+        return ir.ContextSlot(name=str(c[0]), form="mean", pred=str(c[1]), args=c[2], max=1, span=self.span_of(meta))
 
     def slot_args(self, meta, c):
         return [str(x) for x in c]
@@ -268,54 +288,54 @@ class ToIR(Transformer):
             else:
                 fields[key] = fields[key] + value
             spans.setdefault(key, span)
-        return ir.Operator(mode=mode or "define", name=str(name), params=params or [], span=self.sp(meta), clause_spans=spans, **fields)
+        return ir.Operator(mode=mode or "define", name=str(name), params=params or [], span=self.span_of(meta), clause_spans=spans, **fields)
 
     # -- tasks
     def training_flag(self, meta, c):
-        return ("training", self.sp(meta), True)
+        return ("training", self.span_of(meta), True)
 
     def object_group(self, meta, c):
         typ = c[-1]
-        return [ir.ObjectDecl(name=str(n), type=str(typ), type_span=self.tsp(typ), span=self.tsp(n)) for n in c[:-1]]
+        return [ir.ObjectDecl(name=str(n), type=str(typ), type_span=self.token_span(typ), span=self.token_span(n)) for n in c[:-1]]
 
     def objects_clause(self, meta, c):
-        return ("objects", self.sp(meta), [o for group in c for o in group])
+        return ("objects", self.span_of(meta), [o for group in c for o in group])
 
     def names(self, meta, c):
         return [str(x) for x in c]
 
     def range(self, meta, c):
-        return ir.Range(center=c[0], half=c[2], span=self.sp(meta))
+        return ir.Range(center=c[0], half=c[2], span=self.span_of(meta))
 
     def box(self, meta, c):
-        return ir.Box(ranges=list(c), span=self.sp(meta))
+        return ir.Box(ranges=list(c), span=self.span_of(meta))
 
     def place_table(self, meta, c):
-        return ir.PlaceTable(objects=c[0], box=c[1], separation=c[2], span=self.sp(meta))
+        return ir.PlaceTable(objects=c[0], box=c[1], separation=c[2], span=self.span_of(meta))
 
     def place_free(self, meta, c):
-        return ir.PlaceFree(obj=str(c[0]), box=c[1], clearance=c[2], span=self.sp(meta))
+        return ir.PlaceFree(obj=str(c[0]), box=c[1], clearance=c[2], span=self.span_of(meta))
 
     def init_clause(self, meta, c):
-        return ("init", self.sp(meta), list(c))
+        return ("init", self.span_of(meta), list(c))
 
     def layout_table(self, meta, c):
-        return ir.LayoutTable(obj=str(c[0]), box=c[1], span=self.sp(meta))
+        return ir.LayoutTable(obj=str(c[0]), box=c[1], span=self.span_of(meta))
 
     def layout_offset(self, meta, c):
-        return ir.LayoutOffset(obj=str(c[0]), base=str(c[1]), offset=c[2], base_span=self.tsp(c[1]), span=self.sp(meta))
+        return ir.LayoutOffset(obj=str(c[0]), base=str(c[1]), offset=c[2], base_span=self.token_span(c[1]), span=self.span_of(meta))
 
     def layout_separation(self, meta, c):
-        return ir.LayoutSeparation(value=c[0], span=self.sp(meta))
+        return ir.LayoutSeparation(value=c[0], span=self.span_of(meta))
 
     def layout_clause(self, meta, c):
-        return ("layout", self.sp(meta), list(c))
+        return ("layout", self.span_of(meta), list(c))
 
     def facts_clause(self, meta, c):
-        return ("facts", self.sp(meta), [a for a in c if a is not None])
+        return ("facts", self.span_of(meta), [a for a in c if a is not None])
 
     def goal_clause(self, meta, c):
-        return ("goal", self.sp(meta), list(c))
+        return ("goal", self.span_of(meta), list(c))
 
     def task_def(self, meta, c):
         mode, name, *clauses = c
@@ -328,7 +348,7 @@ class ToIR(Transformer):
                 training = True
             else:
                 fields[key] = fields[key] + value
-        return ir.Task(mode=mode or "define", name=str(name), training=training, span=self.sp(meta), clause_spans=spans, **fields)
+        return ir.Task(mode=mode or "define", name=str(name), training=training, span=self.span_of(meta), clause_spans=spans, **fields)
 
     # -- spec tests
     def plan_length(self, meta, c):
@@ -347,55 +367,41 @@ class ToIR(Transformer):
         return ("optimal", True)
 
     def plan_check(self, meta, c):
-        from sicdsl.spectest import model as M
-
         fields: dict = {"starts": [], "contains": []}
         for k, v in c[1:]:
             fields[k] = fields[k] + v if k in ("starts", "contains") else v
-        return M.PlanCheck(task=str(c[0]), span=self.sp(meta), **fields)
+        return ir.PlanCheck(task=str(c[0]), span=self.span_of(meta), **fields)
 
     def body_ref(self, meta, c):
         return (str(c[0]), None if c[1] is None else str(c[1]))
 
     def cfg_at(self, meta, c):
-        from sicdsl.spectest import model as M
-
-        return M.Place(obj=str(c[0]), pos=c[1], span=self.sp(meta))
+        return ir.Place(obj=str(c[0]), pos=c[1], span=self.span_of(meta))
 
     def cfg_goal(self, meta, c):
-        from sicdsl.spectest import model as M
-
-        return M.GoalAt(obj=str(c[0]), pos=c[1], span=self.sp(meta))
+        return ir.GoalAt(obj=str(c[0]), pos=c[1], span=self.span_of(meta))
 
     def cfg_opening(self, meta, c):
-        from sicdsl.spectest import model as M
-
-        return M.Opening(value=c[0], span=self.sp(meta))
+        return ir.Opening(value=c[0], span=self.span_of(meta))
 
     def cfg_touching(self, meta, c):
-        from sicdsl.spectest import model as M
-
         (a, ap), (b, bp) = c
-        return M.Touching(a=a, a_part=ap, b=b, b_part=bp, span=self.sp(meta))
+        return ir.Touching(a=a, a_part=ap, b=b, b_part=bp, span=self.span_of(meta))
 
     def holds(self, meta, c):
-        from sicdsl.spectest import model as M
-
-        return M.GroundingCheck(literal=c[0], span=self.sp(meta))
+        return ir.GroundingCheck(literal=c[0], span=self.span_of(meta))
 
     def scene_block(self, meta, c):
-        from sicdsl.spectest import model as M
-
         stmts = list(c[1:])
-        return M.SceneBlock(task=str(c[0]), config=[x for x in stmts if not isinstance(x, M.GroundingCheck)],
-                            checks=[x for x in stmts if isinstance(x, M.GroundingCheck)], span=self.sp(meta))
+        return ir.SceneBlock(task=str(c[0]), config=[x for x in stmts if not isinstance(x, ir.GroundingCheck)],
+                             checks=[x for x in stmts if isinstance(x, ir.GroundingCheck)], span=self.span_of(meta))
 
     def _percent(self, comp, pct, meta):
         if str(comp) not in (">=", ">"):
-            raise SpannedError(f"a threshold is written `>= N%`, not `{comp} N%`", self.tsp(comp))
+            raise SpannedError(f"a threshold is written `>= N%`, not `{comp} N%`", self.token_span(comp))
         v = float(str(pct)[:-1]) / 100.0
         if v > 1.0:
-            raise SpannedError(f"a rate of {pct} is more than 100%", self.tsp(pct))
+            raise SpannedError(f"a rate of {pct} is more than 100%", self.token_span(pct))
         return v
 
     def opt_rate(self, meta, c):
@@ -406,17 +412,21 @@ class ToIR(Transformer):
 
     def opt_skills(self, meta, c):
         if str(c[0]) not in ("auto", "trained", "scripted"):
-            raise SpannedError(f"`skills {c[0]}`: choose trained, scripted or auto", self.tsp(c[0]))
+            raise SpannedError(f"`skills {c[0]}`: choose trained, scripted or auto", self.token_span(c[0]))
         return ("skills", str(c[0]))
 
     def opt_static(self, meta, c):
-        return ("handoff", False)
+        return ("measured", False)
 
-    def opt_handoff(self, meta, c):
-        out = [("handoff", True)]
+    def opt_measured(self, meta, c):
+        out = [("measured", True)]
         if c[0] is not None:
             out.append(("rate", self._percent(c[0], c[1], meta)))
         return out
+
+    def opt_handoff(self, meta, c):
+        """`compose T: handoff ...`, the deprecated spelling of `measured` (the checker warns)."""
+        return self.opt_measured(meta, c[1:]) + [("old_spelling", self.token_span(c[0]))]
 
     def _opts(self, items, meta=None, what: str = "") -> dict:
         out: dict = {}
@@ -425,33 +435,28 @@ class ToIR(Transformer):
                 out[k] = v
         if what and "skills" in out:  # only compose checks choose their controllers
             raise SpannedError(f"a {what} check takes no `skills` option (compose checks do; "
-                               "skill and hand-off checks use the skills given with --skills)", self.sp(meta))
+                               "skill and chain checks use the skills given with --skills)", self.span_of(meta))
         return out
 
     def sample_check(self, meta, c):
-        from sicdsl.spectest import model as M
-
-        return M.SamplingCheck(operator=str(c[0]), span=self.sp(meta), **self._opts(c[1:], meta, "sample"))
+        return ir.SamplingCheck(operator=str(c[0]), span=self.span_of(meta), **self._opts(c[1:], meta, "sample"))
 
     def compose_check(self, meta, c):
-        from sicdsl.spectest import model as M
-
-        return M.ComposeCheck(task=str(c[0]), span=self.sp(meta), **self._opts(c[1:]))
+        return ir.ComposeCheck(task=str(c[0]), span=self.span_of(meta), **self._opts(c[1:]))
 
     def skill_check(self, meta, c):
-        from sicdsl.spectest import model as M
+        return ir.SkillCheck(operator=str(c[0]), span=self.span_of(meta), **self._opts(c[1:], meta, "skill"))
 
-        return M.SkillCheck(operator=str(c[0]), span=self.sp(meta), **self._opts(c[1:], meta, "skill"))
+    def chain_check(self, meta, c, old_spelling: ir.Span | None = None):
+        return ir.ChainCheck(first=str(c[0]), second=str(c[1]), span=self.span_of(meta), old_spelling=old_spelling,
+                             **self._opts(c[2:], meta, "chain"))
 
     def handoff_check(self, meta, c):
-        from sicdsl.spectest import model as M
-
-        return M.HandoffCheck(first=str(c[0]), second=str(c[1]), span=self.sp(meta), **self._opts(c[2:], meta, "handoff"))
+        """`handoff A -> B: ...`, the deprecated spelling of `chain A -> B: ...` (the checker warns)."""
+        return self.chain_check(meta, c[1:], self.token_span(c[0]))
 
     def test_def(self, meta, c):
-        from sicdsl.spectest import model as M
-
-        return M.TestBlock(mode=c[0] or "define", name=str(c[1]), checks=list(c[2:]), span=self.sp(meta))
+        return ir.TestBlock(mode=c[0] or "define", name=str(c[1]), checks=list(c[2:]), span=self.span_of(meta))
 
     def start(self, meta, c):
         return list(c)
@@ -463,8 +468,20 @@ def _describe(tok: Token | None) -> str:
     return f"`{tok.value}`"
 
 
+@lru_cache(maxsize=1)
+def _terminal_names() -> dict[str, str]:
+    """TERMINAL_NAMES plus the names of the parser's anonymous terminals that have one."""
+    names = dict(TERMINAL_NAMES)
+    for t in lark_parser().terminals:
+        if t.name.startswith("__ANON") and t.pattern.type == "str" and t.pattern.value in ANONYMOUS_NAMES:
+            names[t.name] = ANONYMOUS_NAMES[t.pattern.value]
+    return names
+
+
 def _expected(expected) -> str:
-    names = sorted({TERMINAL_NAMES.get(t, f"'{t.lower()}'" if t.isupper() and not t.startswith("_") else t) for t in expected})
+    known = _terminal_names()
+    names = sorted({known.get(t, f"'{t.lower()}'" if t.isupper() and not t.startswith("_") else t)
+                    for t in expected if t not in DEPRECATED_TERMINALS})
     names = [n for n in names if not n.startswith("__ANON")]
     if len(names) > 9:  # an operator body's nine clause starts and closers still fit
         names = names[:9] + ["..."]
@@ -519,8 +536,105 @@ def _chunks(text: str) -> list[tuple[int, str]]:
     return pieces
 
 
+# Parse-tree rules of grounding expressions and of formulas over fluents (rule and alias names of sic.lark).
+EXPR_RULES = frozenset({"number", "name", "attr", "call", "vector", "add", "sub", "mul", "div", "neg", "compare",
+                        "e_and", "e_or", "e_not"})
+FORMULA_RULES = frozenset({"atom", "f_not", "f_and", "f_or", "implies", "forall", "exists"})
+TERM_RULES = frozenset({"number", "name", "atom"})
+# A run of one binary operator (`a + b - c`, `p and q and r`) is one level of nesting, however long.
+CHAIN_OF = {"add": "+", "sub": "+", "mul": "*", "div": "*", "e_and": "and", "e_or": "or",
+            "f_and": "and", "f_or": "or", "implies": "->"}
+
+
+def _limit_diagnostics(tree: Tree, path: str) -> list[Diagnostic]:
+    """One diagnostic for each expression or formula of `tree` past MAX_DEPTH or MAX_TERMS.
+
+    An expression (a formula) is a maximal subtree of expression (formula) rules. Its depth counts one level
+    for each `not`, unary `-`, call, attribute, vector, comparison, quantifier, term and change of operator, so
+    a long run of one operator is shallow (it is long: its terms count against MAX_TERMS instead). The walk
+    is iterative, so any input the parser accepted can be measured.
+    """
+    diags: list[Diagnostic] = []
+    roots: list[tuple[Tree, str]] = []  # the top node of each expression or formula, and which it is
+    terms: list[int] = []
+    too_deep: set[int] = set()  # the expressions already reported as too deep
+    # (node, its parent's rule, the expression the parent belongs to or -1, the parent's depth in it)
+    stack: list[tuple[Tree, str, int, int]] = [(tree, "", -1, 0)]
+    while stack:
+        t, parent, root, depth = stack.pop()
+        family = "expression" if t.data in EXPR_RULES else "formula" if t.data in FORMULA_RULES else ""
+        if not family:
+            root, depth = -1, 0
+        elif root < 0 or roots[root][1] != family:  # the top of an expression or formula
+            roots.append((t, family))
+            terms.append(0)
+            root, depth = len(roots) - 1, 1
+        elif (chain := CHAIN_OF.get(t.data)) is None or chain != CHAIN_OF.get(parent):
+            depth += 1  # the same operator as the parent's continues its run, at its level
+        if family:
+            terms[root] += t.data in TERM_RULES
+            if depth > MAX_DEPTH and root not in too_deep:
+                too_deep.add(root)
+                split = "predicates" if family == "expression" else "conditions"
+                diags.append(Diagnostic("error", f"this {family} nests more than {MAX_DEPTH} levels deep (the limit)",
+                                        _span(path, t.meta), [f"write it flatter, or split it into several {split}"]))
+        for c in reversed(t.children):
+            if isinstance(c, Tree):
+                stack.append((c, t.data, root, depth))
+    for (t, family), n in zip(roots, terms):
+        if n > MAX_TERMS:
+            what = "numbers and names" if family == "expression" else "atoms"
+            split = ("split it into several predicates" if family == "expression"
+                     else "a `pre:` or `goal:` list takes any number of conditions, separated by commas")
+            diags.append(Diagnostic("error", f"this {family} has {n} terms ({what}); the limit is {MAX_TERMS}",
+                                    _span(path, t.meta), [split]))
+    return diags
+
+
+def _limit_text() -> str:
+    return f"{MAX_FILE_BYTES} bytes ({MAX_FILE_BYTES / 1e6:g} MB)"
+
+
+def read_source(path: str | Path) -> str:
+    """The text of a spec file, or SpecError naming the file: missing, unreadable, too large or not UTF-8.
+
+    Every reader of a spec file goes through here, so that a bad file is one diagnostic and the diagnostics of
+    a good one never have to read it again.
+    """
+    p = Path(path)
+    where = ir.Span(path=str(p))
+    try:
+        if p.is_dir():
+            raise IsADirectoryError(str(p))
+        size = p.stat().st_size  # refused before it is read, however large
+        data = p.read_bytes() if size <= MAX_FILE_BYTES else b""
+    except FileNotFoundError:
+        raise SpecError([Diagnostic("error", "no such spec file", where)]) from None
+    except IsADirectoryError:
+        raise SpecError([Diagnostic("error", "is a directory, not a spec file", where)]) from None
+    except OSError as e:
+        raise SpecError([Diagnostic("error", f"cannot read spec file: {e.strerror or e}", where)]) from None
+    if size > MAX_FILE_BYTES:
+        raise SpecError([Diagnostic("error", f"spec file is too large: {size} bytes; the limit is {_limit_text()}", where)])
+    try:
+        text = data.decode("utf-8")
+    except UnicodeDecodeError as e:
+        line_start = data.rfind(b"\n", 0, e.start) + 1
+        line = data.count(b"\n", 0, e.start) + 1
+        col = len(data[line_start:e.start].decode("utf-8")) + 1  # everything before the bad byte decoded
+        span = ir.Span(path=str(p), line=line, col=col, end_line=line, end_col=col + 1)
+        raise SpecError([Diagnostic(
+            "error", f"spec file is not UTF-8: byte 0x{data[e.start]:02x} at byte offset {e.start} "
+                     "cannot be decoded; save the file as UTF-8", span)], {str(p): ""}) from None
+    return text[1:] if text.startswith("\ufeff") else text  # a byte-order mark is not part of the spec
+
+
 def parse_text(text: str, path: str = "<spec>") -> ir.SpecFile:
-    """Parse one file. Raises SpecError with every syntax error found."""
+    """Parse one file. Raises SpecError with every syntax error found, or with the input limits it exceeds."""
+    size = len(text.encode("utf-8", "surrogatepass"))
+    if size > MAX_FILE_BYTES:
+        raise SpecError([Diagnostic("error", f"spec is too large: {size} bytes; the limit is {_limit_text()}",
+                                    ir.Span(path=path))], {path: text})
     comments: list[ir.Comment] = []
     parser = lark_parser()
     try:
@@ -545,6 +659,9 @@ def parse_text(text: str, path: str = "<spec>") -> ir.SpecFile:
             continue
         line_start = text.rfind("\n", 0, m.start()) + 1
         comments.append(ir.Comment(line=text.count("\n", 0, m.start()) + 1, col=m.start() - line_start + 1, text=m.group(0)))
+    limits = _limit_diagnostics(tree, path)
+    if limits:
+        raise SpecError(limits, {path: text})
     try:
         items = ToIR(path).transform(tree)
     except VisitError as e:  # a malformed literal the grammar let through
@@ -563,11 +680,5 @@ def parse_text(text: str, path: str = "<spec>") -> ir.SpecFile:
 
 
 def parse_file(path: str | Path) -> ir.SpecFile:
-    p = Path(path)
-    try:
-        text = p.read_text()
-    except FileNotFoundError:
-        raise SpecError([Diagnostic("error", "no such spec file", ir.Span(path=str(p)))]) from None
-    except (OSError, UnicodeDecodeError) as e:
-        raise SpecError([Diagnostic("error", f"cannot read spec file: {e}", ir.Span(path=str(p)))]) from None
-    return parse_text(text, str(p))
+    """Read (see `read_source`) and parse one spec file; SpecError on any problem."""
+    return parse_text(read_source(path), str(path))

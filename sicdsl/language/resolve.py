@@ -12,10 +12,9 @@ from pathlib import Path
 
 from sicdsl import ir
 from sicdsl.diagnostics import Diagnostic, SpecError, did_you_mean
-from sicdsl.language.parser import parse_file
-from sicdsl.spectest.model import TestBlock
+from sicdsl.language.parser import parse_text, read_source
 
-KIND_OF = {ir.TypeDef: "type", ir.Predicate: "predicate", ir.Operator: "operator", ir.Task: "task", TestBlock: "test"}
+KIND_OF = {ir.TypeDef: "type", ir.Predicate: "predicate", ir.Operator: "operator", ir.Task: "task", ir.TestBlock: "test"}
 TABLE = {"type": "types", "predicate": "predicates", "operator": "operators", "task": "tasks", "test": "tests"}
 
 
@@ -50,7 +49,7 @@ def _extend(old: ir.Node, new: ir.Node) -> ir.Node:
             "goal": old.goal + new.goal, "config": old.config + new.config,
             "clause_spans": {**old.clause_spans, **new.clause_spans},
         })
-    if isinstance(old, TestBlock):
+    if isinstance(old, ir.TestBlock):
         return old.model_copy(update={"checks": old.checks + new.checks})
     if isinstance(old, ir.TypeDef):
         names = {p.name for p in new.props}
@@ -66,8 +65,9 @@ def resolve(path: str | Path, _stack: tuple[str, ...] = (), _sources: dict[str, 
     sources = {} if _sources is None else _sources
     path = str(path)
     diags: list[Diagnostic] = []
-    spec = parse_file(path)  # SpecError on syntax errors propagates
-    sources[path] = Path(path).read_text()
+    text = read_source(path)  # SpecError on an unreadable file or syntax errors propagates
+    spec = parse_text(text, path)
+    sources[path] = text
     domain = ir.Domain(name=spec.domain or Path(path).stem, path=path, files=[path])
     tables = {k: {} for k in TABLE.values()}
     defined_here: dict[tuple[str, str], ir.Span] = {}

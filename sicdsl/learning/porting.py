@@ -17,6 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from sicdsl.checked import CheckedSpec
 from sicdsl.errors import SicError
 from sicdsl.fileio import atomic_write
 from sicdsl.learning.ddpg_her import Normalizer, Policy, build_mlp
@@ -60,7 +61,7 @@ def drop_observation_features(policy: Policy, drop: list[int]) -> Policy:
     return Policy(actor, o_new, policy.g_norm, policy.action_low, policy.action_high, policy.hidden_sizes, meta)
 
 
-def mean_slot_features(checked, op_name: str, slot_name: str, old_max: int) -> list[int]:
+def mean_slot_features(checked: CheckedSpec, op_name: str, slot_name: str, old_max: int) -> list[int]:
     """The observation features of slots 2..`old_max` of `slot_name`, which a `pred(o, *) max old_max` slot had
     and the spec's `mean pred(o, *)` slot of that name no longer has (the layout of `SkillView`)."""
     from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS
@@ -75,7 +76,7 @@ def mean_slot_features(checked, op_name: str, slot_name: str, old_max: int) -> l
     return list(range(start, start + OBJECT_OBS * (old_max - 1)))
 
 
-def port_skill_dir(skill_dir: Path, checked, op_name: str, drop: list[int], how: str) -> dict:
+def port_skill_dir(skill_dir: Path, checked: CheckedSpec, op_name: str, drop: list[int], how: str) -> dict:
     """Rewrite `skill_dir`/policy.pt and manifest.json for the spec `checked`: the policy without `drop`,
     stamped with today's spec and skill hashes; the manifest keeps its training record and says what was
     done under `ported` (`how`: the command)."""
@@ -107,7 +108,7 @@ def port_skill_dir(skill_dir: Path, checked, op_name: str, drop: list[int], how:
     return manifest
 
 
-def port_checkpoint_dir(src: Path, dst: Path, checked, op_name: str, drop: list[int], how: str) -> dict:
+def port_checkpoint_dir(src: Path, dst: Path, checked: CheckedSpec, op_name: str, drop: list[int], how: str) -> dict:
     """Write a resumable copy of the training run `src` (checkpoint.pt, its replay buffer, manifest and logs) to
     `dst` for the spec `checked`: actor, critic, their targets and Adam moments read no `drop` features, the
     normaliser and every stored observation lose them, and the metadata carry the new hashes. As for

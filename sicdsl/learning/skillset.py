@@ -17,9 +17,13 @@ import sys
 import time
 from pathlib import Path
 
+from compilers.dmc.layout import goal_layout, observation_size
+from compilers.dmc.skillspec import SkillStart, effect_literals
 from sicdsl import ir
-from sicdsl.fileio import atomic_write
+from sicdsl.checked import CheckedSpec
 from sicdsl.errors import SicError
+from sicdsl.fileio import atomic_write
+from sicdsl.planning.starts import skill_starts, unfilled_context_slots
 
 PACKAGE_SKILLS = Path(__file__).resolve().parents[1] / "skills"
 
@@ -32,15 +36,13 @@ def _without_ask(pred: ir.Predicate) -> ir.Predicate:
     return pred.model_copy(update={"encoding": [e for e in pred.encoding if e.name != "ask"]})
 
 
-def skill_hash(checked, op_name: str, starts=None) -> str:
+def skill_hash(checked: CheckedSpec, op_name: str, starts=None) -> str:
     """Hash of what defines one skill's MDP: its operator, the predicates it and its initial set use, the
     types, the settings, its training tasks and the initial set read off their plans.
 
     Unlike the spec hash, it survives edits that leave the skill alone (a new operator, another operator's
     precondition that changes no training plan), so such a run can still be resumed.
     """
-    from compilers.dmc.tasks import skill_starts
-
     d = checked.domain
     op = d.operators[op_name]
     starts = starts if starts is not None else skill_starts(checked, op_name)
@@ -61,22 +63,17 @@ def skill_hash(checked, op_name: str, starts=None) -> str:
     return hashlib.sha256(repr(payload).encode()).hexdigest()[:16]
 
 
-def skill_dims(checked, op_name: str, starts=None) -> dict:
-    """The skill's observation and goal sizes and its goal encoding (what a trained policy must match)."""
-    from compilers.dmc.encoding import GoalEncoding
-    from compilers.dmc.tasks import SceneRuntime, SkillView, effect_literals, skill_starts
-
+def skill_dims(checked: CheckedSpec, op_name: str, starts: list[SkillStart] | None = None) -> dict:
+    """The skill's observation and goal sizes and its goal encoding (what a trained policy must match), from
+    the operator and the goal encodings alone: no plan, no scene. (`starts` is accepted and not needed.)"""
     op = checked.domain.operators[op_name]
-    st = (starts if starts is not None else skill_starts(checked, op_name))[0]
-    enc = GoalEncoding(checked.domain, effect_literals(op, st.binding), SceneRuntime(checked, st.task).idx)
-    return {"obs_dim": SkillView(op).obs_dim, "goal_dim": enc.dim,
-            "goal_encoding": [{k: v for k, v in d.items() if k != "literal"} for d in enc.describe()]}
+    layout = goal_layout(checked.domain, effect_literals(op, {p.name: p.name for p in op.params}))
+    return {"obs_dim": observation_size(op), "goal_dim": layout[-1]["slice"][1] if layout else 0,
+            "goal_encoding": [{k: v for k, v in d.items() if k != "literal"} for d in layout]}
 
 
-def skill_metadata(checked, op_name: str, starts=None) -> dict:
+def skill_metadata(checked: CheckedSpec, op_name: str, starts=None) -> dict:
     """What a run records and a resume compares: hashes, operator, signature and dimensions."""
-    from compilers.dmc.tasks import skill_starts
-
     op = checked.domain.operators[op_name]
     starts = starts if starts is not None else skill_starts(checked, op_name)
     return {"spec_hash": checked.spec_hash(), "skill_hash": skill_hash(checked, op_name, starts), "operator": op_name,
@@ -125,17 +122,17 @@ def apply_config(base, changes: dict, where: str):
     return dataclasses.replace(base, **out)
 
 
-def spec_config(checked, op_name: str, base):
+def spec_config(checked: CheckedSpec, op_name: str, base):
     """The operator's `config { ... }` block applied to `base`."""
-    from sicdsl.language import groundings as G
-
+    from sicdsl.language import groundings
     op = checked.domain.operators[op_name]
-    changes = {p.name: (p.value if isinstance(p.value, str) else G.const_value(p.value)) for p in op.config}
+    changes = {p.name: (p.value if isinstance(p.value, str) else groundings.const_value(p.value)) for p in op.config}
     return apply_config(base, changes, f"operator `{op_name}`'s config")
 
 
-def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, out: Path, overrides: list[str],
-                resume: bool, progress: bool = True, handoff: Path | None = None, handoff_fraction: float = 0.5) -> dict:
+def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, seed: int, out: Path, overrides: list[str],
+                resume: bool, progress: bool = True, handoff: Path | None = None, handoff_fraction: float = 0.5,
+                overwrite: bool = False) -> dict:
     """Train (or resume) one operator's skill into OUT/<operator>/ and write its manifest.
 
     With `handoff` (a pool from `sicdsl handoff`), `handoff_fraction` of the episodes start from the states
@@ -146,8 +143,6 @@ def train_skill(checked, spec_path: str, op_name: str, steps: int, seed: int, ou
 
     cfg = spec_config(checked, op_name, DDPGHERConfig(seed=seed))
     cfg = parse_overrides(overrides, cfg)
-    from compilers.dmc.tasks import skill_starts, unfilled_context_slots
-
     starts = skill_starts(checked, op_name)
     meta = skill_metadata(checked, op_name, starts)
     env_seeds = iter(range(seed * 1000, seed * 1000 + 10_000))
@@ -213,27 +208,43 @@ def default_skills_dir(spec_path: str | Path) -> Path:
     return d
 
 
+def read_manifest(path: Path) -> dict | None:
+    """A skill or skill-set manifest, None where there is none; SkillSetError naming the file when it is broken."""
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except UnicodeDecodeError:
+        raise SkillSetError(f"manifest {path} is not UTF-8 text; restore it from the run it came from or delete it") from None
+    except json.JSONDecodeError as e:
+        raise SkillSetError(f"manifest {path} is not valid JSON (line {e.lineno}, column {e.colno}); restore it from "
+                            "the run it came from or delete it") from None
+    if not isinstance(data, dict):
+        raise SkillSetError(f"manifest {path} holds a JSON {type(data).__name__}, not an object; restore it or delete it")
+    return data
+
+
 def seed_dirs(root: Path) -> list[Path]:
     """The skill sets under `root`: its seed<N>/ sub-directories, or `root` itself."""
     if not root.exists():
         raise SkillSetError(f"skills directory {root} does not exist")
+    if not root.is_dir():
+        raise SkillSetError(f"skills directory {root} is a file; give the directory that holds the skill set")
+    read_manifest(root / "manifest.json")
     seeds = sorted((p for p in root.iterdir() if p.is_dir() and p.name.startswith("seed")), key=lambda p: p.name)
     return seeds or [root]
 
 
 def default_seed_dir(root: Path) -> Path:
-    m = root / "manifest.json"
-    if m.exists():
-        try:
-            name = json.loads(m.read_text()).get("default_seed")
-        except json.JSONDecodeError:
-            raise SkillSetError(f"{m} is not valid JSON") from None
-        if name and (root / name).exists():
-            return root / name
-    return seed_dirs(root)[0]
+    """The seed a directory of seeds names as its default (its manifest's `default_seed`), else its first."""
+    dirs = seed_dirs(root)
+    name = (read_manifest(root / "manifest.json") or {}).get("default_seed")
+    if name and (root / str(name)).is_dir():
+        return root / str(name)
+    return dirs[0]
 
 
-def load_skill_set(directory: Path, checked, operators: list[str] | None = None) -> dict:
+def load_skill_set(directory: Path, checked: CheckedSpec, operators: list[str] | None = None) -> dict:
     """{operator: Policy} for the operators of `checked` (or those given), validated against the spec.
 
     Chained skills act on one observation at a time, where torch's intra-op threads only add overhead
@@ -248,9 +259,13 @@ def load_skill_set(directory: Path, checked, operators: list[str] | None = None)
     torch.set_num_threads(1)
 
     ops = operators or list(checked.domain.operators)
+    if not directory.is_dir():
+        raise SkillSetError(f"skill set {directory} is not a directory")
+    read_manifest(directory / "manifest.json")
     out = {}
     for op in ops:
         p = directory / op / "policy.pt"
+        read_manifest(directory / op / "manifest.json")
         if not p.exists():
             raise SkillSetError(f"no trained skill for operator `{op}` in {directory} (missing {p})")
         try:

@@ -18,7 +18,11 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from compilers.dmc.render import render_frame
 from compilers.dmc.tasks import EvalTask, SkillTask
+from sicdsl.checked import CheckedSpec
+from sicdsl.errors import InvalidArgumentError, UnknownNameError
+from sicdsl.runtime.dmc import skill_task
 
 
 class Fluents(Sequence):
@@ -65,10 +69,14 @@ class SicEnv(gym.Env):
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 25}
 
-    def __init__(self, task: SkillTask | EvalTask, fluents_in_info: bool = True, render_mode: str | None = None):
+    def __init__(self, task: SkillTask | EvalTask, fluents_in_info: bool = True, render_mode: str | None = None,
+                 width: int = 320, height: int = 240, camera: str = "overview"):
+        if render_mode not in (None, *self.metadata["render_modes"]):
+            raise InvalidArgumentError(f"render_mode must be one of {self.metadata['render_modes']} or None, not {render_mode!r}")
         self.task = task
         self.fluents_in_info = fluents_in_info
         self.render_mode = render_mode
+        self.width, self.height, self.camera = width, height, camera
         obs_dim = task.view.obs_dim if isinstance(task, SkillTask) else task.obs_dim
         self.observation_space = spaces.Dict({
             "observation": _space(obs_dim), "achieved_goal": _space(task.goal_dim), "desired_goal": _space(task.goal_dim)})
@@ -90,7 +98,7 @@ class SicEnv(gym.Env):
     def _observe(self):
         """Observation, reward and info from one snapshot of the physics."""
         task = self.task
-        s = task.rt.snap()
+        s = task.snapshot()
         obs = task.get_observation(s=s)
         if isinstance(task, SkillTask):
             reward = float(task.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
@@ -104,30 +112,32 @@ class SicEnv(gym.Env):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         if seed is not None:
-            self.task._random = np.random.RandomState(seed)
+            self.task.reseed(seed)
         self.task.initialize_episode(self.task.physics)
         self._t = 0
         obs, _, info = self._observe()
         return obs, info
 
     def step(self, action):
-        task = self.task
-        task.before_step(action, task.physics)
-        task.rt.step_physics()
-        task.after_step(task.physics)
+        self.task.step(action)
         self._t += 1
         obs, reward, info = self._observe()
         truncated = self._t >= self.episode_length
         return obs, reward, False, truncated, info
 
-    def render(self, width: int = 320, height: int = 240, camera: str = "overview"):
-        return self.task.physics.render(height=height, width=width, camera_id=camera)
+    def render(self, width: int | None = None, height: int | None = None, camera: str | None = None) -> np.ndarray:
+        """An RGB frame of the scene now (offscreen; the env's size and camera unless given)."""
+        return render_frame(self.task.physics, width or self.width, height or self.height, camera or self.camera)
 
 
 def make_env(spec: str | Path, skill: str | None = None, task: str | None = None, seed: int | None = None,
-             fluents_in_info: bool = True, checked=None, handoff: list | None = None,
-             handoff_fraction: float = 0.5, skill_tasks: list[str] | None = None) -> SicEnv:
+             fluents_in_info: bool = True, checked: CheckedSpec | None = None, handoff: list | None = None,
+             handoff_fraction: float = 0.5, skill_tasks: list[str] | None = None, render_mode: str | None = None,
+             width: int = 320, height: int = 240, camera: str = "overview") -> SicEnv:
     """A Gymnasium env for operator `skill` (trained on its training tasks) or for `task`.
+
+    With `render_mode="rgb_array"`, `env.render()` returns a `height` x `width` frame from `camera` (offscreen,
+    no display needed; `gymnasium.wrappers.RecordVideo` works on it).
 
     `handoff` (HandoffState records, compilers/dmc/handoff.py) makes a `handoff_fraction` of a skill's episodes
     start where chained skills invoked it. `skill_tasks` samples a skill's starts along the plans of these tasks
@@ -136,20 +146,19 @@ def make_env(spec: str | Path, skill: str | None = None, task: str | None = None
     from sicdsl.language.checker import check_spec
 
     if (skill is None) == (task is None):
-        raise ValueError("give exactly one of skill= or task=")
+        raise InvalidArgumentError("give exactly one of skill= or task=")
     checked = checked or check_spec(spec)
     rs = np.random.RandomState(seed)
     if skill is not None:
         if skill not in checked.domain.operators:
             from sicdsl.diagnostics import did_you_mean
 
-            raise KeyError(f"no operator `{skill}` in {checked.path}{did_you_mean(skill, checked.domain.operators)}")
-        t = SkillTask(checked, skill, random=rs, handoff=handoff, handoff_fraction=handoff_fraction,
-                      tasks=skill_tasks)
+            raise UnknownNameError(f"no operator `{skill}` in {checked.path}{did_you_mean(skill, checked.domain.operators)}")
+        t = skill_task(checked, skill, random=rs, handoff=handoff, handoff_fraction=handoff_fraction, tasks=skill_tasks)
     else:
         if task not in checked.domain.tasks:
             from sicdsl.diagnostics import did_you_mean
 
-            raise KeyError(f"no task `{task}` in {checked.path}{did_you_mean(task, checked.domain.tasks)}")
+            raise UnknownNameError(f"no task `{task}` in {checked.path}{did_you_mean(task, checked.domain.tasks)}")
         t = EvalTask(checked, task, random=rs)
-    return SicEnv(t, fluents_in_info=fluents_in_info)
+    return SicEnv(t, fluents_in_info=fluents_in_info, render_mode=render_mode, width=width, height=height, camera=camera)

@@ -12,10 +12,9 @@ from pathlib import Path
 import numpy as np
 
 from sicdsl import ir
-from sicdsl.language import formulas as F
-from sicdsl.language import groundings as G
+from sicdsl.checked import CheckedSpec
+from sicdsl.language import formulas, groundings
 from sicdsl.language.nominal import SceneBounds, literal_guaranteed, nominal_facts
-from sicdsl.spectest import model as M
 
 
 @dataclass
@@ -32,13 +31,13 @@ def _act(a: ir.Atom) -> tuple[str, ...]:
 
 
 def _act_str(a) -> str:
-    return f"{a[0]}({', '.join(a[1:])})"
+    return formulas.action_str(a)
 
 
 class Context:
     """Shared state of one spec's test run: the checked spec, scene runtimes, skills."""
 
-    def __init__(self, checked, skills_dir=None, seed: int = 0):
+    def __init__(self, checked: CheckedSpec, skills_dir=None, seed: int = 0):
         self.checked = checked
         self.domain = checked.domain
         self.skills_dir = skills_dir
@@ -89,7 +88,7 @@ class Context:
 
 # ---- plan --------------------------------------------------------------------
 
-def check_plan(ctx: Context, c: M.PlanCheck) -> CheckResult:
+def check_plan(ctx: Context, c: ir.PlanCheck) -> CheckResult:
     from sicdsl.planning import PlanningError
 
     try:
@@ -133,15 +132,15 @@ def _relaxed(f, reached: set, env: dict, objs: dict, positive: bool = True) -> b
 def why_no_plan(domain: ir.Domain, task_name: str) -> str:
     """The preconditions that can never hold in `task_name` (delete-relaxed reachability from its nominal state)."""
     t = domain.tasks[task_name]
-    objs = F.objects_by_type(t)
+    objs = formulas.objects_by_type(t)
     reached = set(nominal_facts(domain, t))
-    ground = [(op, F.binding_of(op, a), a) for op in domain.operators.values() for a in F.ground_actions(op, objs)]
+    ground = [(op, formulas.binding_of(op, a), a) for op in domain.operators.values() for a in formulas.ground_actions(op, objs)]
     grew = True
     while grew:
         grew = False
         for op, b, _ in ground:
             if all(_relaxed(f, reached, b, objs) for f in op.pre):
-                new = {(p, x) for p, x, pos in F.ground_outcome(op, b, objs) if pos} - reached
+                new = {(p, x) for p, x, pos in formulas.ground_outcome(op, b, objs) if pos} - reached
                 reached |= new
                 grew = grew or bool(new)
     added = {lit.atom.pred for op in domain.operators.values() for lit in op.outcome() if lit.positive}
@@ -164,36 +163,36 @@ def why_no_plan(domain: ir.Domain, task_name: str) -> str:
 
 # ---- grounding -------------------------------------------------------------------
 
-def configured_snapshot(ctx: Context, block: M.SceneBlock):
+def configured_snapshot(ctx: Context, block: ir.SceneBlock):
     """A Snapshot of the written configuration: positions, goals, opening, and exactly the declared contacts."""
     from compilers.dmc.state import Snapshot
 
     rt = ctx.runtime(block.task)
     idx = rt.idx
-    E = len(idx.names)
-    pos = np.zeros((E, 3))
-    for k in range(E):  # unplaced objects are parked far from everything
+    n_entities = len(idx.names)
+    pos = np.zeros((n_entities, 3))
+    for k in range(n_entities):  # unplaced objects are parked far from everything
         pos[k] = (2.0 + k, 2.0, idx.half[k])
-    goals = np.full((E, 3), np.nan)
+    goals = np.full((n_entities, 3), np.nan)
     opening = 0.1
-    C = np.zeros((idx.n_parts, idx.n_parts), dtype=bool)
+    contacts = np.zeros((idx.n_parts, idx.n_parts), dtype=bool)
     for s in block.config:
-        if isinstance(s, (M.Place, M.GoalAt)):
-            v = np.array([G.const_value(x) for x in s.pos.items], dtype=float)
-            (pos if isinstance(s, M.Place) else goals)[idx.entity[s.obj]] = v
-        elif isinstance(s, M.Opening):
-            opening = float(G.const_value(s.value))
+        if isinstance(s, (ir.Place, ir.GoalAt)):
+            v = np.array([groundings.const_value(x) for x in s.pos.items], dtype=float)
+            (pos if isinstance(s, ir.Place) else goals)[idx.entity[s.obj]] = v
+        elif isinstance(s, ir.Opening):
+            opening = float(groundings.const_value(s.value))
         else:
             for i in idx.parts_of(s.a, s.a_part):
                 for j in ([0] if s.b == "table" else idx.parts_of(s.b, s.b_part)):
-                    C[i, j] = C[j, i] = True
+                    contacts[i, j] = contacts[j, i] = True
     points = np.concatenate((pos, goals, pos - idx.half_up, pos + idx.half_up))
-    quat = np.zeros((E, 4))
+    quat = np.zeros((n_entities, 4))
     quat[:, 0] = 1
-    return rt, Snapshot(points, np.zeros((E, 3)), np.zeros((E, 3)), quat, np.full(2, opening / 2), np.zeros(2), C, E)
+    return rt, Snapshot(points, np.zeros((n_entities, 3)), np.zeros((n_entities, 3)), quat, np.full(2, opening / 2), np.zeros(2), contacts, n_entities)
 
 
-def check_scene(ctx: Context, block: M.SceneBlock) -> list[CheckResult]:
+def check_scene(ctx: Context, block: ir.SceneBlock) -> list[CheckResult]:
     rt, s = configured_snapshot(ctx, block)
     true = rt.labeller.true_fluents(s) | rt.facts
     out = []
@@ -213,33 +212,33 @@ def _explain(ctx: Context, rt, s, fact) -> str:
     pred = ctx.domain.predicates.get(fact[0])
     if pred is None or pred.grounding is None:
         return "symbolic predicates come from the task's facts"
-    cs = G.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, fact[1])}) or []
+    cs = groundings.constraints(pred.grounding, {p.name: a for p, a in zip(pred.params, fact[1])}) or []
     idx = rt.idx
     parts = []
     for c in cs:
-        if isinstance(c, G.Distance):
+        if isinstance(c, groundings.Distance):
             d = np.linalg.norm(s.point(idx.entity[c.a.var], c.a.attr) - s.point(idx.entity[c.b.var], c.b.attr))
             parts.append(f"distance({c.a}, {c.b}) = {d:.4f} m, needs {c.range}")
-        elif isinstance(c, G.Height):
+        elif isinstance(c, groundings.Height):
             parts.append(f"height({c.p}) = {s.point(idx.entity[c.p.var], c.p.attr)[2]:.4f} m, needs {c.range}")
-        elif isinstance(c, G.Contact):
+        elif isinstance(c, groundings.Contact):
             from compilers.dmc.labelling import contact_mask
 
-            touching = bool((contact_mask(idx, G.Contact(c.a, c.b)) & s.contacts).any())
+            touching = bool((contact_mask(idx, groundings.Contact(c.a, c.b)) & s.contacts).any())
             parts.append(f"contact({c.a}, {c.b}) is {touching}, needs {c.positive}")
     return "; ".join(parts)
 
 
 # ---- sampling ---------------------------------------------------------------------
 
-def check_sampling(ctx: Context, c: M.SamplingCheck) -> CheckResult:
+def check_sampling(ctx: Context, c: ir.SamplingCheck) -> CheckResult:
     from compilers.dmc.sampler import SamplerError
-    from compilers.dmc.tasks import SkillTask
+    from sicdsl.runtime.dmc import skill_task
 
     op = ctx.domain.operators[c.operator]
     for t in ctx.domain.training_tasks_of(c.operator):
         ctx.plan(t)  # a task without a plan fails here, with the precondition that never holds
-    task = SkillTask(ctx.checked, c.operator, random=np.random.RandomState(ctx.seed))
+    task = skill_task(ctx.checked, c.operator, random=np.random.RandomState(ctx.seed))
     bad = {}
     errors = 0
     first_error = ""
@@ -252,7 +251,7 @@ def check_sampling(ctx: Context, c: M.SamplingCheck) -> CheckResult:
             continue
         state = task.rt.state()
         for f in op.pre:
-            if not F.holds(f, state, task.start.binding, task.rt.objs):
+            if not formulas.holds(f, state, task.start.binding, task.rt.objs):
                 key = f"{_fmt(f)} for {_act_str(task.start.action)}"
                 bad[key] = bad.get(key, 0) + 1
     attempts = sum(rt.sampler.stats["attempts"] for rt in task.runtimes.values())
@@ -284,71 +283,73 @@ def _goal_region(ctx: Context, op: ir.Operator, lit_binding) -> dict:
         if pred.grounding is None or not lit.positive:
             continue
         sub = {p.name: lit_binding[a] for p, a in zip(pred.params, lit.atom.args)}
-        for c in G.constraints(pred.grounding, sub) or []:
-            if not isinstance(c, G.Contact):
+        for c in groundings.constraints(pred.grounding, sub) or []:
+            if not isinstance(c, groundings.Contact):
                 out[c.key()] = c.range
             else:
                 out[c.key()] = c.positive
     return out
 
 
-def static_handoffs(ctx: Context, task: str) -> list[tuple[str, str, str]]:
-    """(from, to, literal and why) for every precondition literal of a plan step that is not guaranteed."""
+def static_composability(ctx: Context, task: str) -> list[tuple[str, str, str]]:
+    """(from, to, literal and why) for every precondition literal of a plan step that is not guaranteed: by the
+    init scene for the first step, by the previous step's goal set for the others (Proposition 1, statically)."""
     d = ctx.domain
     t = d.tasks[task]
     plan = ctx.plan(task)
     init = nominal_facts(d, t)
-    states = F.progress(d, t, init, plan)
-    objs = F.objects_by_type(t)
+    states = formulas.progress(d, t, init, plan)
+    objs = formulas.objects_by_type(t)
     bounds = SceneBounds.of(d, t)
     problems = []
     prev_name = "the initial scene"
     for i, a in enumerate(plan):
         op = d.operators[a[0]]
-        b = F.binding_of(op, a)
-        needed = [lit for f in op.pre for lit in F.needed_literals(f, states[i], b, objs, d)]
+        b = formulas.binding_of(op, a)
+        needed = [lit for f in op.pre for lit in formulas.needed_literals(f, states[i], b, objs, d)]
         prev = plan[i - 1] if i else None
         prev_op = d.operators[prev[0]] if prev else None
-        region = _goal_region(ctx, prev_op, F.binding_of(prev_op, prev)) if prev_op else {}
+        region = _goal_region(ctx, prev_op, formulas.binding_of(prev_op, prev)) if prev_op else {}
         for pred_name, args, positive in needed:
             pred = d.predicates[pred_name]
-            cs = G.constraints(pred.grounding, {p.name: x for p, x in zip(pred.params, args)})
+            cs = groundings.constraints(pred.grounding, {p.name: x for p, x in zip(pred.params, args)})
             if cs is None:
                 continue
             if prev_op is None:
                 if not literal_guaranteed(d, bounds, pred, args, positive):
-                    lit = f"{'' if positive else 'not '}{pred_name}({', '.join(args)})"
+                    lit = formulas.literal_str((pred_name, tuple(args), positive))
                     problems.append((prev_name, _act_str(a), f"`{lit}` is not guaranteed by the init scene: "
                                      f"its grounding ({', '.join(str(c) for c in cs)}) {'may fail' if positive else 'may hold'} there"))
                 continue
-            want = cs if positive else ([G.negate(cs[0])] if len(cs) == 1 else [])
+            want = cs if positive else ([groundings.negate(cs[0])] if len(cs) == 1 else [])
             for c in want:
                 if c is None or c.key() not in region:
                     continue  # persisting or untouched by T1: checked empirically
                 got = region[c.key()]
-                if isinstance(c, G.Contact):
+                if isinstance(c, groundings.Contact):
                     if got != c.positive:
-                        problems.append((_act_str(prev), _act_str(a), f"`{'' if positive else 'not '}{pred_name}({', '.join(args)})`: "
+                        problems.append((_act_str(prev), _act_str(a), f"`{formulas.literal_str((pred_name, tuple(args), positive))}`: "
                                          f"{_act_str(prev)} ends with {c.a}/{c.b} contact {got}"))
                 elif not _nested(got, c.range):
-                    problems.append((_act_str(prev), _act_str(a), f"`{'' if positive else 'not '}{pred_name}({', '.join(args)})`: "
+                    problems.append((_act_str(prev), _act_str(a), f"`{formulas.literal_str((pred_name, tuple(args), positive))}`: "
                                      f"{_act_str(prev)}'s goal set gives {c.key()[0]} {got}, not inside {c.range}"))
     return problems
 
 
-def _nested(inner: G.Interval, outer: G.Interval) -> bool:
+def _nested(inner: groundings.Interval, outer: groundings.Interval) -> bool:
     return inner.intersect(outer) == inner
 
 
-def check_compose(ctx: Context, c: M.ComposeCheck) -> CheckResult:
-    if not c.handoff:
-        problems = static_handoffs(ctx, c.task)
+def check_compose(ctx: Context, c: ir.ComposeCheck) -> CheckResult:
+    if not c.measured:
+        problems = static_composability(ctx, c.task)
         if problems:
             f, t, why = problems[0]
             more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
             return CheckResult(False, f"{f} -> {t}: {why}{more}", c.span, details={"problems": problems})
-        return CheckResult(True, f"{c.task}: every hand-off along the plan is guaranteed where the groundings decide it", c.span)
-    return handoff_rates(ctx, c)
+        return CheckResult(True, f"{c.task}: every step along the plan composes with the next where the groundings "
+                                 "decide it", c.span)
+    return measured_composability(ctx, c)
 
 
 def _controllers(ctx: Context, which: str):
@@ -366,19 +367,20 @@ def _controllers(ctx: Context, which: str):
     return None, "no trained skills and no scripted controllers for these operators"
 
 
-def handoff_rates(ctx: Context, c: M.ComposeCheck) -> CheckResult:
-    """Run each plan step's controller from its realised initial state; rate at which the next step's precondition holds."""
+def measured_composability(ctx: Context, c: ir.ComposeCheck) -> CheckResult:
+    """Run each plan step's controller from its realised initial state; the rate at which the next step's
+    preconditions hold where it ended is that pair's measured composability."""
     from compilers.dmc.tasks import SceneRuntime
     from sicdsl.chaining.executor import SkillRunner
 
     skills, what = _controllers(ctx, c.skills)
     if skills is None:
-        return CheckResult(False, f"cannot measure hand-offs: {what}", c.span, skipped=True)
+        return CheckResult(False, f"cannot measure composability: {what}", c.span, skipped=True)
     d = ctx.domain
     t = d.tasks[c.task]
     plan = ctx.plan(c.task)
-    states = F.progress(d, t, nominal_facts(d, t), plan)
-    objs = F.objects_by_type(t)
+    states = formulas.progress(d, t, nominal_facts(d, t), plan)
+    objs = formulas.objects_by_type(t)
     rt = SceneRuntime(ctx.checked, c.task)
     runner = SkillRunner(ctx.checked, rt)
     rng = np.random.default_rng(ctx.seed)
@@ -387,9 +389,9 @@ def handoff_rates(ctx: Context, c: M.ComposeCheck) -> CheckResult:
     for i in range(len(plan) - 1):
         a, nxt = plan[i], plan[i + 1]
         op, op2 = d.operators[a[0]], d.operators[nxt[0]]
-        need_now = [lit for f in op.pre for lit in F.needed_literals(f, states[i], F.binding_of(op, a), objs, d)]
-        need_now += F.goal_literals(t, d, states[i])
-        need_next = [lit for f in op2.pre for lit in F.needed_literals(f, states[i + 1], F.binding_of(op2, nxt), objs, d)]
+        need_now = [lit for f in op.pre for lit in formulas.needed_literals(f, states[i], formulas.binding_of(op, a), objs, d)]
+        need_now += formulas.goal_literals(t, d, states[i])
+        need_next = [lit for f in op2.pre for lit in formulas.needed_literals(f, states[i + 1], formulas.binding_of(op2, nxt), objs, d)]
         ok = 0
         fails: dict[str, int] = {}
         for _ in range(c.episodes):
@@ -400,7 +402,7 @@ def handoff_rates(ctx: Context, c: M.ComposeCheck) -> CheckResult:
             if not miss:
                 ok += 1
             for m in miss:
-                fails[F.literal_str(m)] = fails.get(F.literal_str(m), 0) + 1
+                fails[formulas.literal_str(m)] = fails.get(formulas.literal_str(m), 0) + 1
         rate = ok / c.episodes
         rates.append((_act_str(a), _act_str(nxt), rate, fails))
         if rate < c.rate and (worst is None or rate < worst[2]):
@@ -409,22 +411,23 @@ def handoff_rates(ctx: Context, c: M.ComposeCheck) -> CheckResult:
     if worst:
         f, t2, r, fails = worst
         lit = max(fails, key=fails.get) if fails else "?"
-        return CheckResult(False, f"{f} -> {t2}: hand-off {r * 100:.0f}% < {c.rate * 100:g}% with {what}; `{lit}` failed in "
+        return CheckResult(False, f"{f} -> {t2}: composability {r * 100:.0f}% < {c.rate * 100:g}% with {what}; `{lit}` failed in "
                                   f"{fails.get(lit, 0)} of {c.episodes}", c.span, details=details)
     lo = min((r for _, _, r, _ in rates), default=1.0)
-    return CheckResult(True, f"{c.task}: every hand-off >= {lo * 100:.0f}% with {what}", c.span, details=details)
+    return CheckResult(True, f"{c.task}: every step composes with the next >= {lo * 100:.0f}% with {what}", c.span,
+                       details=details)
 
 
 # ---- skills ---------------------------------------------------------------------------
 
-def check_skill(ctx: Context, c: M.SkillCheck) -> CheckResult:
-    from compilers.dmc.tasks import SkillTask
+def check_skill(ctx: Context, c: ir.SkillCheck) -> CheckResult:
     from sicdsl.chaining.executor import SkillRunner
+    from sicdsl.runtime.dmc import skill_task
 
     skills = ctx.trained_skills()
     if skills is None:
         return CheckResult(False, f"skill check needs trained skills: {ctx.skills_error()}", c.span, skipped=True)
-    task = SkillTask(ctx.checked, c.operator, random=np.random.RandomState(ctx.seed))
+    task = skill_task(ctx.checked, c.operator, random=np.random.RandomState(ctx.seed))
     ok = 0
     fails: dict[str, int] = {}
     for _ in range(c.episodes):
@@ -441,39 +444,39 @@ def check_skill(ctx: Context, c: M.SkillCheck) -> CheckResult:
     return CheckResult(True, msg, c.span)
 
 
-def check_handoff(ctx: Context, c: M.HandoffCheck) -> CheckResult:
-    """Hand-off between two consecutive operators along the training tasks' plans, with trained skills."""
+def check_chain(ctx: Context, c: ir.ChainCheck) -> CheckResult:
+    """The measured composability of two consecutive operators along the training tasks' plans, with trained skills."""
     skills = ctx.trained_skills()
     if skills is None:
-        return CheckResult(False, f"hand-off check needs trained skills: {ctx.skills_error()}", c.span, skipped=True)
+        return CheckResult(False, f"chain check needs trained skills: {ctx.skills_error()}", c.span, skipped=True)
     for t in ctx.domain.training_tasks() or list(ctx.domain.tasks):
         plan = ctx.plan(t)
         for a, b in zip(plan, plan[1:]):
             if a[0] == c.first and b[0] == c.second:
-                r = handoff_rates(ctx, M.ComposeCheck(task=t, handoff=True, rate=c.rate, episodes=c.episodes, skills="trained",
-                                                      span=c.span))
+                r = measured_composability(ctx, ir.ComposeCheck(task=t, measured=True, rate=c.rate, episodes=c.episodes,
+                                                                skills="trained", span=c.span))
                 pair = [x for x in r.details.get("rates", []) if x[0].startswith(c.first) and x[1].startswith(c.second)]
                 if pair:
                     rate = min(x[2] for x in pair)
-                    return CheckResult(rate >= c.rate, f"{c.first} -> {c.second} on {t}: hand-off {rate * 100:.0f}%"
+                    return CheckResult(rate >= c.rate, f"{c.first} -> {c.second} on {t}: composability {rate * 100:.0f}%"
                                        + ("" if rate >= c.rate else f" < {c.rate * 100:g}%"), c.span)
     return CheckResult(False, f"{c.first} is never followed by {c.second} in the training tasks' plans", c.span)
 
 
 def run_check(ctx: Context, c) -> list[CheckResult]:
     try:
-        if isinstance(c, M.PlanCheck):
+        if isinstance(c, ir.PlanCheck):
             return [check_plan(ctx, c)]
-        if isinstance(c, M.SceneBlock):
+        if isinstance(c, ir.SceneBlock):
             return check_scene(ctx, c)
-        if isinstance(c, M.SamplingCheck):
+        if isinstance(c, ir.SamplingCheck):
             return [check_sampling(ctx, c)]
-        if isinstance(c, M.ComposeCheck):
+        if isinstance(c, ir.ComposeCheck):
             return [check_compose(ctx, c)]
-        if isinstance(c, M.SkillCheck):
+        if isinstance(c, ir.SkillCheck):
             return [check_skill(ctx, c)]
-        if isinstance(c, M.HandoffCheck):
-            return [check_handoff(ctx, c)]
+        if isinstance(c, ir.ChainCheck):
+            return [check_chain(ctx, c)]
     except Exception as e:  # noqa: BLE001 - a check that crashes fails with its reason, the run goes on
         from sicdsl.errors import SicError
 

@@ -8,6 +8,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from pathlib import Path
 
+from sicdsl.checked import CheckedSpec
 from sicdsl.spectest.checks import CheckResult, Context, run_check
 
 
@@ -33,7 +34,7 @@ class TestOutcome:
         return [r for r in self.results if not r.passed and not r.skipped]
 
 
-def select(checked, pattern: str | None) -> list:
+def select(checked: CheckedSpec, pattern: str | None) -> list:
     tests = list(checked.domain.tests.values())
     if pattern:
         tests = [t for t in tests if fnmatch.fnmatch(t.name, f"*{pattern}*") or pattern in t.name]
@@ -72,14 +73,25 @@ def write_junit(outcomes: list[TestOutcome], path: Path, suite: str) -> None:
     ET.ElementTree(root).write(path, encoding="utf-8", xml_declaration=True)
 
 
-def run_tests(checked, pattern: str | None = None, skills_dir: Path | None = None, junit: Path | None = None,
-              out=print) -> int:
+def run_tests(checked: CheckedSpec, pattern: str | None = None, skills_dir: Path | None = None, junit: Path | None = None,
+              out=print, progress: bool = False) -> int:
+    """Run the spec's test blocks (those matching `pattern`), one line per block; 1 if any failed. With
+    `progress` (and stderr a terminal), a progress bar over the blocks shows which one is running."""
+    import sys
+
+    from tqdm import tqdm
+
     tests = select(checked, pattern)
     ctx = Context(checked, skills_dir)
     outcomes = []
     t0 = time.perf_counter()
+    bar = tqdm(total=len(tests), desc="spec tests", unit="test", file=sys.stderr, leave=False,
+               disable=not (progress and sys.stderr.isatty()))
     for block in tests:
+        bar.set_postfix_str(block.name)
         o = run_block(ctx, block)
+        bar.update(1)
+        bar.clear()
         outcomes.append(o)
         status = "SKIPPED" if o.skipped else "PASSED" if o.passed else "FAILED"
         out(f"{o.path}:{o.line}::{o.name} {status} ({o.seconds:.1f} s)")
@@ -87,6 +99,7 @@ def run_tests(checked, pattern: str | None = None, skills_dir: Path | None = Non
             out("    " + render_failure(o).replace("\n", "\n    "))
         elif o.skipped:
             out("    " + o.results[0].message)
+    bar.close()
     n_fail = sum(not o.passed and not o.skipped for o in outcomes)
     n_skip = sum(o.skipped for o in outcomes)
     n_pass = len(outcomes) - n_fail - n_skip

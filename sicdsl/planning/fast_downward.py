@@ -19,9 +19,10 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Literal
 
-from compilers.pddl import Fact, domain_pddl, problem_pddl
+from compilers.pddl import domain_pddl, problem_pddl
 from sicdsl import ir
 from sicdsl.errors import SicError
+from sicdsl.language.formulas import Fact, literal_str
 
 Action = tuple[str, ...]
 
@@ -115,7 +116,7 @@ def plan_task(domain: ir.Domain, task_name: str, init: set[Fact] | None = None,
 
         state = (set(init) | {(a.pred, tuple(a.args)) for a in task.facts}) if init is not None else nominal_facts(domain, task)
         unmet = [f for f in _goal_literals(task) if (f[1] in state) != f[0]]
-        what = ", ".join(("" if pos else "not ") + f"{p}({', '.join(a)})" for pos, (p, a) in unmet) or "the goal as a whole"
+        what = ", ".join(literal_str((p, a, pos)) for pos, (p, a) in unmet) or "the goal as a whole"
         raise PlanningError(f"task `{task_name}` has no plan: no sequence of operators reaches {what} from its initial state")
     names = {op.name.lower(): op.name for op in domain.operators.values()}
     objs = {o.name.lower(): o.name for o in task.objects}

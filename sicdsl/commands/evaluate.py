@@ -1,0 +1,71 @@
+"""`sicdsl eval`: chain the skills on a task over many episodes and skill sets, and report."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+from typing import Literal
+
+from sicdsl.commands.common import at_least, load_checked, require_task, resolve_skills, warn_about_other_specs_skills
+
+
+def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 20, open_loop: bool = False,
+          json_out: Path | None = None, seed: int = 0, max_replans: int | None = None, plot: bool = True,
+          stop: Literal["goal", "effects"] = "goal", hold_steps: int | None = None, progress: bool = True) -> int:
+    """Evaluate chained skills on a task: success (mean ± std over training seeds), progressive completion, failures.
+
+    Args:
+        spec: The .sic file.
+        task: The task to evaluate.
+        skills: A skill set, or a directory of seed<N>/ skill sets (default: the shipped skills of the spec).
+        episodes: Episodes per skill set.
+        open_loop: Follow the first plan without re-planning (the paper's SIC).
+        json_out: Write everything as JSON to this file (a Fig. 5-style plot is written beside it).
+        seed: First episode seed; episode k uses seed + k.
+        max_replans: Re-plans allowed per episode in closed loop (default: 3 per body of the task, 6 for InTowerOfTwo).
+        plot: Write the progressive-completion plot next to the JSON.
+        stop: When a skill stops early: `goal` once it reaches the goal it was asked for (never looser than its effects), `effects` as soon as its effect fluents hold.
+        hold_steps: Steps a skill keeps control with its effects holding before the executor holds still (default: the spec's settle_steps; 1 hands over at once).
+        progress: Show a progress bar over the episodes (only on a terminal).
+    """
+    from tqdm import tqdm
+
+    from sicdsl.chaining.executor import Executor, summarize
+    from sicdsl.chaining.report import aggregate, plot_progressive, seed_line, summary_table
+    from sicdsl.learning.skillset import load_skill_set, seed_dirs
+
+    at_least("--episodes", episodes, 1)
+    at_least("--hold-steps", hold_steps, 1)
+    at_least("--max-replans", max_replans, 0)
+    checked = load_checked(spec)
+    require_task(checked, task)
+    root = resolve_skills(spec, skills)
+    skill_sets = {d: load_skill_set(d, checked) for d in seed_dirs(root)}  # every seed's skills valid before running
+    if skills is not None:  # the spec's own shipped skills are vouched for by its tests
+        for d, policies in skill_sets.items():
+            warn_about_other_specs_skills(checked, d, policies)
+    results = {}
+    bar = tqdm(total=len(skill_sets) * episodes, desc=f"eval {task}", unit="episode", file=sys.stderr,
+               disable=not (progress and sys.stderr.isatty()), leave=False)
+    hold = None
+    for d, policies in skill_sets.items():
+        ex = Executor(checked, task, policies, mode="open" if open_loop else "closed", max_replans=max_replans, stop=stop,
+                      hold_steps=hold_steps)
+        hold = ex.runner.hold_steps
+        results[d.name] = []
+        for k in range(episodes):
+            results[d.name].append(ex.run(seed + k))
+            bar.update(1)
+        bar.clear()
+        print(seed_line(d.name, summarize(results[d.name])))
+    bar.close()
+    result = aggregate(task, str(spec), str(root), "open-loop" if open_loop else "closed-loop", stop, hold, episodes, results)
+    print(summary_table(result))
+    if json_out is not None:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(result, indent=1))
+        print(json_out)
+        if plot:
+            print(plot_progressive(result, json_out.with_suffix(".png")))
+    return 0

@@ -1,0 +1,47 @@
+"""Running `sicdsl` as a user does, both ways it can be started: the console script and `python -m sicdsl.cli`.
+
+CLI test modules use `sicdsl(...)` with the autouse fixture `both_entry_points`, so each of their tests runs
+once per entry point (a module run as `__main__` once imported its own errors a second time).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+ENTRY_POINTS = ("console-script", "python-m")
+_current = {"entry": "console-script"}
+
+
+def command() -> list[str]:
+    exe = Path(sys.executable).with_name("sicdsl")
+    if _current["entry"] == "console-script" and exe.exists():
+        return [str(exe)]
+    return [sys.executable, "-m", "sicdsl.cli"]
+
+
+def sicdsl(*args: str, cwd: Path = ROOT, timeout: float = 240, env: dict | None = None) -> subprocess.CompletedProcess:
+    full = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl"), **(env or {})}
+    full.pop("SICDSL_DEBUG", None)
+    return subprocess.run(command() + list(args), capture_output=True, text=True, cwd=cwd, timeout=timeout, env=full)
+
+
+@pytest.fixture(params=ENTRY_POINTS, autouse=True)
+def both_entry_points(request):
+    _current["entry"] = request.param
+    yield request.param
+    _current["entry"] = "console-script"
+
+
+def one_error_line(r: subprocess.CompletedProcess) -> str:
+    """The single `error:` line of a failed command that exits 1 without a traceback or internal error."""
+    assert r.returncode == 1, (r.returncode, r.stdout, r.stderr)
+    assert "Traceback" not in r.stderr and "internal error" not in r.stderr, r.stderr
+    errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
+    assert len(errors) == 1, r.stderr
+    return errors[0]

@@ -9,7 +9,9 @@ Prints one JSON object:
   meaningful when other processes share the cores (``other_processes_cpu_fraction`` > 0);
 - ``train_env_steps_per_s``: env steps per second of ``Trainer.train`` (rollouts + updates at the
   configured ``updates_per_step``; periodic evaluation and checkpoints off), plus the rollout-only
-  and raw random-action env rates for context.
+  and raw random-action env rates for context;
+- ``target_update_us``: one polyak target update of the trainer's networks with ``torch._foreach_lerp_``
+  (what the trainer uses) and with a loop of the public ``Tensor.lerp_``, timed side by side.
 The bare loop runs under the same process settings as the trainer (torch threads, flush-denormal).
 All of these per torch thread count in ``--threads``; repeats alternate bare and trainer runs and
 report the median.
@@ -129,6 +131,28 @@ def trainer_updates(trainer: Trainer, n: int, cycle: int) -> float:
     return n / (time.perf_counter() - t0), n / (time.process_time() - c0)
 
 
+def target_update_us(trainer: Trainer, n: int, repeats: int) -> dict:
+    """Microseconds per polyak update: ``torch._foreach_lerp_`` against a loop of ``Tensor.lerp_`` (alternating)."""
+    targ, main, w = trainer._targ_params, trainer._main_params, 1.0 - trainer.cfg.polyak
+
+    def foreach():
+        torch._foreach_lerp_(targ, main, w)
+
+    def loop():
+        for t, p in zip(targ, main):
+            t.lerp_(p, w)
+
+    times: dict[str, list[float]] = {"foreach_lerp": [], "tensor_lerp_loop": []}
+    with torch.no_grad():
+        for _ in range(repeats):
+            for name, fn in (("foreach_lerp", foreach), ("tensor_lerp_loop", loop)):
+                t0 = time.perf_counter()
+                for _ in range(n):
+                    fn()
+                times[name].append((time.perf_counter() - t0) / n * 1e6)
+    return {k: round(statistics.median(v), 2) for k, v in times.items()}
+
+
 def fill_buffer(trainer: Trainer, episodes: int) -> None:
     while trainer.buffer.n_stored < episodes:
         seeds = [10_000 + trainer.buffer.n_stored + i for i in range(len(trainer.envs))]
@@ -177,7 +201,8 @@ def main(argv=None) -> dict:
     for threads in (int(t) for t in args.threads.split(",")):
         load = ForeignLoad().__enter__()
         cfg = DDPGHERConfig(hidden_sizes=hidden, batch_size=args.batch, n_envs=args.n_envs, torch_threads=threads,
-                            updates_per_step=args.updates_per_step, eval_every=0, checkpoint_every=0, seed=0)
+                            updates_per_step=args.updates_per_step, eval_every=0, checkpoint_every=0,
+                            checkpoint_seconds=0, seed=0)
         with tempfile.TemporaryDirectory() as tmp:
             tr = Trainer(env_fn, cfg, pathlib.Path(tmp) / "u", {}, progress=False)
             cycle = max(1, int(round(args.updates_per_step * args.n_envs * tr.T)))
@@ -187,6 +212,7 @@ def main(argv=None) -> dict:
             for _ in range(args.repeats):
                 bare.append(bare_loop(D, A, cfg, args.updates, cycle))
                 mine.append(trainer_updates(tr, args.updates, cycle))
+            lerp = target_update_us(tr, 500, args.repeats)
             tr.close()
             print(f"threads={threads}: bare {bare}, trainer {mine} (wall/s, cpu/s)", file=sys.stderr)
 
@@ -214,6 +240,7 @@ def main(argv=None) -> dict:
             "ratio_cpu": round(mc / bc, 3),
             "train_env_steps_per_s": round(train_rate, 1), "rollout_env_steps_per_s": round(rollout_rate, 1),
             "train_env_steps": s["env_steps"], "train_updates": s["updates"],
+            "target_update_us": lerp,
             "other_processes_cpu_fraction": load.fraction,
         }
     best = max(result["per_threads"], key=lambda k: result["per_threads"][k]["train_env_steps_per_s"])

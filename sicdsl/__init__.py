@@ -4,7 +4,11 @@
 a trainer or an executor is asked for.
 """
 
+import logging
+
 __version__ = "0.1.0"
+
+logging.getLogger("sicdsl").addHandler(logging.NullHandler())  # a library logs; its application shows the records
 
 
 def make_env(spec, skill=None, task=None, seed=None, **kwargs):

@@ -8,6 +8,7 @@ traceback with SICDSL_DEBUG=1), 130 interrupted.
 
 from __future__ import annotations
 
+import logging
 import os
 import sys
 from collections.abc import Callable
@@ -50,6 +51,8 @@ def exit_code(e: BaseException) -> tuple[int, str]:
 
 
 def main(argv: list[str] | None = None) -> int:
+    # the CLI prints its own `warning:`/`error:` lines; the library's log records go to the runs' train.log only
+    logging.getLogger("sicdsl").propagate = False
     try:
         rc = tyro.extras.subcommand_cli_from_dict(SUBCOMMANDS, args=argv, prog="sicdsl", description=DESCRIPTION)
     except BaseException as e:  # noqa: BLE001 - the one place that turns failures into an exit code

@@ -193,3 +193,21 @@ def test_another_specs_skills_are_used_with_a_warning_naming_both_specs():
     same = sicdsl("eval", str(SPEC), "--task", "InTowerOfTwo", "--skills", str(blocks_skills), "--episodes", "1",
                   "--no-progress")
     assert same.returncode == 0 and "warning: skill" not in same.stderr
+
+
+@pytest.mark.parametrize("args, flag", [
+    (["eval", "specs/blocks.sic", "--task", "InTowerOfTwo", "--seed", "-1"], "--seed"),
+    (["eval", "specs/blocks.sic", "--task", "InTowerOfTwo", "--max-replans", "-1"], "--max-replans"),
+    (["run", "specs/blocks.sic", "--task", "InTowerOfTwo", "--fps", "0"], "--fps"),
+    (["run", "specs/blocks.sic", "--task", "InTowerOfTwo", "--width", "0"], "--width"),
+    (["render", "specs/blocks.sic", "--task", "InTowerOfTwo", "--height", "-2"], "--height"),
+    (["train", "specs/blocks.sic", "--steps", "0"], "--steps"),
+    (["train", "specs/blocks.sic", "--handoff-fraction", "1.5"], "--handoff-fraction"),
+    (["train", "specs/blocks.sic", "--resume", "--overwrite"], "--overwrite"),
+    (["handoff", "specs/blocks.sic", "--out", "p.npz", "--episodes", "0"], "--episodes"),
+    (["train", "specs/blocks.sic", "--skills", "Lift"], "Lift"),
+])
+def test_every_count_and_name_flag_is_validated(args, flag, tmp_path):
+    r = sicdsl(*[a if a != "specs/blocks.sic" else str(SPEC) for a in args], cwd=tmp_path)
+    assert flag in _clean(one_error_line(r))
+    assert list(tmp_path.iterdir()) == []  # nothing written on a refused command

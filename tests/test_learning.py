@@ -67,27 +67,28 @@ def _filled_buffer(n_episodes=40, rng_seed=0):
 
 def test_her_relabelled_goals_are_future_achieved_goals_and_rewards_recomputed():
     env, buf, (o, ag, g, a) = _filled_buffer()
-    batch = buf.sample(20_000, np.random.default_rng(1), return_indices=True)
-    ep, t, relabel = batch["ep"], batch["t"], batch["relabel"]
+    idx = buf.sample_indices(20_000, np.random.default_rng(1))
+    batch = buf.gather(idx)
+    ep, t, relabel = idx.ep, idx.t, idx.relabel
 
     # Rewards are compute_reward(achieved_goal at t+1, the (relabelled) goal).
-    np.testing.assert_array_equal(batch["ag2"], ag[ep, t + 1])
-    np.testing.assert_array_equal(batch["r"], env.compute_reward(ag[ep, t + 1], batch["g"], None))
-    assert set(np.unique(batch["r"]).tolist()) == {-1.0, 0.0}
-    np.testing.assert_array_equal(batch["o"], o[ep, t])
-    np.testing.assert_array_equal(batch["o2"], o[ep, t + 1])
-    np.testing.assert_array_equal(batch["a"], a[ep, t])
+    np.testing.assert_array_equal(batch.next_achieved_goals, ag[ep, t + 1])
+    np.testing.assert_array_equal(batch.rewards, env.compute_reward(ag[ep, t + 1], batch.goals, None))
+    assert set(np.unique(batch.rewards).tolist()) == {-1.0, 0.0}
+    np.testing.assert_array_equal(batch.observations, o[ep, t])
+    np.testing.assert_array_equal(batch.next_observations, o[ep, t + 1])
+    np.testing.assert_array_equal(batch.actions, a[ep, t])
 
     # Original goals kept where not relabelled.
-    np.testing.assert_array_equal(batch["g"][~relabel], g[ep[~relabel], t[~relabel]])
+    np.testing.assert_array_equal(batch.goals[~relabel], g[ep[~relabel], t[~relabel]])
     # Relabelled goals: found (by value, independently of the returned indices) among the achieved
     # goals of the same episode, only at steps t' >= t + 1.
     for i in np.flatnonzero(relabel)[:3000]:
-        matches = np.flatnonzero(np.all(ag[ep[i]] == batch["g"][i], axis=1))
+        matches = np.flatnonzero(np.all(ag[ep[i]] == batch.goals[i], axis=1))
         assert matches.size == 1, "relabelled goal is not an achieved goal of the same episode"
         assert t[i] + 1 <= matches[0] <= T
     # The final achieved goal (index T) and the next one (t + 1) are both reachable.
-    ft = batch["future_t"][relabel]
+    ft = idx.future_t[relabel]
     assert ft.max() == T and np.any(ft == t[relabel] + 1)
 
     assert abs(relabel.mean() - 0.8) < 0.02
@@ -107,9 +108,10 @@ def test_her_future_index_distribution_uniform_over_remaining_steps():
 def test_no_relabelling_strategy_keeps_goals():
     env, buf, (o, ag, g, a) = _filled_buffer()
     buf.future_p = 0.0
-    batch = buf.sample(2000, np.random.default_rng(2), return_indices=True)
-    assert not batch["relabel"].any()
-    np.testing.assert_array_equal(batch["g"], g[batch["ep"], batch["t"]])
+    idx = buf.sample_indices(2000, np.random.default_rng(2))
+    batch = buf.gather(idx)
+    assert not idx.relabel.any()
+    np.testing.assert_array_equal(batch.goals, g[idx.ep, idx.t])
 
 
 # ------------------------------------------------------------------------------------------ normaliser
@@ -399,12 +401,12 @@ def test_update_batch_is_normalised_relabelled_sample(tmp_path):
     rng = np.random.default_rng()
     rng.bit_generator.state = state
     b = tr.buffer.sample(tr.cfg.batch_size, rng)
-    x = np.concatenate([tr.o_norm.normalize(b["o"]), tr.g_norm.normalize(b["g"])], axis=1)
-    x2 = np.concatenate([tr.o_norm.normalize(b["o2"]), tr.g_norm.normalize(b["g"])], axis=1)
+    x = np.concatenate([tr.o_norm.normalize(b.observations), tr.g_norm.normalize(b.goals)], axis=1)
+    x2 = np.concatenate([tr.o_norm.normalize(b.next_observations), tr.g_norm.normalize(b.goals)], axis=1)
     np.testing.assert_allclose(tr._x.numpy(), x, rtol=1e-6, atol=1e-6)
     np.testing.assert_allclose(tr._x2.numpy(), x2, rtol=1e-6, atol=1e-6)
-    np.testing.assert_array_equal(tr._xa.numpy()[:, 4:], b["a"])
-    np.testing.assert_array_equal(tr._r.numpy()[:, 0], b["r"])
+    np.testing.assert_array_equal(tr._xa.numpy()[:, 4:], b.actions)
+    np.testing.assert_array_equal(tr._r.numpy()[:, 0], b.rewards)
     assert np.abs(x).max() <= 5.0 and x.std() > 0.1
     tr.close()
 

@@ -44,6 +44,15 @@ def at_least(flag: str, value: int | float | None, minimum: int | float) -> None
         raise UserError(f"{flag} must be at least {minimum}, not {value}")
 
 
+SEED_LIMIT = 2**31 - 1000 * 10_000  # room for the per-episode and per-scene seeds derived from it
+
+
+def valid_seed(flag: str, seed: int) -> None:
+    """A UserError naming `flag` unless `seed` is one numpy's generators take (with the seeds derived from it)."""
+    if not 0 <= seed <= SEED_LIMIT:
+        raise UserError(f"{flag} must be in [0, {SEED_LIMIT}], not {seed}")
+
+
 def in_range(flag: str, value: float, lo: float, hi: float) -> None:
     """A UserError naming `flag` unless lo <= value <= hi."""
     if not lo <= value <= hi:

@@ -7,7 +7,14 @@ import sys
 from pathlib import Path
 from typing import Literal
 
-from sicdsl.commands.common import at_least, load_checked, require_task, resolve_skills, warn_about_other_specs_skills
+from sicdsl.commands.common import (
+    at_least,
+    load_checked,
+    require_task,
+    resolve_skills,
+    valid_seed,
+    warn_about_other_specs_skills,
+)
 
 
 def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 20, open_loop: bool = False,
@@ -36,6 +43,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
     from sicdsl.learning.skillset import load_skill_set, seed_dirs
 
     at_least("--episodes", episodes, 1)
+    valid_seed("--seed", seed)
     at_least("--hold-steps", hold_steps, 1)
     at_least("--max-replans", max_replans, 0)
     checked = load_checked(spec)

@@ -5,7 +5,14 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from sicdsl.commands.common import at_least, load_checked, require_task, resolve_skills, warn_about_other_specs_skills
+from sicdsl.commands.common import (
+    at_least,
+    load_checked,
+    require_task,
+    resolve_skills,
+    valid_seed,
+    warn_about_other_specs_skills,
+)
 from sicdsl.errors import UserError
 
 
@@ -27,6 +34,7 @@ def render(spec: Path, /, task: str, out: Path = Path("scene.png"), seed: int = 
     from sicdsl.runtime.env import make_env
 
     at_least("--width", width, 1)
+    valid_seed("--seed", seed)
     at_least("--height", height, 1)
     checked = load_checked(spec)
     env = make_env(spec, task=require_task(checked, task), seed=seed, checked=checked)
@@ -61,6 +69,7 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
     from sicdsl.learning.skillset import default_seed_dir, load_skill_set
 
     at_least("--fps", fps, 1)
+    valid_seed("--seed", seed)
     at_least("--width", width, 1)
     at_least("--height", height, 1)
     checked = load_checked(spec)

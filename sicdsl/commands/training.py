@@ -13,6 +13,7 @@ from sicdsl.commands.common import (
     require_operators,
     require_task,
     resolve_skills,
+    valid_seed,
     warn_about_other_specs_skills,
 )
 from sicdsl.errors import UserError
@@ -36,9 +37,11 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, 
         handoff: A hand-off pool (`sicdsl handoff`): part of the episodes start where chained skills invoked the operator.
         handoff_fraction: Fraction of episodes that start from the hand-off pool (the rest from L⁻¹ samples).
     """
-    from sicdsl.learning.skillset import train_skill
+    from sicdsl.fileio import atomic_write
+    from sicdsl.learning.skillset import portable_path, read_manifest, train_skill
 
     at_least("--steps", steps, 1)
+    valid_seed("--seed", seed)
     in_range("--handoff-fraction", handoff_fraction, 0.0, 1.0)
     if resume and overwrite:
         raise UserError("--resume and --overwrite exclude each other: --resume continues a run, --overwrite replaces it")
@@ -55,11 +58,12 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, 
         t80 = "not reached" if m["t80"] is None else f"{m['t80']} steps"
         print(f"{n}: final success {m['final_success']}, t80 {t80}, {m['steps']} steps, {m['wall_s']:.0f} s")
     top = out / "manifest.json"
-    prev = json.loads(top.read_text()) if top.exists() else {}
-    prev.setdefault("skills", {}).update({n: {k: m[k] for k in ("final_success", "t80", "steps", "seed", "spec_hash")}
+    prev = read_manifest(top) or {}
+    prev.setdefault("skills", {}).update({n: {k: m.get(k) for k in ("final_success", "t80", "steps", "seed", "spec_hash")}
                                           for n, m in manifests.items()})
-    prev.update({"spec": str(spec), "seed": seed})
-    top.write_text(json.dumps(prev, indent=1))
+    prev.update({"spec": portable_path(spec, out), "seed": seed})
+    text = json.dumps(prev, indent=1).encode()
+    atomic_write(top, lambda f: f.write(text))
     return 0
 
 
@@ -85,6 +89,7 @@ def handoff(spec: Path, /, out: Path, skills: Path | None = None, tasks: list[st
     from sicdsl.learning.skillset import default_seed_dir, load_skill_set
 
     at_least("--episodes", episodes, 1)
+    valid_seed("--seed", seed)
     checked = load_checked(spec)
     d = checked.domain
     require_operators(checked, operators or [])

@@ -26,53 +26,59 @@ Process-wide side effects of constructing a Trainer: ``torch.set_num_threads(tor
 ``torch.set_flush_denormal(flush_denormal)`` and ``torch.manual_seed(seed)`` (network init).
 Evaluation uses fixed reset seeds (the same ``eval_episodes`` start states every time) and does
 not count towards ``env_steps``.
+
+The file reads top to bottom: the config, the normaliser, the replay buffer, the networks and the
+standalone policy, then the trainer (acting, the update, the training loop).  Run management lives
+elsewhere: checkpoint files, their schedule and signal handling in ``checkpoint.py``; the run
+directory's lock, train.log, progress rows, TensorBoard, plot and summary in ``runlog.py``.
 """
 
 from __future__ import annotations
 
 import collections
 import copy
-import csv
 import dataclasses
-import json
 import math
 import os
 import pathlib
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Literal
+from typing import Any, Callable, Literal, NamedTuple
 
 import numpy as np
 import torch
 import torch.nn as nn
 
-from .checkpoint import _normalise
 from .checkpoint import (
-    METADATA_KEYS,
+    CHECKPOINT_FORMAT,
+    POLICY_FORMAT,
     CheckpointError,
-    atomic_write,
-    check_metadata,
-    load_arrays,
+    Checkpointer,
+    CheckpointSchedule,
+    StopSignals,
     load_torch,
-    resume_keys,
-    save_arrays,
+    plain,
     save_torch,
 )
+from .runlog import CSV_FIELDS, RunError, RunLock, RunLog, claim_run_dir, first_success_at, trained_run_files
 
 __all__ = [
     "DDPGHERConfig",
     "Normalizer",
+    "HerIndices",
+    "ReplaySamples",
     "HerReplayBuffer",
     "her_indices",
+    "relabel_batch",
     "build_mlp",
     "Policy",
     "Trainer",
     "CheckpointError",
+    "RunError",
+    "CHECKPOINT_FORMAT",
+    "POLICY_FORMAT",
+    "CSV_FIELDS",
 ]
-
-POLICY_FORMAT = "sicdsl.ddpg_her.policy/1"
-CHECKPOINT_FORMAT = "sicdsl.ddpg_her.checkpoint/1"
-CSV_FIELDS = ("env_steps", "episodes", "updates", "eval_success", "train_success", "critic_loss", "actor_loss", "wall_s")
 
 
 # ----------------------------------------------------------------------------------------------
@@ -80,7 +86,7 @@ CSV_FIELDS = ("env_steps", "episodes", "updates", "eval_success", "train_success
 # ----------------------------------------------------------------------------------------------
 @dataclass
 class DDPGHERConfig:
-    """DDPG + HER hyper-parameters (defaults: OpenAI baselines HER for Fetch)."""
+    """DDPG + HER hyper-parameters (defaults: OpenAI baselines HER for Fetch) and run settings."""
 
     seed: int = 0
     """Seed for network initialisation, exploration, replay sampling and environment resets."""
@@ -103,7 +109,7 @@ class DDPGHERConfig:
     polyak: float = 0.95
     """Target network averaging: target <- polyak * target + (1 - polyak) * main."""
     action_l2: float = 1.0
-    """Weight of the mean squared actor action added to the actor loss."""
+    """Weight of the mean squared actor action added to the actor loss (keeps actions off the tanh saturation)."""
     noise_eps: float = 0.2
     """Std of gaussian exploration noise added to actions in [-1, 1]."""
     random_eps: float = 0.3
@@ -119,26 +125,30 @@ class DDPGHERConfig:
     clip_obs: float = 200.0
     """Raw observations and goals are clipped to [-clip_obs, clip_obs] before normalising."""
     clip_target_q: bool = True
-    """Clip the TD target to [-1/(1-gamma), 0] (rewards are 0 / -1)."""
+    """Clip the TD target to [-1/(1-gamma), 0], the range of returns of rewards in {-1, 0}."""
     updates_per_step: float = 0.4
     """Gradient updates per environment step (0.4 = baselines' 40 updates per 2 episodes of 50 steps)."""
     target_update: Literal["cycle", "update"] = "cycle"
     """Polyak-update targets once after each rollout batch's updates ('cycle', baselines) or after every update."""
     torch_threads: int = 1
-    """torch.set_num_threads for this process. 1 by default: on the 2-core machine 2 threads are only ~10%
-    faster when the machine is otherwise idle, and many times slower when another process (a second
-    trainer, an env worker) competes for a core (see bench/train_throughput.py)."""
+    """torch.set_num_threads for this process. The networks are small, so more intra-op threads gain little,
+    and they compete for the cores with the environments and with any other process."""
     flush_denormal: bool = True
-    """torch.set_flush_denormal(True): denormal floats (they appear in the networks/Adam state after a few
-    hundred updates) otherwise slow the CPU updates by ~25%; flushing them to zero is numerically harmless."""
+    """torch.set_flush_denormal: flush denormal floats, which appear in the weights and Adam moments as training
+    goes on, to zero. CPU arithmetic on denormals is slow, and zero is numerically harmless here."""
     eval_every: int = 5_000
     """Evaluate the deterministic policy every this many training env steps (0 disables periodic eval)."""
     eval_episodes: int = 20
     """Episodes per evaluation; success is info['is_success'] at the final step."""
     checkpoint_every: int = 50_000
-    """Write checkpoint.pt, the replay buffer and policy.pt every this many env steps (0: only at the end)."""
+    """Also checkpoint (checkpoint.pt, the replay data added since the last one, policy.pt) at every multiple of
+    this many env steps (0: not by steps). A run always checkpoints at its end."""
+    checkpoint_seconds: float = 60.0
+    """Checkpoint at the first episode boundary that would end this many seconds of wall-clock after the last
+    checkpoint (0: not by time), so that a kill or a crash loses at most about this much training."""
     train_success_window: int = 100
     """Number of recent training episodes averaged for the reported training success."""
+
 
 
 # ----------------------------------------------------------------------------------------------
@@ -227,33 +237,60 @@ class Normalizer:
 # ----------------------------------------------------------------------------------------------
 # Hindsight replay
 # ----------------------------------------------------------------------------------------------
-def her_indices(n_episodes: int, T: int, batch_size: int, future_p: float, rng: np.random.Generator):
-    """Vectorised 'future' sampling as in baselines' her_sampler.
+class HerIndices(NamedTuple):
+    """Which transitions a batch takes and how their goals are relabelled."""
 
-    Returns ``(ep, t, future_t, relabel)``: episode indices, time steps t in [0, T), for each a
-    future time step future_t uniform in [t+1, T] (an index into the T+1 achieved goals), and
-    the mask of samples whose goal is replaced by ``achieved_goal[ep, future_t]``.
-    """
+    ep: np.ndarray
+    """Episode index of each sample."""
+    t: np.ndarray
+    """Time step in [0, T) of each sample."""
+    future_t: np.ndarray
+    """A future time step in [t+1, T]: an index into the episode's T+1 achieved goals."""
+    relabel: np.ndarray
+    """Mask of the samples whose goal becomes ``achieved_goal[ep, future_t]``."""
+
+
+class ReplaySamples(NamedTuple):
+    """A batch of transitions with relabelled goals (raw, not normalised)."""
+
+    observations: np.ndarray
+    """``o[ep, t]``"""
+    next_observations: np.ndarray
+    """``o[ep, t + 1]``"""
+    next_achieved_goals: np.ndarray
+    """``ag[ep, t + 1]``, which the reward compares with the goal."""
+    goals: np.ndarray
+    """The episode's goal at t, or for relabelled samples a future achieved goal."""
+    actions: np.ndarray | None
+    """``a[ep, t]`` in [-1, 1] (None where actions were not gathered)."""
+    rewards: np.ndarray | None
+    """``reward_fn(next_achieved_goals, goals)`` (None until computed)."""
+
+
+def her_indices(n_episodes: int, T: int, batch_size: int, future_p: float, rng: np.random.Generator) -> HerIndices:
+    """Vectorised 'future' sampling as in baselines' her_sampler: uniform episodes and steps, a future step
+    uniform in [t+1, T] for each, relabelled with probability ``future_p``."""
     ep = rng.integers(0, n_episodes, size=batch_size)
     t = rng.integers(0, T, size=batch_size)
     relabel = rng.random(batch_size) < future_p
     future_t = t + 1 + (rng.random(batch_size) * (T - t)).astype(np.int64)
-    return ep, t, future_t, relabel
+    return HerIndices(ep, t, future_t, relabel)
 
 
-def relabel_batch(o, ag, g, a, ep, t, future_t, relabel):
-    """Gather transitions ``(o, o2, ag2, g, a)`` for the given indices with relabelled goals."""
+def relabel_batch(o, ag, g, a, idx: HerIndices) -> ReplaySamples:
+    """Gather the transitions ``idx`` from episode arrays, goals relabelled; rewards are left to the caller."""
+    ep, t = idx.ep, idx.t
     goals = g[ep, t]
-    goals[relabel] = ag[ep[relabel], future_t[relabel]]
-    return {"o": o[ep, t], "o2": o[ep, t + 1], "ag2": ag[ep, t + 1], "g": goals,
-            "a": None if a is None else a[ep, t]}
+    goals[idx.relabel] = ag[ep[idx.relabel], idx.future_t[idx.relabel]]
+    return ReplaySamples(o[ep, t], o[ep, t + 1], ag[ep, t + 1], goals, None if a is None else a[ep, t], None)
 
 
 class HerReplayBuffer:
     """Whole episodes in arrays ``o[N, T+1, od]``, ``ag[N, T+1, gd]``, ``g[N, T, gd]``, ``a[N, T, ad]`` (FIFO).
 
     ``reward_fn(achieved_goal, desired_goal) -> rewards`` (vectorised) recomputes rewards for
-    relabelled goals at sample time.
+    relabelled goals at sample time.  Episode number ``k`` (counting every episode ever stored,
+    ``n_added`` of them) sits in slot ``k % capacity``.
     """
 
     def __init__(self, obs_dim: int, goal_dim: int, act_dim: int, T: int, capacity_transitions: int,
@@ -269,6 +306,7 @@ class HerReplayBuffer:
         self.a = np.zeros((self.capacity, T, act_dim), np.float32)
         self.n_stored = 0
         self.ptr = 0
+        self.n_added = 0
 
     def __len__(self) -> int:
         return self.n_stored * self.T
@@ -280,21 +318,27 @@ class HerReplayBuffer:
         self.o[idx], self.ag[idx], self.g[idx], self.a[idx] = o, ag, g, a
         self.ptr = int((self.ptr + n) % self.capacity)
         self.n_stored = int(min(self.capacity, self.n_stored + n))
+        self.n_added += n
 
-    def sample(self, batch_size: int, rng: np.random.Generator, return_indices: bool = False) -> dict:
+    # Sampling, in three steps: which transitions, gather them with relabelled goals, recompute rewards.
+    def sample_indices(self, batch_size: int, rng: np.random.Generator) -> HerIndices:
+        return her_indices(self.n_stored, self.T, batch_size, self.future_p, rng)
+
+    def gather(self, idx: HerIndices) -> ReplaySamples:
+        batch = relabel_batch(self.o, self.ag, self.g, self.a, idx)
+        rewards = np.asarray(self.reward_fn(batch.next_achieved_goals, batch.goals), np.float32).reshape(-1)
+        return batch._replace(rewards=rewards)
+
+    def sample(self, batch_size: int, rng: np.random.Generator) -> ReplaySamples:
         """Sample transitions with 'future' relabelling; rewards recomputed with ``reward_fn``."""
-        ep, t, future_t, relabel = her_indices(self.n_stored, self.T, batch_size, self.future_p, rng)
-        batch = relabel_batch(self.o, self.ag, self.g, self.a, ep, t, future_t, relabel)
-        batch["r"] = np.asarray(self.reward_fn(batch["ag2"], batch["g"]), np.float32).reshape(batch_size)
-        if return_indices:
-            batch.update(ep=ep, t=t, future_t=future_t, relabel=relabel)
-        return batch
+        return self.gather(self.sample_indices(batch_size, rng))
 
     def state_arrays(self) -> dict[str, np.ndarray]:
-        """The filled part only, in storage order, plus the write pointer."""
+        """The filled part only, in storage order, plus the write pointer and counts."""
         n = self.n_stored
         return {"o": self.o[:n], "ag": self.ag[:n], "g": self.g[:n], "a": self.a[:n],
-                "ptr": np.array(self.ptr, np.int64), "n_stored": np.array(n, np.int64)}
+                "ptr": np.array(self.ptr, np.int64), "n_stored": np.array(n, np.int64),
+                "n_added": np.array(self.n_added, np.int64)}
 
     def load_state_arrays(self, arrays: dict[str, np.ndarray]) -> None:
         n = int(arrays["n_stored"])
@@ -306,6 +350,8 @@ class HerReplayBuffer:
                 raise ValueError(f"replay array {key!r} has shape {src.shape}, expected {(n,) + dst.shape[1:]}")
             dst[:n] = src
         self.n_stored, self.ptr = n, int(arrays["ptr"])
+        # Files without the count (whole-buffer files of older runs): the smallest count that fits the ring.
+        self.n_added = int(arrays["n_added"]) if "n_added" in arrays else (n if n < self.capacity else n + self.ptr)
 
 
 # ----------------------------------------------------------------------------------------------
@@ -375,14 +421,19 @@ class Policy:
 
     @classmethod
     def load(cls, path: str | os.PathLike) -> "Policy":
-        state = load_torch(path)
+        state = load_torch(path, what="policy file")
         if not isinstance(state, dict) or state.get("format") != POLICY_FORMAT:
             raise CheckpointError(f"{path} is not a sicdsl DDPG+HER policy file")
-        o_norm, g_norm = Normalizer.from_state_dict(state["o_norm"]), Normalizer.from_state_dict(state["g_norm"])
-        low = state["action_low"].numpy()
-        actor = build_mlp(o_norm.size + g_norm.size, tuple(state["hidden_sizes"]), low.shape[0], tanh=True)
-        actor.load_state_dict(state["actor"])
-        return cls(actor, o_norm, g_norm, low, state["action_high"].numpy(), state["hidden_sizes"], state["metadata"])
+        try:
+            o_norm, g_norm = Normalizer.from_state_dict(state["o_norm"]), Normalizer.from_state_dict(state["g_norm"])
+            low = state["action_low"].numpy()
+            actor = build_mlp(o_norm.size + g_norm.size, tuple(state["hidden_sizes"]), low.shape[0], tanh=True)
+            actor.load_state_dict(state["actor"])
+            return cls(actor, o_norm, g_norm, low, state["action_high"].numpy(), state["hidden_sizes"],
+                       state["metadata"])
+        except (KeyError, ValueError, RuntimeError, TypeError, AttributeError):
+            raise CheckpointError(f"policy file {path} is corrupt or truncated: its contents are incomplete; "
+                                  "delete it or retrain") from None
 
 
 # ----------------------------------------------------------------------------------------------
@@ -411,28 +462,53 @@ def _to_float(value) -> float:
 
 
 class Trainer:
-    """DDPG+HER trainer for one skill; see the module docstring for the schedule."""
+    """DDPG+HER trainer for one skill; see the module docstring for the schedule.
+
+    ``out_dir`` receives the run: checkpoints and policy.pt (``checkpoint.py``), train.log, progress.csv,
+    TensorBoard events, learning_curve.png and summary.json (``runlog.py``).  One training at a time holds
+    the directory.  ``resume=True`` continues from its checkpoint (exactly: the same weights and progress rows
+    as an uninterrupted run); without a checkpoint it starts fresh and says so in ``notices``.  A fresh start
+    refuses a directory that holds a trained run unless ``overwrite=True``.
+    """
 
     def __init__(self, env_fn: Callable[[], Any], config: DDPGHERConfig, out_dir: pathlib.Path, metadata: dict,
-                 resume: bool = False, progress: bool = True, name: str = "skill"):
+                 resume: bool = False, progress: bool = True, name: str = "skill", overwrite: bool = False):
         self.env_fn, self.cfg, self.name, self.progress = env_fn, config, name, progress
         self.out_dir = pathlib.Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.metadata = dict(metadata or {})
-        self.ckpt_path = self.out_dir / "checkpoint.pt"
-        self.policy_path = self.out_dir / "policy.pt"
-        self.csv_path = self.out_dir / "progress.csv"
-        self._log_file = open(self.out_dir / "train.log", "a", buffering=1)
-        cfg = config
+        self.notices: list[str] = []  # sentences for the user: no checkpoint to resume, nothing to do
+        self.envs: list = []
+        self._eval_envs: list | None = None
+        self._lock = RunLock(self.out_dir)
+        self.runlog = RunLog(self.out_dir, name, progress)
+        self.checkpointer = Checkpointer(self.out_dir)
+        self.ckpt_path, self.policy_path = self.checkpointer.ckpt_path, self.checkpointer.policy_path
+        try:
+            resuming = claim_run_dir(self.out_dir, resume, overwrite, self.checkpointer.exists())
+            self._build()
+            if resuming:
+                self._restore()
+            else:
+                self._start_fresh(resume)
+        except BaseException:
+            self.close()
+            raise
+        self.runlog.log(f"{self.name}: obs_dim={self.obs_dim} goal_dim={self.goal_dim} act_dim={self.act_dim} "
+                        f"T={self.T} n_envs={self.cfg.n_envs} env_steps={self.env_steps}")
+
+    def _build(self) -> None:
+        cfg = self.cfg
         if cfg.n_envs < 1 or cfg.batch_size < 1:
             raise ValueError("n_envs and batch_size must be >= 1")
+        if cfg.checkpoint_seconds < 0 or cfg.checkpoint_every < 0:
+            raise ValueError("checkpoint_every and checkpoint_seconds must be >= 0")
         torch.set_num_threads(int(cfg.torch_threads))
         if cfg.flush_denormal:
             torch.set_flush_denormal(True)
 
         # Environments: a plain list stepped in lock-step (cheaper than a subprocess vector env on 2 cores).
-        self.envs = [env_fn() for _ in range(cfg.n_envs)]
-        self._eval_envs: list | None = None
+        self.envs = [self.env_fn() for _ in range(cfg.n_envs)]
         env0 = self.envs[0]
         self.T = _episode_length(env0, cfg.episode_length)
         space = getattr(env0, "observation_space", None)
@@ -469,6 +545,7 @@ class Trainer:
         self.policy = Policy(self.actor, self.o_norm, self.g_norm, low, high, hidden, self.metadata)
         self.actor.train()  # Policy() put it in eval mode; no dropout/batchnorm, so only cosmetic.
 
+        # Replay and the exploration / sampling RNG.
         self.future_p = 1.0 - 1.0 / (1.0 + cfg.replay_k) if cfg.relabel_strategy == "future" else 0.0
         self.buffer = HerReplayBuffer(self.obs_dim, self.goal_dim, self.act_dim, self.T, cfg.buffer_size,
                                       self._reward_fn, self.future_p)
@@ -486,44 +563,26 @@ class Trainer:
         # Counters and histories (all saved in checkpoints).
         self.env_steps = self.episodes = self.updates = 0
         self._update_credit = 0.0
-        self._wall_before = 0.0
         self.eval_history: list[dict] = []
-        self.csv_rows: list[dict] = []
         self._recent_success: collections.deque = collections.deque(maxlen=cfg.train_success_window)
-        self._since_row = {"closs": 0.0, "aloss": 0.0, "n": 0}
-        self._writer = None
-        self._saved_at: int | None = None
-        self._t_start = time.perf_counter()
-
-        if resume and self.ckpt_path.exists():
-            self._restore()
-        else:
-            if resume:
-                self._log(f"resume requested but no checkpoint at {self.ckpt_path}; starting fresh")
-            elif self.ckpt_path.exists():
-                self._log(f"starting fresh (resume=False): removing the previous run's checkpoint, policy and "
-                          f"TensorBoard events in {self.out_dir}", level=30)
-            self._remove_checkpoint_files()
-            for p in [self.policy_path, self.out_dir / "summary.json", self.out_dir / "learning_curve.png",
-                      *(self.out_dir / "tb").glob("events.out.tfevents.*")]:
-                p.unlink(missing_ok=True)
-            self._write_csv()
-        self._log(f"{name}: obs_dim={self.obs_dim} goal_dim={self.goal_dim} act_dim={self.act_dim} T={self.T} "
-                  f"n_envs={cfg.n_envs} env_steps={self.env_steps}")
+        self._saved_at: int | None = None  # env_steps of the last checkpoint, None once state changed since
 
     # ---------------------------------------------------------------- helpers
-    def _log(self, msg: str, level: int = 20) -> None:
-        import logging
-
-        logging.getLogger("sicdsl.learning").log(level, msg)
-        self._log_file.write(f"{time.strftime('%Y-%m-%d %H:%M:%S')} {msg}\n")
+    def _notice(self, msg: str) -> None:
+        self.notices.append(msg)
+        self.runlog.log(msg)
 
     def _reward_fn(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
         return self._compute_reward(achieved, desired, {})
 
     @property
     def wall_s(self) -> float:
-        return self._wall_before + (time.perf_counter() - self._t_start)
+        return self.runlog.wall_s
+
+    @property
+    def csv_rows(self) -> list[dict]:
+        """The progress rows so far (progress.csv without the header)."""
+        return self.runlog.rows
 
     def _eval_env_list(self) -> list:
         if self._eval_envs is None:
@@ -583,16 +642,19 @@ class Trainer:
             successes.extend(self._run_episodes(envs[:k], seeds, explore=False)[4].tolist())
         return float(np.mean(successes)) if successes else 0.0
 
-    # ---------------------------------------------------------------- learning
+    # ---------------------------------------------------------------- the update
     def _store(self, o, ag, g, a) -> None:
         self.buffer.store(o, ag, g, a)
         # Baselines: update the normalisers from relabelled samples of the new episodes.
         n = o.shape[0]
-        ep, t, future_t, relabel = her_indices(n, self.T, n * self.T, self.future_p, self.rng)
-        batch = relabel_batch(o, ag, g, None, ep, t, future_t, relabel)
-        self.o_norm.update(batch["o"])
-        self.g_norm.update(batch["g"])
+        batch = relabel_batch(o, ag, g, None, her_indices(n, self.T, n * self.T, self.future_p, self.rng))
+        self.o_norm.update(batch.observations)
+        self.g_norm.update(batch.goals)
         self._refresh_norm_cache()
+
+    def _refresh_norm_cache(self) -> None:
+        self._norm_cache = (np.concatenate([self.o_norm.mean, self.g_norm.mean]),
+                            np.concatenate([self.o_norm.inv_std, self.g_norm.inv_std]))
 
     def _fill_batch(self) -> None:
         """Sample a relabelled batch and write it, normalised, into the preallocated update tensors."""
@@ -601,8 +663,8 @@ class Trainer:
         x, x2, xa = self._x_np, self._x2_np, self._xa_np
         # Raw [o, g] and [o2, g] rows, then one in-place normalisation over the whole matrix
         # (same arithmetic as Normalizer.normalize with the two normalisers' statistics side by side).
-        x[:, :od], x[:, od:] = b["o"], b["g"]
-        x2[:, :od] = b["o2"]
+        x[:, :od], x[:, od:] = b.observations, b.goals
+        x2[:, :od] = b.next_observations
         lo, hi = self._norm_cache
         for m in (x, x2[:, :od]):
             np.minimum(m, self.cfg.clip_obs, out=m)
@@ -616,12 +678,8 @@ class Trainer:
             np.maximum(m, -self.cfg.norm_clip, out=m)
         x2[:, od:] = x[:, od:]
         xa[:, :D] = x
-        xa[:, D:] = b["a"]
-        self._r_np[:, 0] = b["r"]
-
-    def _refresh_norm_cache(self) -> None:
-        self._norm_cache = (np.concatenate([self.o_norm.mean, self.g_norm.mean]),
-                            np.concatenate([self.o_norm.inv_std, self.g_norm.inv_std]))
+        xa[:, D:] = b.actions
+        self._r_np[:, 0] = b.rewards
 
     def update(self, n_updates: int = 1) -> tuple[float, float]:
         """``n_updates`` gradient updates (critic then actor), then target update(s) per ``target_update``.
@@ -661,74 +719,104 @@ class Trainer:
         closs, aloss = (acc / n_updates).tolist()
         return closs, aloss
 
-    # ---------------------------------------------------------------- main loop
+    # ---------------------------------------------------------------- the training loop
+    def _rollout_batch(self) -> None:
+        """One episode per environment, stored, then the gradient updates they buy."""
+        cfg = self.cfg
+        steps_per_batch = cfg.n_envs * self.T
+        seeds = [_seed(cfg.seed, 0, self.episodes + i) for i in range(cfg.n_envs)]
+        o, ag, g, a, success = self._run_episodes(self.envs, seeds, explore=True)
+        self._store(o, ag, g, a)
+        self._recent_success.extend(success.tolist())
+        self.env_steps += steps_per_batch
+        self.episodes += cfg.n_envs
+
+        self._update_credit += cfg.updates_per_step * steps_per_batch
+        n_upd = int(self._update_credit + 1e-9)
+        self._update_credit -= n_upd
+        if n_upd:
+            closs, aloss = self.update(n_upd)
+            self.runlog.add_losses(closs, aloss, n_upd)
+
     def train(self, total_env_steps: int) -> dict:
         """Train until ``env_steps >= total_env_steps`` and return the summary.
 
-        ``total_env_steps`` is absolute: a resumed run continues up to it.  Steps come in whole rollout
-        batches (``n_envs * T``), so the count may overshoot by less than one batch.  Ends with an
-        evaluation (unless one was just made), a checkpoint, policy.pt, learning_curve.png and summary.json.
+        ``total_env_steps`` is absolute: a resumed run continues up to it, and one already there does nothing
+        (it says so in ``notices``; the summary it returns has ``nothing_to_do=True``).  Steps come in whole
+        rollout batches (``n_envs * T``), so the count may overshoot by less than one batch.  Checkpoints by
+        ``checkpoint_every`` and ``checkpoint_seconds``, and on SIGINT/SIGTERM (then the signal acts:
+        KeyboardInterrupt, or termination).  Ends with an evaluation (unless one was just made), a checkpoint,
+        policy.pt, learning_curve.png and summary.json.
         """
-        from tqdm.auto import tqdm
-
         cfg = self.cfg
-        steps_per_batch = cfg.n_envs * self.T
+        if isinstance(total_env_steps, bool) or not isinstance(total_env_steps, (int, np.integer)) \
+                or total_env_steps <= 0:
+            raise RunError(f"the number of training steps must be a positive whole number, not {total_env_steps!r}")
+        if self.env_steps >= total_env_steps and self._finished():
+            self._notice(f"{self.name} is already trained to {self.env_steps} env steps (asked for "
+                         f"{total_env_steps}): nothing to do")
+            if not self.runlog.has_summary():  # the run ended between its last checkpoint and its summary
+                self._write_outputs(self.summary())
+            return dict(self._session_summary(self.env_steps, 0.0), nothing_to_do=True)
+        self.checkpointer.remove_temporaries()  # of writes that a kill cut short
+        self.runlog.begin(self.env_steps)
         start_steps, t0 = self.env_steps, time.perf_counter()
-        writer = self._tb()
         next_eval = self._next_multiple(cfg.eval_every)
-        next_ckpt = self._next_multiple(cfg.checkpoint_every)
-        bar = tqdm(total=total_env_steps, initial=min(self.env_steps, total_env_steps), desc=self.name, unit="step",
-                   disable=not self.progress, dynamic_ncols=True, smoothing=0.05)
-        try:
-            while self.env_steps < total_env_steps:
-                seeds = [_seed(cfg.seed, 0, self.episodes + i) for i in range(cfg.n_envs)]
-                o, ag, g, a, success = self._run_episodes(self.envs, seeds, explore=True)
-                self._store(o, ag, g, a)
-                self._recent_success.extend(success.tolist())
-                self.env_steps += steps_per_batch
-                self.episodes += cfg.n_envs
-
-                self._update_credit += cfg.updates_per_step * steps_per_batch
-                n_upd = int(self._update_credit + 1e-9)
-                self._update_credit -= n_upd
-                if n_upd:
-                    closs, aloss = self.update(n_upd)
-                    acc = self._since_row
-                    acc["closs"] += closs * n_upd
-                    acc["aloss"] += aloss * n_upd
-                    acc["n"] += n_upd
-
-                if cfg.eval_every and self.env_steps >= next_eval:
-                    self._evaluate_and_log(writer)
-                    next_eval = self._next_multiple(cfg.eval_every)
-                if cfg.checkpoint_every and self.env_steps >= next_ckpt:
+        schedule = CheckpointSchedule(cfg.checkpoint_every, cfg.checkpoint_seconds, self.env_steps)
+        bar = self.runlog.progress_bar(total_env_steps, self.env_steps)
+        with StopSignals() as stop:
+            try:
+                while self.env_steps < total_env_steps:
+                    t_batch = time.perf_counter()
+                    self._rollout_batch()
+                    if cfg.eval_every and self.env_steps >= next_eval:
+                        self._evaluate_and_log()
+                        next_eval = self._next_multiple(cfg.eval_every)
+                    if schedule.due(self.env_steps, time.perf_counter() - t_batch):
+                        self.save_checkpoint()
+                        schedule.done(self.env_steps)
+                    if stop.received is not None:
+                        self._stop(stop)
+                        schedule.done(self.env_steps)
+                    bar.update(min(self.env_steps, total_env_steps) - bar.n)
+                    bar.set_postfix(ep=self.episodes, train=f"{self.train_success:.2f}",
+                                    eval=f"{self.eval_history[-1]['success']:.2f}" if self.eval_history else "-",
+                                    refresh=False)
+                if not self._finished():
+                    self._evaluate_and_log()
+                if self._saved_at != self.env_steps:
                     self.save_checkpoint()
-                    next_ckpt = self._next_multiple(cfg.checkpoint_every)
-                bar.update(min(self.env_steps, total_env_steps) - bar.n)
-                bar.set_postfix(ep=self.episodes, train=f"{self.train_success:.2f}",
-                                eval=f"{self.eval_history[-1]['success']:.2f}" if self.eval_history else "-",
-                                refresh=False)
-            if not self.eval_history or self.eval_history[-1]["env_steps"] != self.env_steps:
-                self._evaluate_and_log(writer)
-                self._saved_at = None
-            if self._saved_at != self.env_steps:
-                self.save_checkpoint()
-        finally:
-            bar.close()
-            writer.flush()
-        dt = time.perf_counter() - t0
-        summary = self.summary()
-        summary.update(session_wall_s=dt, session_env_steps=self.env_steps - start_steps,
-                       session_env_steps_per_s=(self.env_steps - start_steps) / dt if dt > 0 else float("nan"))
-        self._plot_learning_curve()
-        save_text = json.dumps(summary, indent=2, default=str)
-        atomic_write(self.out_dir / "summary.json", lambda f: f.write(save_text.encode()))
-        self._log(f"{self.name}: done at {self.env_steps} env steps, final success {summary['final_success']}, "
-                  f"t80 {summary['t80']}")
+                if stop.received is not None:
+                    self._stop(stop)
+            finally:
+                bar.close()
+                self.runlog.flush()
+        summary = self._session_summary(start_steps, time.perf_counter() - t0)
+        self._write_outputs(summary)
+        self.runlog.log(f"{self.name}: done at {self.env_steps} env steps, final success {summary['final_success']}, "
+                        f"t80 {summary['t80']}")
         return summary
+
+    def _stop(self, stop: StopSignals) -> None:
+        """A signal arrived: checkpoint (unless this state is saved), then let the signal act."""
+        if self._saved_at != self.env_steps:
+            self.save_checkpoint()
+        self.runlog.log(f"{self.name}: {stop.name} at {self.env_steps} env steps; checkpoint written, stopping")
+        self.runlog.flush()
+        stop.deliver()
+
+    def _finished(self) -> bool:
+        """The last evaluation (and, after a restore, the checkpoint) is of the current step."""
+        return bool(self.eval_history) and self.eval_history[-1]["env_steps"] == self.env_steps
 
     def _next_multiple(self, every: int) -> int:
         return (self.env_steps // every + 1) * every if every else 0
+
+    def _evaluate_and_log(self) -> None:
+        success = self.evaluate(self.cfg.eval_episodes)
+        self.eval_history.append({"env_steps": self.env_steps, "success": success, "wall_s": self.wall_s})
+        self.runlog.add_row(self.env_steps, self.episodes, self.updates, success, self.train_success, self.wall_s)
+        self._saved_at = None  # the rows changed since any checkpoint of this step
 
     @property
     def train_success(self) -> float:
@@ -736,100 +824,42 @@ class Trainer:
 
     @property
     def t80(self) -> int | None:
-        for rec in self.eval_history:
-            if rec["success"] >= 0.8:
-                return int(rec["env_steps"])
-        return None
+        return first_success_at(self.eval_history)
 
     def summary(self) -> dict:
-        return {"name": self.name, "env_steps": self.env_steps, "episodes": self.episodes, "updates": self.updates,
-                "final_success": self.eval_history[-1]["success"] if self.eval_history else None,
-                "best_success": max((r["success"] for r in self.eval_history), default=None),
-                "t80": self.t80, "wall_s": self.wall_s, "train_success": self.train_success,
-                "eval_history": [dict(r) for r in self.eval_history],
-                "out_dir": str(self.out_dir), "policy_path": str(self.policy_path),
-                "checkpoint_path": str(self.ckpt_path)}
+        return self.runlog.summary(
+            {"env_steps": self.env_steps, "episodes": self.episodes, "updates": self.updates}, self.eval_history,
+            self.train_success, {"out_dir": self.out_dir, "policy_path": self.policy_path,
+                                 "checkpoint_path": self.ckpt_path})
 
-    def _evaluate_and_log(self, writer) -> None:
-        success = self.evaluate(self.cfg.eval_episodes)
-        self.eval_history.append({"env_steps": self.env_steps, "success": success, "wall_s": self.wall_s})
-        acc = self._since_row
-        n = acc["n"]
-        row = {"env_steps": self.env_steps, "episodes": self.episodes, "updates": self.updates,
-               "eval_success": success, "train_success": self.train_success,
-               "critic_loss": acc["closs"] / n if n else float("nan"),
-               "actor_loss": acc["aloss"] / n if n else float("nan"), "wall_s": round(self.wall_s, 3)}
-        self._since_row = {"closs": 0.0, "aloss": 0.0, "n": 0}
-        self.csv_rows.append(row)
-        with open(self.csv_path, "a", newline="") as f:
-            csv.DictWriter(f, CSV_FIELDS).writerow(row)
-        for key in ("eval_success", "train_success", "critic_loss", "actor_loss"):
-            writer.add_scalar(f"{self.name}/{key}", row[key], self.env_steps)
-        writer.add_scalar(f"{self.name}/updates", self.updates, self.env_steps)
+    def _session_summary(self, start_steps: int, dt: float) -> dict:
+        summary = self.summary()
+        summary.update(session_wall_s=dt, session_env_steps=self.env_steps - start_steps,
+                       session_env_steps_per_s=(self.env_steps - start_steps) / dt if dt > 0 else float("nan"))
+        return summary
 
-    def _write_csv(self) -> None:
-        with open(self.csv_path, "w", newline="") as f:
-            w = csv.DictWriter(f, CSV_FIELDS)
-            w.writeheader()
-            w.writerows(self.csv_rows)
+    def _write_outputs(self, summary: dict) -> None:
+        self.runlog.plot(self.t80)
+        self.runlog.write_summary(summary)
 
-    def _tb(self):
-        if self._writer is None:
-            from torch.utils.tensorboard import SummaryWriter
+    # ---------------------------------------------------------------- the run directory and checkpoints
+    def _start_fresh(self, resume: bool) -> None:
+        if resume:
+            self._notice(f"resume requested, but there is no checkpoint in {self.out_dir}: "
+                         f"training {self.name} from scratch")
+        elif trained_run_files(self.out_dir):
+            self.runlog.log(f"starting fresh (overwrite=True): removing the previous run's checkpoint, policy "
+                            f"and TensorBoard events in {self.out_dir}", level=30)
+        self.checkpointer.remove()
+        self.checkpointer.remove_temporaries()
+        self.runlog.start_fresh()
 
-            # purge_step drops events logged after the checkpoint by an interrupted run.
-            self._writer = SummaryWriter(str(self.out_dir / "tb"), purge_step=self.env_steps or None)
-        return self._writer
-
-    def _plot_learning_curve(self) -> None:
-        from matplotlib.backends.backend_agg import FigureCanvasAgg
-        from matplotlib.figure import Figure
-
-        fig = Figure(figsize=(6, 4), dpi=100)
-        FigureCanvasAgg(fig)
-        ax = fig.add_subplot(1, 1, 1)
-        rows = self.csv_rows
-        if rows:
-            steps = [r["env_steps"] for r in rows]
-            ax.plot(steps, [r["eval_success"] for r in rows], marker="o", label="eval success (deterministic)")
-            ax.plot(steps, [r["train_success"] for r in rows], alpha=0.6, label="train success (exploring)")
-        if self.t80 is not None:
-            ax.axvline(self.t80, color="gray", linestyle="--", label=f"t80 = {self.t80}")
-        ax.set_xlabel("environment steps")
-        ax.set_ylabel("success rate")
-        ax.set_ylim(-0.02, 1.02)
-        ax.set_title(self.name)
-        ax.grid(alpha=0.3)
-        ax.legend(loc="lower right")
-        fig.tight_layout()
-        tmp = self.out_dir / ".learning_curve.png.tmp"
-        fig.savefig(tmp, format="png")
-        os.replace(tmp, self.out_dir / "learning_curve.png")
-
-    # ---------------------------------------------------------------- checkpoints
     def _dims(self) -> dict:
         return {"obs_dim": self.obs_dim, "goal_dim": self.goal_dim, "act_dim": self.act_dim, "episode_length": self.T}
 
-    def _replay_files(self) -> list[pathlib.Path]:
-        return sorted(self.out_dir.glob("replay_*.npz"))
-
-    def _remove_checkpoint_files(self) -> None:
-        for p in [self.ckpt_path, *self._replay_files()]:
-            p.unlink(missing_ok=True)
-
-    def save_policy(self, path: str | os.PathLike | None = None) -> pathlib.Path:
-        return self.policy.save(path or self.policy_path)
-
-    def save_checkpoint(self) -> pathlib.Path:
-        """Atomically write the replay buffer, then checkpoint.pt (which names it), then policy.pt.
-
-        A crash at any point leaves the previous checkpoint and the replay file it names intact.
-        """
-        replay_name = f"replay_{self.env_steps:012d}.npz"
-        arrays = dict(self.buffer.state_arrays(), env_steps=np.array(self.env_steps, np.int64))
-        save_arrays(self.out_dir / replay_name, arrays)
-        state = {
-            "format": CHECKPOINT_FORMAT,
+    def state_dict(self) -> dict:
+        """Everything a resumed run needs to continue exactly as this one would (the replay buffer aside)."""
+        return {
             "actor": self.actor.state_dict(), "critic": self.critic.state_dict(),
             "actor_targ": self.actor_targ.state_dict(), "critic_targ": self.critic_targ.state_dict(),
             "actor_opt": self.actor_opt.state_dict(), "critic_opt": self.critic_opt.state_dict(),
@@ -837,63 +867,52 @@ class Trainer:
             "config": dataclasses.asdict(self.cfg), "metadata": self.metadata, "dims": self._dims(),
             "counters": {"env_steps": self.env_steps, "episodes": self.episodes, "updates": self.updates,
                          "update_credit": float(self._update_credit), "wall_s": float(self.wall_s)},
-            "rng": {"numpy": _plain(self.rng.bit_generator.state), "torch": torch.get_rng_state()},
-            "eval_history": [dict(r) for r in self.eval_history], "csv_rows": [dict(r) for r in self.csv_rows],
-            "recent_success": [float(s) for s in self._recent_success], "since_row": dict(self._since_row),
-            "replay_file": replay_name, "replay_episodes": self.buffer.n_stored,
+            "rng": {"numpy": plain(self.rng.bit_generator.state), "torch": torch.get_rng_state()},
+            "eval_history": [dict(r) for r in self.eval_history],
+            "recent_success": [float(s) for s in self._recent_success],
+            **self.runlog.state_dict(),
         }
-        save_torch(state, self.ckpt_path)
-        for p in self._replay_files():
-            if p.name != replay_name:
-                p.unlink(missing_ok=True)
-        self.save_policy()
+
+    def load_state_dict(self, state: dict) -> None:
+        for key in ("actor", "critic", "actor_targ", "critic_targ"):
+            getattr(self, key).load_state_dict(state[key])
+        self.actor_opt.load_state_dict(state["actor_opt"])
+        self.critic_opt.load_state_dict(state["critic_opt"])
+        self.o_norm.load_state_dict(state["o_norm"])
+        self.g_norm.load_state_dict(state["g_norm"])
+        self._refresh_norm_cache()
+        c = state["counters"]
+        self.env_steps, self.episodes, self.updates = int(c["env_steps"]), int(c["episodes"]), int(c["updates"])
+        self._update_credit = float(c["update_credit"])
+        self.rng.bit_generator.state = state["rng"]["numpy"]
+        torch.set_rng_state(state["rng"]["torch"])
+        self.eval_history = [dict(r) for r in state["eval_history"]]
+        self._recent_success.extend(state["recent_success"])
+        self.runlog.restore(state["csv_rows"], state["since_row"], float(c["wall_s"]))
+
+    def save_policy(self, path: str | os.PathLike | None = None) -> pathlib.Path:
+        return self.policy.save(path or self.policy_path)
+
+    def save_checkpoint(self) -> pathlib.Path:
+        """Commit a checkpoint of the current state (see ``checkpoint.Checkpointer.save``)."""
+        path = self.checkpointer.save(self.state_dict(), self.buffer, self.policy.state_dict())
         self._saved_at = self.env_steps
-        return self.ckpt_path
+        return path
 
     def _restore(self) -> None:
-        path = self.ckpt_path
-        state = load_torch(path)
-        if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
-            raise CheckpointError(f"checkpoint {path} is corrupt or truncated: not a sicdsl DDPG+HER checkpoint")
-        saved_meta = state.get("metadata", {})
-        check_metadata(saved_meta, self.metadata, path, resume_keys(saved_meta, self.metadata))
-        check_metadata(state.get("dims", {}), self._dims(), path, ("obs_dim", "goal_dim", "act_dim", "episode_length"))
-        old_cfg, new_cfg = state.get("config", {}), dataclasses.asdict(self.cfg)
-        check_metadata(old_cfg, new_cfg, path, ("hidden_sizes", "buffer_size"))
-        changed = [k for k in new_cfg if k in old_cfg and _normalise(old_cfg[k]) != _normalise(new_cfg[k])]
+        state, arrays, changed = self.checkpointer.load(self.metadata, self._dims(), dataclasses.asdict(self.cfg))
         if changed:
-            self._log(f"resuming with changed config fields: " +
-                      ", ".join(f"{k}: {old_cfg[k]!r} -> {new_cfg[k]!r}" for k in changed), level=30)
-        replay_path = self.out_dir / state["replay_file"]
-        if not replay_path.exists():
-            raise CheckpointError(f"checkpoint {path} is corrupt or truncated: its replay buffer {replay_path} is missing")
-        arrays = load_arrays(replay_path)
+            self.runlog.log("resuming with changed config fields: " + ", ".join(changed), level=30)
         try:
-            if int(arrays["env_steps"]) != int(state["counters"]["env_steps"]):
-                raise ValueError("replay buffer was written at a different step")
-            for key in ("actor", "critic", "actor_targ", "critic_targ"):
-                getattr(self, key).load_state_dict(state[key])
-            self.actor_opt.load_state_dict(state["actor_opt"])
-            self.critic_opt.load_state_dict(state["critic_opt"])
-            self.o_norm.load_state_dict(state["o_norm"])
-            self.g_norm.load_state_dict(state["g_norm"])
-            self._refresh_norm_cache()
+            self.load_state_dict(state)
             self.buffer.load_state_arrays(arrays)
-            c = state["counters"]
-            self.env_steps, self.episodes, self.updates = int(c["env_steps"]), int(c["episodes"]), int(c["updates"])
-            self._update_credit, self._wall_before = float(c["update_credit"]), float(c["wall_s"])
-            self.rng.bit_generator.state = state["rng"]["numpy"]
-            torch.set_rng_state(state["rng"]["torch"])
-            self.eval_history = [dict(r) for r in state["eval_history"]]
-            self.csv_rows = [dict(r) for r in state["csv_rows"]]
-            self._recent_success.extend(state["recent_success"])
-            self._since_row = dict(state["since_row"])
-        except (KeyError, ValueError, RuntimeError, TypeError) as exc:
-            raise CheckpointError(f"checkpoint {path} is corrupt or truncated: {type(exc).__name__}: {exc}") from exc
-        self._t_start = time.perf_counter()
+        except (KeyError, ValueError, RuntimeError, TypeError, AttributeError) as exc:
+            what = f"missing entry {exc.args[0]!r}" if isinstance(exc, KeyError) else "its contents do not fit"
+            raise CheckpointError(f"checkpoint {self.ckpt_path} is corrupt or truncated ({what}); "
+                                  "delete it or retrain") from None
         self._saved_at = self.env_steps
-        self._write_csv()  # drop rows an interrupted run logged after this checkpoint
-        self._log(f"resumed from {path} at {self.env_steps} env steps, {self.episodes} episodes, {self.updates} updates")
+        self.runlog.log(f"resumed from {self.ckpt_path} at {self.env_steps} env steps, {self.episodes} episodes, "
+                        f"{self.updates} updates")
 
     # ---------------------------------------------------------------- cleanup
     def close(self) -> None:
@@ -903,27 +922,11 @@ class Trainer:
             except Exception:  # noqa: BLE001 - closing is best effort
                 pass
         self.envs, self._eval_envs = [], None
-        if self._writer is not None:
-            self._writer.close()
-            self._writer = None
-        if not self._log_file.closed:
-            self._log_file.close()
+        self.runlog.close()
+        self._lock.release()
 
     def __enter__(self) -> "Trainer":
         return self
 
     def __exit__(self, *exc) -> None:
         self.close()
-
-
-def _plain(obj):
-    """numpy RNG state -> plain Python ints/strs/dicts (accepted by weights_only loading)."""
-    if isinstance(obj, dict):
-        return {str(k): _plain(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_plain(v) for v in obj]
-    if isinstance(obj, np.ndarray):
-        return obj.tolist()
-    if isinstance(obj, np.integer):
-        return int(obj)
-    return obj

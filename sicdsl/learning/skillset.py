@@ -11,6 +11,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import os
 import re
 import shlex
 import sys
@@ -168,17 +169,27 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
                         handoff=pool, handoff_fraction=handoff_fraction)
 
     t0 = time.time()
-    trainer = Trainer(env_fn, cfg, out / op_name, meta, resume=resume, progress=progress, name=op_name)
-    summary = trainer.train(steps)
+    run_dir = out / op_name
+    with Trainer(env_fn, cfg, run_dir, meta, resume=resume, progress=progress, name=op_name, overwrite=overwrite) as trainer:
+        for notice in trainer.notices:  # e.g. a resume that found no checkpoint: the user must see it, not only train.log
+            print(f"warning: {notice}", file=sys.stderr)
+        seen = len(trainer.notices)
+        summary = trainer.train(steps)
+        for notice in trainer.notices[seen:]:
+            print(f"note: {notice}", file=sys.stderr)
+    prev = run_dir / "manifest.json"
+    if summary.get("nothing_to_do"):  # a resume past its steps trains nothing, so its record stays as it was
+        return read_manifest(prev) or {**summary, "operator": op_name, "steps": summary.get("env_steps")}
+    if handoff_info is not None:
+        handoff_info["pool"] = portable_path(handoff, run_dir)
     manifest = {
-        "operator": op_name, "signature": meta["signature"], "spec": str(spec_path), "spec_hash": meta["spec_hash"],
-        "skill_hash": meta["skill_hash"],
-        "command": " ".join(shlex.quote(a) for a in ["sicdsl"] + sys.argv[1:]) if sys.argv and "sicdsl" in sys.argv[0] else None,
+        "operator": op_name, "signature": meta["signature"], "spec": portable_path(spec_path, run_dir),
+        "spec_hash": meta["spec_hash"], "skill_hash": meta["skill_hash"],
+        "command": portable_command(sys.argv, run_dir),
         "seed": seed, "steps": summary.get("env_steps"), "t80": summary.get("t80"),
         "final_success": summary.get("final_success"), "wall_s": summary.get("wall_s", time.time() - t0),
         "config": dataclasses.asdict(cfg), "obs_dim": meta["obs_dim"], "goal_dim": meta["goal_dim"],
     }
-    prev = out / op_name / "manifest.json"
     history, ported = [], []
     if resume and prev.exists():
         try:
@@ -196,6 +207,20 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
     text = json.dumps(manifest, indent=1, default=str).encode()
     atomic_write(prev, lambda f: f.write(text))  # a kill mid-write leaves the previous manifest, not half of one
     return manifest
+
+
+def portable_path(path: str | Path, run_dir: Path) -> str:
+    """`path` as the manifest in `run_dir` records it: relative to the run folder, so that no path of the
+    training machine is written (the folder can be moved or shipped with what it refers to)."""
+    return Path(os.path.relpath(Path(path).resolve(), run_dir.resolve())).as_posix()
+
+
+def portable_command(argv: list[str], run_dir: Path) -> str | None:
+    """The `sicdsl` command line that trained a run, its paths relative to the run folder; None outside the CLI."""
+    if not argv or "sicdsl" not in Path(argv[0]).name and not argv[0].endswith("cli.py"):
+        return None
+    args = [portable_path(a, run_dir) if a and not a.startswith("-") and Path(a).exists() else a for a in argv[1:]]
+    return " ".join(shlex.quote(a) for a in ["sicdsl", *args])
 
 
 # ---- loading -------------------------------------------------------------------

@@ -1,0 +1,62 @@
+"""`sicdsl train` as a user runs it: nothing trained is lost, every notice reaches the terminal, manifests
+hold no path of the training machine."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from cli_runner import one_error_line, sicdsl
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEC = str(ROOT / "specs" / "blocks.sic")
+TRAIN = ("train", SPEC, "--skills", "Reach", "--no-progress", "--config", "eval_episodes=2")
+
+
+def _files(run: Path) -> dict[str, bytes]:
+    return {str(p.relative_to(run)): p.read_bytes() for p in sorted(run.rglob("*")) if p.is_file() and p.name != "train.lock"}
+
+
+def test_a_trained_run_is_never_overwritten_without_the_flag(tmp_path):
+    r = sicdsl(*TRAIN, "--steps", "100", "--out", "run", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    before = _files(tmp_path / "run")
+    err = one_error_line(sicdsl(*TRAIN, "--steps", "100", "--out", "run", cwd=tmp_path))
+    assert "--overwrite" in err and "--resume" in err
+    assert _files(tmp_path / "run") == before
+    r = sicdsl(*TRAIN, "--steps", "100", "--out", "run", "--overwrite", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+
+
+def test_a_resume_with_nothing_to_do_says_so_and_changes_nothing(tmp_path):
+    assert sicdsl(*TRAIN, "--steps", "100", "--out", "run", cwd=tmp_path).returncode == 0
+    before = _files(tmp_path / "run")
+    r = sicdsl(*TRAIN, "--steps", "100", "--out", "run", "--resume", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "nothing to do" in r.stderr
+    assert _files(tmp_path / "run") == before
+
+
+def test_a_resume_without_a_checkpoint_says_so_on_the_terminal(tmp_path):
+    r = sicdsl(*TRAIN, "--steps", "50", "--out", "fresh", "--resume", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert any(ln.startswith("warning: resume requested, but there is no checkpoint") for ln in r.stderr.splitlines())
+
+
+def test_manifests_record_paths_relative_to_their_run_folder(tmp_path):
+    r = sicdsl(*TRAIN, "--steps", "50", "--out", str(tmp_path / "abs"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    def strings(x):
+        if isinstance(x, dict):
+            return [s for v in x.values() for s in strings(v)]
+        if isinstance(x, list):
+            return [s for v in x for s in strings(v)]
+        return x.split() if isinstance(x, str) else []
+
+    for m in (tmp_path / "abs" / "manifest.json", tmp_path / "abs" / "Reach" / "manifest.json"):
+        absolute = [s for s in strings(json.loads(m.read_text())) if s.startswith("/")]
+        assert absolute == [], (m, absolute)
+    run = tmp_path / "abs" / "Reach"
+    manifest = json.loads((run / "manifest.json").read_text())
+    assert (run / manifest["spec"]).resolve() == Path(SPEC).resolve()
+    assert manifest["command"].startswith("sicdsl train ") and manifest["command"].split()[-2:] == ["--out", ".."]

@@ -8,8 +8,12 @@ traceback with SICDSL_DEBUG=1), 130 interrupted.
 
 from __future__ import annotations
 
+import errno
+import functools
+import io
 import logging
 import os
+import re
 import sys
 from collections.abc import Callable
 
@@ -36,7 +40,8 @@ DESCRIPTION = ("sicdsl: declarative robot-skill domains. Check a spec, compile i
                "Downward, train one DDPG+HER skill per operator, chain them.")
 
 # OSErrors whose message names the path and the cause: a file the user named that is missing or of the wrong kind
-USER_OS_ERRORS = (FileNotFoundError, NotADirectoryError, IsADirectoryError, PermissionError)
+USER_OS_ERRORS = (FileNotFoundError, NotADirectoryError, IsADirectoryError, PermissionError, FileExistsError)
+DISK_FULL = (errno.ENOSPC, errno.EDQUOT)
 
 
 def exit_code(e: BaseException) -> tuple[int, str]:
@@ -45,24 +50,81 @@ def exit_code(e: BaseException) -> tuple[int, str]:
         return 1, e.render()
     if isinstance(e, (SicError, *USER_OS_ERRORS)):
         return 1, f"error: {e}"
+    if isinstance(e, OSError) and e.errno in DISK_FULL:
+        where = f" writing {e.filename}" if e.filename else ""
+        return 1, f"error: no space left on the device{where}; make room and run the command again"
     if isinstance(e, KeyboardInterrupt):
         return 130, "interrupted"
+    if isinstance(e, BrokenPipeError):  # the reader of our output went away (`sicdsl ... | head`)
+        return 0, ""
     return 2, f"internal error: {type(e).__name__}: {e} (set SICDSL_DEBUG=1 for a traceback)"
+
+
+def usage_error(box: str, argv: list[str]) -> str:
+    """One `error:` line for what tyro reports in a box when the command line does not parse."""
+    rows = [ln.strip().strip("│").strip() for ln in box.splitlines()]
+    rows = [r for r in rows if r and not r.startswith(("╭", "╰")) and set(r) - set("─ ")]
+    sub = next((a for a in argv if a in SUBCOMMANDS), None)
+    see = f"see `sicdsl {sub} --help`" if sub else "see `sicdsl --help`"
+    text = " ".join(rows)
+    if m := re.search(r"Error parsing (\S+): invalid literal for (int|float)\(\)[^:]*: '([^']*)'", text):
+        kind = "a whole number" if m.group(2) == "int" else "a number"
+        return f"error: {m.group(1)} expects {kind}, not '{m.group(3)}' ({see})"
+    if m := re.search(r"Error parsing (\S+): could not convert string to float: '([^']*)'", text):
+        return f"error: {m.group(1)} expects a number, not '{m.group(2)}' ({see})"
+    if m := re.search(r"nvalid choice '([^']*)' for argument '([^']*)'\. Expected one of \(([^)]*)\)", text):
+        choices = ", ".join(c.strip().strip("'") for c in m.group(3).split(",") if c.strip())
+        return f"error: {m.group(2)} must be one of {choices}, not '{m.group(1)}' ({see})"
+    if m := re.search(r"Unrecognized options: (.*?)(?: ─| Available| For full|$)", text):
+        what = m.group(1).strip()
+        if sub is None:
+            return f"error: unknown subcommand `{what}` (subcommands: {', '.join(SUBCOMMANDS)}; {see})"
+        return f"error: unknown option {what} for `sicdsl {sub}` ({see})"
+    if m := re.search(r"Missing from (sicdsl \w+): (\S+)", text):
+        return f"error: `{m.group(1)}` needs {m.group(2)} ({see})"
+    first = next((r for r in rows if ":" in r), rows[0] if rows else "the command line does not parse")
+    return f"error: {first} ({see})"
+
+
+def _restoring(command: Callable[..., int], stderr) -> Callable[..., int]:
+    """`command`, which gets the real stderr back once the command line has parsed."""
+
+    @functools.wraps(command)
+    def run(*args, **kwargs):
+        sys.stderr = stderr
+        return command(*args, **kwargs)
+
+    return run
 
 
 def main(argv: list[str] | None = None) -> int:
     # the CLI prints its own `warning:`/`error:` lines; the library's log records go to the runs' train.log only
     logging.getLogger("sicdsl").propagate = False
+    args = list(sys.argv[1:] if argv is None else argv)
+    real_stderr, parse_errors = sys.stderr, io.StringIO()
+    commands = {name: _restoring(f, real_stderr) for name, f in SUBCOMMANDS.items()}
+    sys.stderr = parse_errors  # tyro reports a command line that does not parse in a box: turn it into one line
     try:
-        rc = tyro.extras.subcommand_cli_from_dict(SUBCOMMANDS, args=argv, prog="sicdsl", description=DESCRIPTION)
+        rc = tyro.extras.subcommand_cli_from_dict(commands, args=args, prog="sicdsl", description=DESCRIPTION)
     except BaseException as e:  # noqa: BLE001 - the one place that turns failures into an exit code
+        parsing = sys.stderr is parse_errors
+        sys.stderr = real_stderr
         if isinstance(e, SystemExit):
+            if parsing and e.code not in (0, None):
+                print(usage_error(parse_errors.getvalue(), args), file=sys.stderr)
+                return 1
+            sys.stderr.write(parse_errors.getvalue())  # --help and the like: what tyro wrote, as it wrote it
             raise
         code, text = exit_code(e)
         if code == 2 and os.environ.get("SICDSL_DEBUG"):
             raise
-        print(text, file=sys.stderr)
+        if isinstance(e, BrokenPipeError):
+            os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())  # nothing more to flush at exit
+        else:
+            print(text, file=sys.stderr)
         return code
+    finally:
+        sys.stderr = real_stderr
     return int(rc or 0)
 
 

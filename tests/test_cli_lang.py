@@ -122,6 +122,25 @@ def test_user_mistakes_are_one_line_errors(tmp_path: Path):
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.parametrize("args, says", [
+    (["plan", "specs/blocks.sic", "--task", "InTowerOfTwo", "--bogus"], "unknown option --bogus for `sicdsl plan`"),
+    (["nosuch"], "unknown subcommand `nosuch`"),
+    (["plan", "specs/blocks.sic"], "`sicdsl plan` needs --task"),
+    (["eval", "specs/blocks.sic", "--task", "InTowerOfTwo", "--episodes", "abc"], "--episodes expects a whole number, not 'abc'"),
+    (["train", "specs/blocks.sic", "--handoff-fraction", "x"], "--handoff-fraction expects a number, not 'x'"),
+    (["eval", "specs/blocks.sic", "--task", "InTowerOfTwo", "--stop", "often"], "--stop must be one of goal, effects"),
+])
+def test_a_command_line_that_does_not_parse_is_one_line_and_exit_1(args, says):
+    err = one_error_line(sicdsl(*args))
+    assert says in err and "--help" in err
+    assert "invalid literal" not in err and "╭" not in err
+
+
+def test_help_still_goes_through():
+    r = sicdsl("eval", "--help")
+    assert r.returncode == 0 and "--episodes" in r.stdout and r.stderr == ""
+
+
 def test_compile_bad_spec_writes_nothing(tmp_path: Path):
     r = sicdsl("compile", "tests/malformed/unknown_type.sic", "--out", str(tmp_path / "b"), "--no-mjcf")
     assert r.returncode == 1 and "unknown type `cub`" in r.stderr and not (tmp_path / "b").exists()

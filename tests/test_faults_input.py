@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from cli_runner import one_error_line, sicdsl
+from cli_runner import both_entry_points, one_error_line, sicdsl  # noqa: F401 - the fixture runs every test both ways
 from compilers.dmc.handoff import HandoffError, load_pool, save_pool
 from sicdsl.errors import SicError, UnknownNameError
 from sicdsl.learning.skillset import SkillSetError, default_seed_dir, default_skills_dir, load_skill_set, seed_dirs

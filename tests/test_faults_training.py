@@ -325,3 +325,37 @@ def test_checkpoints_at_wall_clock_moments_resume_exactly(tmp_path, tmp_path_fac
         tr.train(total)
         _assert_same(_result(tr), want)
         tr.close()
+
+
+def test_a_run_stopped_between_the_policy_and_the_checkpoint_ends_with_the_final_policy(tmp_path, tmp_path_factory,
+                                                                                         monkeypatch):
+    """The last checkpoint stops after the first of its two files (policy.pt and checkpoint.pt): the resume
+    trains what is missing and leaves the policy of an uninterrupted run, never one checkpoint behind."""
+    from sicdsl.learning.ddpg_her import Policy
+
+    total = 1000
+    want = reference(tmp_path_factory, total)
+    real = checkpoint_mod.atomic_write
+    calls = {"n": 0}
+
+    def stop_at_last(path, write):
+        if pathlib.Path(path).name in ("checkpoint.pt", "policy.pt"):
+            calls["n"] += 1
+            if calls["n"] == 10:  # the second of the two files of the fifth checkpoint, at 1000 steps
+                raise OSError(errno.ENOSPC, "No space left on device")
+        return real(path, write)
+
+    monkeypatch.setattr(checkpoint_mod, "atomic_write", stop_at_last)
+    tr = _trainer(tmp_path, checkpoint_every=200)
+    with pytest.raises(CheckpointError):
+        tr.train(total)
+    tr.close()
+    monkeypatch.setattr(checkpoint_mod, "atomic_write", real)
+    assert _checkpoint_steps(tmp_path) == 800
+    tr = _trainer(tmp_path, resume=True)
+    summary = tr.train(total)
+    tr.close()
+    assert not summary.get("nothing_to_do")
+    actor = Policy.load(tmp_path / "policy.pt").actor.state_dict()
+    for name, value in want["nets"]["actor"].items():
+        torch.testing.assert_close(actor[name], value, rtol=0, atol=0, msg=name)

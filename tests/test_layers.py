@@ -29,7 +29,7 @@ PREFIXES = {
     "sicdsl.planning": "planning",
     "sicdsl.runtime": "runtime",
     "sicdsl.learning": "learning",
-    "sicdsl.chaining": "chaining", "sicdsl.report": "chaining",
+    "sicdsl.chaining": "chaining",
     "sicdsl.spectest": "spectest", "sicdsl.pytest_plugin": "spectest",
     "sicdsl.cli": "cli", "sicdsl.commands": "cli",
 }

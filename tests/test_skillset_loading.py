@@ -20,8 +20,21 @@ SPECS = sorted((ROOT / "specs").glob("*.sic"))
 
 
 @pytest.fixture
-def counts(monkeypatch):
-    got = {"planner": 0, "scenes": 0}
+def counts(monkeypatch, tmp_path):
+    """Calls of the planner, of the plan cache and of the starts reader, and scenes compiled, from an empty
+    plan cache (a plan cached by an earlier test would otherwise hide a load that plans)."""
+    import sicdsl.planning.cache as cache
+    import sicdsl.planning.starts as starts
+
+    monkeypatch.setenv("SICDSL_CACHE_DIR", str(tmp_path / "cache"))
+    monkeypatch.setattr(cache, "_MEMORY", {})
+    got = {"planner": 0, "scenes": 0, "cached_plan": 0, "skill_starts": 0}
+    for module, name in ((cache, "cached_plan"), (starts, "skill_starts"), (starts, "cached_plan")):
+        def counted(*a, _inner=getattr(module, name), _key=name, **k):
+            got[_key] += 1
+            return _inner(*a, **k)
+
+        monkeypatch.setattr(module, name, counted)
 
     def plan(*a, **k):
         got["planner"] += 1
@@ -43,7 +56,7 @@ def test_loading_every_seed_of_a_shipped_set_plans_nothing_and_compiles_no_scene
     checked = check_spec(spec)
     sets = [load_skill_set(d, checked) for d in seed_dirs(default_skills_dir(spec))]
     assert len(sets) == 5 and all(set(s) == set(checked.domain.operators) for s in sets)
-    assert counts == {"planner": 0, "scenes": 0}
+    assert counts == {"planner": 0, "scenes": 0, "cached_plan": 0, "skill_starts": 0}
     SceneRuntime(checked, "InTowerOfTwo")  # the counter does count a scene
     assert counts["scenes"] == 1
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from cli_runner import one_error_line, sicdsl
+from cli_runner import both_entry_points, one_error_line, sicdsl  # noqa: F401 - the fixture runs every test both ways
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = str(ROOT / "specs" / "blocks.sic")
@@ -60,3 +60,23 @@ def test_manifests_record_paths_relative_to_their_run_folder(tmp_path):
     manifest = json.loads((run / "manifest.json").read_text())
     assert (run / manifest["spec"]).resolve() == Path(SPEC).resolve()
     assert manifest["command"].startswith("sicdsl train ") and manifest["command"].split()[-2:] == ["--out", ".."]
+
+
+def test_two_trainings_on_one_out_are_refused(tmp_path):
+    from sicdsl.learning.runlog import RunLock
+
+    (tmp_path / "run").mkdir()
+    held = RunLock(tmp_path / "run")  # another training holds the folder
+    try:
+        err = one_error_line(sicdsl(*TRAIN, "--steps", "50", "--out", "run", cwd=tmp_path))
+        assert "in use by another training" in err
+    finally:
+        held.release()
+    assert not (tmp_path / "run" / "Reach").exists()
+
+
+def test_a_refusal_comes_before_any_skill_trains(tmp_path):
+    assert sicdsl(*TRAIN, "--steps", "50", "--out", "run", cwd=tmp_path).returncode == 0
+    r = sicdsl("train", SPEC, "--skills", "LiftUp", "Reach", "--steps", "50", "--out", "run", "--no-progress", cwd=tmp_path)
+    assert "--overwrite" in one_error_line(r) and "Reach" in r.stderr
+    assert not (tmp_path / "run" / "LiftUp").exists()

@@ -25,7 +25,7 @@ Fluent = Fact  # a ground fluent: one fact type across the layers
 
 
 def fluent_str(f: Fluent) -> str:
-    """`pred(a, b)` (the language's `fact_str`, under the name this module has always offered)."""
+    """`pred(a, b)`: the language's `fact_str`, for the fluents L labels."""
     return fact_str(f)
 
 

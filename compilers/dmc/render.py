@@ -40,4 +40,7 @@ def render_frame(physics, width: int, height: int, camera: str = "overview") -> 
     try:
         return physics.render(height=height, width=width, camera_id=camera)
     except Exception as e:  # noqa: BLE001 - PyOpenGL and dm-control fail in many ways; one sentence for all
-        raise RenderError(f"offscreen rendering with MuJoCo's {used} backend failed ({type(e).__name__}); {HOW_TO}") from None
+        fallback = (" (libEGL is installed but gave no context, as in many containers: MUJOCO_GL=osmesa is the "
+                    "software fallback)") if used == "egl" else ""
+        raise RenderError(f"offscreen rendering with MuJoCo's {used} backend failed ({type(e).__name__}){fallback}; "
+                          f"{HOW_TO}") from None

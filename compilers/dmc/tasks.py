@@ -42,7 +42,7 @@ from compilers.dmc.skillspec import SkillStart, effect_literals, related_objects
 from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS, SceneIndex, Snapshot, snapshot, write_obs
 from sicdsl import ir
 from sicdsl.checked import CheckedSpec
-from sicdsl.compat import moved, resolve
+from sicdsl.compat import moved
 from sicdsl.language import formulas, groundings
 
 CONTROL_DT = TIMESTEP * N_SUBSTEPS
@@ -288,13 +288,13 @@ class SkillTask(SceneTask):
 
     def __init__(self, checked: CheckedSpec, op_name: str, starts: list[SkillStart] | None = None, random=None,
                  runtimes: dict[str, SceneRuntime] | None = None, handoff: list[HandoffState] | None = None,
-                 handoff_fraction: float = 0.5, tasks: list[str] | None = None):
+                 handoff_fraction: float = 0.5):
         super().__init__(random=random)
         self.checked = checked
         self.op = checked.domain.operators[op_name]
-        if starts is None:  # deprecated: without starts, the task reads them off the training plans itself
-            starts = resolve("sicdsl.planning.starts", "skill_starts", "SkillTask(checked, op) without starts")(
-                checked, op_name, tasks)
+        if starts is None:
+            raise TypeError(f"SkillTask({op_name!r}) needs its starts (the compiler plans nothing); "
+                            "use sicdsl.runtime.dmc.skill_task(checked, op_name, ...), which reads them off the plans")
         if not starts:
             raise ValueError(f"skill task `{op_name}` needs at least one start")
         self.starts = list(starts)

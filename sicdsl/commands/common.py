@@ -86,3 +86,18 @@ def warn_about_other_specs_skills(checked: CheckedSpec, directory: Path, policie
     for line in lines:
         print(line, file=sys.stderr)
     return lines
+
+
+def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every_seed: bool) -> dict[Path, dict]:
+    """{directory: {operator: policy}}: every seed<N>/ set under --skills (or the spec's shipped skills) with
+    `every_seed`, else only the default seed's set; each checked against the spec before anything runs, and a
+    set given with --skills warned about where its skills were trained for another spec's operator."""
+    from sicdsl.learning.skillset import default_seed_dir, load_skill_set, seed_dirs
+
+    root = resolve_skills(spec, skills)
+    dirs = seed_dirs(root) if every_seed else [default_seed_dir(root)]
+    sets = {d: load_skill_set(d, checked) for d in dirs}
+    if skills is not None:  # the spec's own shipped skills are vouched for by its tests
+        for d, policies in sets.items():
+            warn_about_other_specs_skills(checked, d, policies)
+    return sets

@@ -7,14 +7,7 @@ import sys
 from pathlib import Path
 from typing import Literal
 
-from sicdsl.commands.common import (
-    at_least,
-    load_checked,
-    require_task,
-    resolve_skills,
-    valid_seed,
-    warn_about_other_specs_skills,
-)
+from sicdsl.commands.common import at_least, load_checked, load_skill_sets, require_task, resolve_skills, valid_seed
 
 
 def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 20, open_loop: bool = False,
@@ -30,7 +23,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
         open_loop: Follow the first plan without re-planning (the paper's SIC).
         json_out: Write everything as JSON to this file (a Fig. 5-style plot is written beside it).
         seed: First episode seed; episode k uses seed + k.
-        max_replans: Re-plans allowed per episode in closed loop (default: 3 per body of the task, 6 for InTowerOfTwo).
+        max_replans: Re-plans allowed per episode in closed loop (default: 3 per body of the task).
         plot: Write the progressive-completion plot next to the JSON.
         stop: When a skill stops early: `goal` once it reaches the goal it was asked for (never looser than its effects), `effects` as soon as its effect fluents hold.
         hold_steps: Steps a skill keeps control with its effects holding before the executor holds still (default: the spec's settle_steps; 1 hands over at once).
@@ -40,7 +33,6 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
 
     from sicdsl.chaining.executor import Executor, summarize
     from sicdsl.chaining.report import aggregate, plot_progressive, seed_line, summary_table
-    from sicdsl.learning.skillset import load_skill_set, seed_dirs
 
     at_least("--episodes", episodes, 1)
     valid_seed("--seed", seed)
@@ -48,11 +40,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
     at_least("--max-replans", max_replans, 0)
     checked = load_checked(spec)
     require_task(checked, task)
-    root = resolve_skills(spec, skills)
-    skill_sets = {d: load_skill_set(d, checked) for d in seed_dirs(root)}  # every seed's skills valid before running
-    if skills is not None:  # the spec's own shipped skills are vouched for by its tests
-        for d, policies in skill_sets.items():
-            warn_about_other_specs_skills(checked, d, policies)
+    skill_sets = load_skill_sets(spec, checked, skills, every_seed=True)
     results = {}
     bar = tqdm(total=len(skill_sets) * episodes, desc=f"eval {task}", unit="episode", file=sys.stderr,
                disable=not (progress and sys.stderr.isatty()), leave=False)
@@ -68,6 +56,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
         bar.clear()
         print(seed_line(d.name, summarize(results[d.name])))
     bar.close()
+    root = resolve_skills(spec, skills)
     result = aggregate(task, str(spec), str(root), "open-loop" if open_loop else "closed-loop", stop, hold, episodes, results)
     print(summary_table(result))
     if json_out is not None:

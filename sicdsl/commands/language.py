@@ -83,6 +83,7 @@ def fmt(specs: tuple[Path, ...], /, check: bool = False, write: bool = False) ->
         check: Exit 1 (naming each file) if a file is not in canonical layout; print nothing else.
         write: Rewrite the files in place.
     """
+    from sicdsl.fileio import atomic_write
     from sicdsl.language.formatter import format_spec
     from sicdsl.language.parser import parse_text, read_source
 
@@ -100,7 +101,8 @@ def fmt(specs: tuple[Path, ...], /, check: bool = False, write: bool = False) ->
                 rc = 1
         elif write:
             if out != text:
-                spec.write_text(out)
+                data = out.encode("utf-8")
+                atomic_write(spec, lambda f: f.write(data))  # a kill mid-write leaves the spec as it was
                 print(f"reformatted {spec}")
         else:
             sys.stdout.write(out)

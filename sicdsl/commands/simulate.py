@@ -5,14 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Literal
 
-from sicdsl.commands.common import (
-    at_least,
-    load_checked,
-    require_task,
-    resolve_skills,
-    valid_seed,
-    warn_about_other_specs_skills,
-)
+from sicdsl.commands.common import at_least, load_checked, load_skill_sets, require_task, valid_seed
 from sicdsl.errors import UserError
 
 
@@ -66,7 +59,6 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
     from compilers.dmc.render import render_frame
     from compilers.dmc.tasks import CONTROL_DT
     from sicdsl.chaining.executor import Executor
-    from sicdsl.learning.skillset import default_seed_dir, load_skill_set
 
     at_least("--fps", fps, 1)
     valid_seed("--seed", seed)
@@ -74,11 +66,7 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
     at_least("--height", height, 1)
     checked = load_checked(spec)
     require_task(checked, task)
-    root = resolve_skills(spec, skills)
-    d = default_seed_dir(root)  # the default seed of a seed<N>/ directory, else the directory itself
-    policies = load_skill_set(d, checked)
-    if skills is not None:
-        warn_about_other_specs_skills(checked, d, policies)
+    (d, policies), = load_skill_sets(spec, checked, skills, every_seed=False).items()
     video = video or Path(f"{task}.gif")
     if video.suffix.lower() not in (".gif", ".mp4"):
         raise UserError(f"video {video} must end in .gif or .mp4")

@@ -10,11 +10,10 @@ from sicdsl.commands.common import (
     at_least,
     in_range,
     load_checked,
+    load_skill_sets,
     require_operators,
     require_task,
-    resolve_skills,
     valid_seed,
-    warn_about_other_specs_skills,
 )
 from sicdsl.errors import UserError
 
@@ -37,8 +36,9 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, 
         handoff: A hand-off pool (`sicdsl handoff`): part of the episodes start where chained skills invoked the operator.
         handoff_fraction: Fraction of episodes that start from the hand-off pool (the rest from L⁻¹ samples).
     """
-    from sicdsl.fileio import atomic_write
-    from sicdsl.learning.skillset import portable_path, read_manifest, train_skill
+    from sicdsl.learning.checkpoint import CHECKPOINT_NAME
+    from sicdsl.learning.runlog import RunLock, claim_run_dir
+    from sicdsl.learning.skillset import train_skill
 
     at_least("--steps", steps, 1)
     valid_seed("--seed", seed)
@@ -49,22 +49,39 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, 
         raise UserError(f"--out {out} is a file; give a directory for the run")
     checked = load_checked(spec)
     names = require_operators(checked, skills or list(checked.domain.operators))
+    for n in names:  # refuse before training anything, so that no skill of the command trains in vain
+        if (out / n).exists() and not (out / n).is_dir():
+            raise UserError(f"{out / n} is a file; --out must hold a directory per operator")
+        claim_run_dir(out / n, resume, overwrite, has_checkpoint=(out / n / CHECKPOINT_NAME).exists())
     out.mkdir(parents=True, exist_ok=True)
-    manifests = {}
-    for n in names:
-        manifests[n] = train_skill(checked, str(spec), n, steps, seed, out, config or [], resume, progress,
-                                   handoff=handoff, handoff_fraction=handoff_fraction, overwrite=overwrite)
-        m = manifests[n]
-        t80 = "not reached" if m["t80"] is None else f"{m['t80']} steps"
-        print(f"{n}: final success {m['final_success']}, t80 {t80}, {m['steps']} steps, {m['wall_s']:.0f} s")
+    lock = RunLock(out)  # one training per --out: the set's manifest below is read, updated and rewritten
+    try:
+        manifests = {}
+        for n in names:
+            manifests[n] = train_skill(checked, str(spec), n, steps, seed, out, config or [], resume, progress,
+                                       handoff=handoff, handoff_fraction=handoff_fraction, overwrite=overwrite)
+            m = manifests[n]
+            t80 = "not reached" if m.get("t80") is None else f"{m['t80']} steps"
+            print(f"{n}: final success {m.get('final_success')}, t80 {t80}, {m.get('steps')} steps, {m.get('wall_s', 0):.0f} s")
+            _record_in_set_manifest(out, spec, seed, n, m)  # after each skill: a later refusal or kill keeps it
+    finally:
+        lock.release()
+    return 0
+
+
+def _record_in_set_manifest(out: Path, spec: Path, seed: int, op: str, manifest: dict) -> None:
+    """Enter one trained skill into OUT/manifest.json (unchanged when its run trained nothing)."""
+    from sicdsl.fileio import atomic_write
+    from sicdsl.learning.skillset import portable_path, read_manifest
+
+    if manifest.get("nothing_to_do"):
+        return
     top = out / "manifest.json"
     prev = read_manifest(top) or {}
-    prev.setdefault("skills", {}).update({n: {k: m.get(k) for k in ("final_success", "t80", "steps", "seed", "spec_hash")}
-                                          for n, m in manifests.items()})
+    prev.setdefault("skills", {})[op] = {k: manifest.get(k) for k in ("final_success", "t80", "steps", "seed", "spec_hash")}
     prev.update({"spec": portable_path(spec, out), "seed": seed})
     text = json.dumps(prev, indent=1).encode()
     atomic_write(top, lambda f: f.write(text))
-    return 0
 
 
 def handoff(spec: Path, /, out: Path, skills: Path | None = None, tasks: list[str] | None = None, episodes: int = 50,
@@ -86,10 +103,13 @@ def handoff(spec: Path, /, out: Path, skills: Path | None = None, tasks: list[st
 
     from compilers.dmc.handoff import save_pool
     from sicdsl.chaining.handoff import collect_handoffs
-    from sicdsl.learning.skillset import default_seed_dir, load_skill_set
 
     at_least("--episodes", episodes, 1)
     valid_seed("--seed", seed)
+    if out.is_dir():  # found out before the episodes run, not when the pool is written
+        raise UserError(f"--out {out} is a directory; give the .npz file to write")
+    if out.parent.exists() and not out.parent.is_dir():
+        raise UserError(f"--out {out}: {out.parent} is a file, not a directory")
     checked = load_checked(spec)
     d = checked.domain
     require_operators(checked, operators or [])
@@ -99,11 +119,7 @@ def handoff(spec: Path, /, out: Path, skills: Path | None = None, tasks: list[st
             raise UserError("the spec marks no task `training`; name the tasks with --tasks")
     for t in tasks:
         require_task(checked, t)
-    root = resolve_skills(spec, skills)
-    src = default_seed_dir(root)  # the default seed of a seed<N>/ directory, else the directory itself
-    policies = load_skill_set(src, checked)
-    if skills is not None:
-        warn_about_other_specs_skills(checked, src, policies)
+    (src, policies), = load_skill_sets(spec, checked, skills, every_seed=False).items()
     print(f"skills: {src}")
     bar = tqdm(total=len(tasks) * episodes, desc="hand-offs", unit="episode", file=sys.stderr,
                disable=not (progress and sys.stderr.isatty()), leave=False)

@@ -12,7 +12,7 @@ from pathlib import Path
 from sicdsl import checked, ir
 from sicdsl.compat import REMOVED_IN, moved
 from sicdsl.diagnostics import Diagnostic, SpecError, did_you_mean
-from sicdsl.language import groundings
+from sicdsl.language import formulas, groundings
 from sicdsl.language.resolve import resolve
 
 # Attributes an expression may read, by the type of the object (T = body types).
@@ -421,7 +421,7 @@ class Checker:
                         continue
                     pair = groundings.mutually_exclusive(mine, other)
                     if pair:
-                        qa = f"{q.name}({', '.join(args)})"
+                        qa = formulas.fact_str((q.name, tuple(args)))
                         self.warn(f"`{op.name}` adds `{lit.atom}` but does not delete `{qa}`, and their groundings exclude each other "
                                   f"({pair[0]} vs {pair[1]})", lit.span, f"add `not {qa}` to the effects of `{op.name}`")
 

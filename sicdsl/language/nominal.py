@@ -16,6 +16,8 @@ from itertools import product
 
 from sicdsl import ir
 from sicdsl.language import groundings
+
+
 def _half_size(domain: ir.Domain, typ: str) -> float:
     t = domain.types.get(typ)
     for p in t.props if t else []:

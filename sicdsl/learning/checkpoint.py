@@ -115,8 +115,8 @@ def load_torch(path: str | os.PathLike, what: str = "checkpoint") -> Any:
     path = pathlib.Path(path)
     try:
         return torch.load(path, map_location="cpu", weights_only=True)
-    except FileNotFoundError:
-        raise
+    except (FileNotFoundError, PermissionError, IsADirectoryError, NotADirectoryError):
+        raise  # what is wrong is the path, and the OSError's message says so
     except Exception:  # unpickling / zip errors of every kind: their text is no help to the user
         raise _unreadable(path, what) from None
 
@@ -196,10 +196,13 @@ def check_resumable(state: Mapping[str, Any], path: str | os.PathLike, metadata:
                     dims: Mapping[str, Any], config: Mapping[str, Any]) -> list[str]:
     """Raise :class:`CheckpointError` unless the checkpoint ``state`` fits this run; return the config fields
     that changed (allowed: the resumed run continues with the new values)."""
-    saved_meta = state.get("metadata", {})
+    parts = {k: state.get(k, {}) for k in ("metadata", "dims", "config")}
+    for k, v in parts.items():
+        if not isinstance(v, Mapping):
+            raise CheckpointError(f"checkpoint {path} is corrupt (its {k} is not a mapping); delete it or retrain")
+    saved_meta, old_cfg = parts["metadata"], parts["config"]
     check_metadata(saved_meta, metadata, path, resume_keys(saved_meta, metadata))
-    check_metadata(state.get("dims", {}), dims, path, DIM_KEYS)
-    old_cfg = state.get("config", {})
+    check_metadata(parts["dims"], dims, path, DIM_KEYS)
     check_metadata(old_cfg, config, path, FIXED_CONFIG_KEYS)
     return [f"{k}: {old_cfg[k]!r} -> {config[k]!r}" for k in config
             if k in old_cfg and _normalise(old_cfg[k]) != _normalise(config[k])]
@@ -385,7 +388,11 @@ class Checkpointer:
         return sorted(self.out_dir.glob(REPLAY_GLOB)) + segs
 
     def save(self, state: Mapping[str, Any], buffer, policy_state: Mapping[str, Any]) -> pathlib.Path:
-        """Commit a checkpoint: the replay segment and index, ``checkpoint.pt``, then ``policy.pt``.
+        """Commit a checkpoint: the replay segment and index, ``policy.pt``, then ``checkpoint.pt``.
+
+        The policy goes first: a run killed between the two resumes from the previous checkpoint and writes
+        the policy again, whereas a policy written last could stay one checkpoint behind a run that a resume
+        then finds finished.
 
         ``state`` is the trainer's state (see ``Trainer.state_dict``), ``buffer`` the replay buffer.
         A failure to write (a full disk) raises :class:`CheckpointError` and keeps the previous checkpoint.
@@ -396,10 +403,10 @@ class Checkpointer:
         try:
             index_name, segments, saved_upto = self._replay.write(buffer, env_steps, written)
             full = dict(state, format=CHECKPOINT_FORMAT, replay_file=index_name, replay_episodes=int(buffer.n_stored))
+            save_torch(policy_state, self.policy_path)
             save_torch(full, self.ckpt_path)
             committed = True
             self._replay.commit(index_name, segments, saved_upto)
-            save_torch(policy_state, self.policy_path)
         except OSError as exc:
             if not committed:
                 for p in written:

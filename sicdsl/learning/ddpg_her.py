@@ -52,8 +52,8 @@ import torch.nn as nn
 from .checkpoint import (
     CHECKPOINT_FORMAT,
     POLICY_FORMAT,
-    CheckpointError,
     Checkpointer,
+    CheckpointError,
     CheckpointSchedule,
     StopSignals,
     load_torch,
@@ -901,8 +901,9 @@ class Trainer:
 
     def _restore(self) -> None:
         state, arrays, changed = self.checkpointer.load(self.metadata, self._dims(), dataclasses.asdict(self.cfg))
-        if changed:
+        if changed:  # allowed, and the continued trajectory differs from an uninterrupted run's: say so
             self.runlog.log("resuming with changed config fields: " + ", ".join(changed), level=30)
+            self._notice(f"{self.name} resumes with changed config fields: " + ", ".join(changed))
         try:
             self.load_state_dict(state)
             self.buffer.load_state_arrays(arrays)

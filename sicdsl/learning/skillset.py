@@ -179,7 +179,7 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
             print(f"note: {notice}", file=sys.stderr)
     prev = run_dir / "manifest.json"
     if summary.get("nothing_to_do"):  # a resume past its steps trains nothing, so its record stays as it was
-        return read_manifest(prev) or {**summary, "operator": op_name, "steps": summary.get("env_steps")}
+        return {**(read_manifest(prev) or {"operator": op_name, "steps": summary.get("env_steps")}), "nothing_to_do": True}
     if handoff_info is not None:
         handoff_info["pool"] = portable_path(handoff, run_dir)
     manifest = {
@@ -191,13 +191,10 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
         "config": dataclasses.asdict(cfg), "obs_dim": meta["obs_dim"], "goal_dim": meta["goal_dim"],
     }
     history, ported = [], []
-    if resume and prev.exists():
-        try:
-            old = json.loads(prev.read_text())
-            history = old.get("history", []) + [{k: old.get(k) for k in ("command", "steps", "t80", "final_success", "handoff")}]
-            ported = old.get("ported", [])
-        except json.JSONDecodeError:
-            history = []
+    old = read_manifest(prev) if resume else None
+    if old is not None:
+        history = old.get("history", []) + [{k: old.get(k) for k in ("command", "steps", "t80", "final_success", "handoff")}]
+        ported = old.get("ported", [])
     if handoff_info is not None:
         manifest["handoff"] = handoff_info
     if history:
@@ -273,8 +270,7 @@ def load_skill_set(directory: Path, checked: CheckedSpec, operators: list[str] |
     """{operator: Policy} for the operators of `checked` (or those given), validated against the spec.
 
     Chained skills act on one observation at a time, where torch's intra-op threads only add overhead
-    (a 3x256 forward pass took 10 ms instead of 0.1 ms beside a running training), so this sets torch
-    to one thread for the process.
+    (and contend with any other process for the cores), so this sets torch to one thread for the process.
     """
     import torch
 

@@ -75,10 +75,12 @@ def cached_plan(domain: ir.Domain, task_name: str, mode: Mode = "satisficing") -
 
 def _read(path: Path) -> list[Action] | None:
     try:
-        data = json.loads(path.read_text())
-        return [tuple(str(x) for x in a) for a in data["plan"]]
+        plan = json.loads(path.read_text())["plan"]
     except (OSError, ValueError, KeyError, TypeError):
         return None
+    if not isinstance(plan, list) or not all(isinstance(a, list) and a and all(isinstance(x, str) for x in a) for a in plan):
+        return None  # not what this module writes: plan again
+    return [tuple(a) for a in plan]
 
 
 def clear_memory() -> None:

@@ -30,10 +30,6 @@ def _act(a: ir.Atom) -> tuple[str, ...]:
     return (a.pred,) + tuple(a.args)
 
 
-def _act_str(a) -> str:
-    return formulas.action_str(a)
-
-
 class Context:
     """Shared state of one spec's test run: the checked spec, scene runtimes, skills."""
 
@@ -97,18 +93,18 @@ def check_plan(ctx: Context, c: ir.PlanCheck) -> CheckResult:
         if c.none:
             return CheckResult(True, f"{c.task} has no plan, as expected", c.span)
         return CheckResult(False, str(e), c.span)
-    text = ", ".join(_act_str(a) for a in plan)
+    text = ", ".join(formulas.action_str(a) for a in plan)
     if c.none:
         return CheckResult(False, f"{c.task} was expected to have no plan, but has one of {len(plan)} actions: {text}", c.span)
     if c.length is not None and len(plan) != c.length:
         return CheckResult(False, f"the optimal plan of {c.task} has {len(plan)} actions, expected {c.length}: {text}", c.span)
     want = [_act(a) for a in c.starts]
     if want and [tuple(a) for a in plan[: len(want)]] != want:
-        return CheckResult(False, f"the plan of {c.task} starts with {', '.join(_act_str(a) for a in plan[:len(want)])}, "
-                                  f"expected {', '.join(_act_str(a) for a in want)}", c.span)
+        return CheckResult(False, f"the plan of {c.task} starts with {', '.join(formulas.action_str(a) for a in plan[:len(want)])}, "
+                                  f"expected {', '.join(formulas.action_str(a) for a in want)}", c.span)
     for a in c.contains:
         if _act(a) not in [tuple(x) for x in plan]:
-            return CheckResult(False, f"the plan of {c.task} does not contain {_act_str(_act(a))}: {text}", c.span)
+            return CheckResult(False, f"the plan of {c.task} does not contain {formulas.action_str(_act(a))}: {text}", c.span)
     return CheckResult(True, f"{c.task}: {len(plan)} actions", c.span)
 
 
@@ -150,11 +146,11 @@ def why_no_plan(domain: ir.Domain, task_name: str) -> str:
             if _relaxed(f, reached, b, objs):
                 continue
             if isinstance(f, ir.Atom) and f.pred not in added:
-                lit = f"{f.pred}({', '.join(b.get(a, a) for a in f.args)})"
-                never.append(f"`{lit}` (needed by {_act_str(act)}) never holds: it is false in the initial state "
+                lit = formulas.fact_str((f.pred, tuple(b.get(a, a) for a in f.args)))
+                never.append(f"`{lit}` (needed by {formulas.action_str(act)}) never holds: it is false in the initial state "
                              "and no operator makes it true")
             else:
-                blocked.append(f"{_act_str(act)} can never apply: its precondition `{_fmt(f)}` is never reached")
+                blocked.append(f"{formulas.action_str(act)} can never apply: its precondition `{_fmt(f)}` is never reached")
     found = list(dict.fromkeys(never or blocked))
     if not found:
         return ""
@@ -252,7 +248,7 @@ def check_sampling(ctx: Context, c: ir.SamplingCheck) -> CheckResult:
         state = task.rt.state()
         for f in op.pre:
             if not formulas.holds(f, state, task.start.binding, task.rt.objs):
-                key = f"{_fmt(f)} for {_act_str(task.start.action)}"
+                key = f"{_fmt(f)} for {formulas.action_str(task.start.action)}"
                 bad[key] = bad.get(key, 0) + 1
     attempts = sum(rt.sampler.stats["attempts"] for rt in task.runtimes.values())
     accepted = sum(rt.sampler.stats["accepted"] for rt in task.runtimes.values())
@@ -318,7 +314,7 @@ def static_composability(ctx: Context, task: str) -> list[tuple[str, str, str]]:
             if prev_op is None:
                 if not literal_guaranteed(d, bounds, pred, args, positive):
                     lit = formulas.literal_str((pred_name, tuple(args), positive))
-                    problems.append((prev_name, _act_str(a), f"`{lit}` is not guaranteed by the init scene: "
+                    problems.append((prev_name, formulas.action_str(a), f"`{lit}` is not guaranteed by the init scene: "
                                      f"its grounding ({', '.join(str(c) for c in cs)}) {'may fail' if positive else 'may hold'} there"))
                 continue
             want = cs if positive else ([groundings.negate(cs[0])] if len(cs) == 1 else [])
@@ -328,11 +324,11 @@ def static_composability(ctx: Context, task: str) -> list[tuple[str, str, str]]:
                 got = region[c.key()]
                 if isinstance(c, groundings.Contact):
                     if got != c.positive:
-                        problems.append((_act_str(prev), _act_str(a), f"`{formulas.literal_str((pred_name, tuple(args), positive))}`: "
-                                         f"{_act_str(prev)} ends with {c.a}/{c.b} contact {got}"))
+                        problems.append((formulas.action_str(prev), formulas.action_str(a), f"`{formulas.literal_str((pred_name, tuple(args), positive))}`: "
+                                         f"{formulas.action_str(prev)} ends with {c.a}/{c.b} contact {got}"))
                 elif not _nested(got, c.range):
-                    problems.append((_act_str(prev), _act_str(a), f"`{formulas.literal_str((pred_name, tuple(args), positive))}`: "
-                                     f"{_act_str(prev)}'s goal set gives {c.key()[0]} {got}, not inside {c.range}"))
+                    problems.append((formulas.action_str(prev), formulas.action_str(a), f"`{formulas.literal_str((pred_name, tuple(args), positive))}`: "
+                                     f"{formulas.action_str(prev)}'s goal set gives {c.key()[0]} {got}, not inside {c.range}"))
     return problems
 
 
@@ -404,7 +400,7 @@ def measured_composability(ctx: Context, c: ir.ComposeCheck) -> CheckResult:
             for m in miss:
                 fails[formulas.literal_str(m)] = fails.get(formulas.literal_str(m), 0) + 1
         rate = ok / c.episodes
-        rates.append((_act_str(a), _act_str(nxt), rate, fails))
+        rates.append((formulas.action_str(a), formulas.action_str(nxt), rate, fails))
         if rate < c.rate and (worst is None or rate < worst[2]):
             worst = rates[-1]
     details = {"rates": [(f, t2, r) for f, t2, r, _ in rates], "controllers": what}

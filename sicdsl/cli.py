@@ -19,7 +19,7 @@ from collections.abc import Callable
 
 import tyro
 
-from sicdsl.commands import evaluate, language, simulate, spectests, training
+from sicdsl.commands import evaluate, language, library, simulate, spectests, training
 from sicdsl.diagnostics import SpecError
 from sicdsl.errors import SicError, UserError
 
@@ -34,6 +34,7 @@ SUBCOMMANDS: dict[str, Callable[..., int]] = {
     "handoff": training.handoff,
     "eval": evaluate.eval_,
     "test": spectests.test,
+    "skills": library.skills,
 }
 
 DESCRIPTION = ("sicdsl: declarative robot-skill domains. Check a spec, compile it to PDDL and MuJoCo, plan with Fast "

@@ -68,36 +68,66 @@ def resolve_skills(spec: Path, skills: Path | None) -> Path:
     return skills if skills is not None else default_skills_dir(spec)
 
 
-def warn_about_other_specs_skills(checked: CheckedSpec, directory: Path, policies: dict) -> list[str]:
-    """One warning line per skill of `directory` whose recorded skill hash is not this spec's for its operator:
-    a skill trained for another MDP (another spec's operator, another cube) that the dimensions let through."""
-    from sicdsl.learning.skillset import read_manifest, skill_hash
+def warn_about_other_specs_skills(checked: CheckedSpec, paths: dict[str, Path]) -> list[str]:
+    """One warning line per skill whose recorded skill hash is not this spec's for its operator (a skill
+    trained for another MDP that the dimensions let through), naming where the two differ."""
+    from sicdsl.learning.identity import first_difference, skill_content
+    from sicdsl.learning.skillset import content_hash, serves, skill_record
 
     lines = []
-    for op, policy in policies.items():
-        recorded = policy.metadata.get("skill_hash")
-        if recorded is None:
+    for op, skill_dir in paths.items():
+        record = skill_record(skill_dir)
+        if record.get("skill_hash") is None:
             continue
-        here = skill_hash(checked, op)
-        if recorded != here:
-            trained_for = (read_manifest(directory / op / "manifest.json") or {}).get("spec") or "another spec"
-            lines.append(f"warning: skill {directory / op} was trained for `{op}` of {trained_for} (skill hash {recorded}), "
-                         f"not for `{op}` of {checked.path} (skill hash {here}); its success may not carry over")
+        content = skill_content(checked, op)
+        if serves(record, content_hash(content)):
+            continue
+        why = first_difference(record["skill_content"], content) if record.get("skill_content") else None
+        trained_for = record.get("spec") or "another spec"
+        lines.append(f"warning: skill {skill_dir} was trained for `{op}` of {trained_for}, not for `{op}` of "
+                     f"{checked.path} ({why or 'skill hash ' + str(record['skill_hash'])}); its success may not carry over")
     for line in lines:
         print(line, file=sys.stderr)
     return lines
 
 
 def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every_seed: bool) -> dict[Path, dict]:
-    """{directory: {operator: policy}}: every seed<N>/ set under --skills (or the spec's shipped skills) with
-    `every_seed`, else only the default seed's set; each checked against the spec before anything runs, and a
-    set given with --skills warned about where its skills were trained for another spec's operator."""
-    from sicdsl.learning.skillset import default_seed_dir, load_skill_set, seed_dirs
+    """{source: {operator: policy}}: the skill sets to chain, each checked against the spec before anything runs.
 
+    With --skills: its seed<N>/ sets (`every_seed`) or its default seed's, warned about where a skill was
+    trained for another spec's operator. Without: the shipped set named after the spec if there is one, else
+    the shipped skills found by their skill hash (any spec whose operators define the same skills: a spec
+    that imports another and adds a task uses the other's skills), assembled per seed.
+    """
+    from sicdsl.learning.skillset import (
+        PACKAGE_SKILLS,
+        default_seed_dir,
+        find_skill_sets,
+        load_skill_set,
+        load_skills,
+        seed_dirs,
+        skill_record,
+    )
+
+    ops = list(checked.domain.operators)
+    if skills is None and not (PACKAGE_SKILLS / Path(spec).stem).is_dir():
+        found = find_skill_sets(checked)
+        names = list(found) if every_seed else [next(iter(found))]
+        origin = {op: sorted({found[n][op].parent.parent.name for n in names}) for op in ops}
+        print(f"note: skills found by their skill hash ({', '.join(names)}): " +
+              ", ".join(f"{op} from {' and '.join(where)}" for op, where in origin.items()), file=sys.stderr)
+        for op in ops:
+            record = skill_record(found[names[0]][op])
+            shipped = record.get("shipped_for")
+            if shipped and shipped.get("skill_hash") != record.get("skill_hash"):
+                print(f"note: {op} was trained for a variant of its operator ({shipped.get('differs')}); it is "
+                      f"shipped for {shipped.get('spec')}, with the success BENCHMARKS.md measured there", file=sys.stderr)
+        sets = {Path("shipped") / name: load_skills(found[name], checked) for name in names}
+        return sets
     root = resolve_skills(spec, skills)
     dirs = seed_dirs(root) if every_seed else [default_seed_dir(root)]
     sets = {d: load_skill_set(d, checked) for d in dirs}
     if skills is not None:  # the spec's own shipped skills are vouched for by its tests
-        for d, policies in sets.items():
-            warn_about_other_specs_skills(checked, d, policies)
+        for d in dirs:
+            warn_about_other_specs_skills(checked, {op: d / op for op in ops})
     return sets

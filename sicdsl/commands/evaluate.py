@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 from typing import Literal
 
-from sicdsl.commands.common import at_least, load_checked, load_skill_sets, require_task, resolve_skills, valid_seed
+from sicdsl.commands.common import at_least, load_checked, load_skill_sets, require_task, valid_seed
 
 
 def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 20, open_loop: bool = False,
@@ -56,8 +56,8 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
         bar.clear()
         print(seed_line(d.name, summarize(results[d.name])))
     bar.close()
-    root = resolve_skills(spec, skills)
-    result = aggregate(task, str(spec), str(root), "open-loop" if open_loop else "closed-loop", stop, hold, episodes, results)
+    source = str(skills) if skills is not None else "shipped"
+    result = aggregate(task, str(spec), source, "open-loop" if open_loop else "closed-loop", stop, hold, episodes, results)
     print(summary_table(result))
     if json_out is not None:
         json_out.parent.mkdir(parents=True, exist_ok=True)

@@ -172,8 +172,18 @@ def resume_keys(saved: Mapping[str, Any], current: Mapping[str, Any], keys=METAD
     """`keys`, with the skill hash standing in for the spec hash where both sides have one: a spec edit
     that leaves this skill's MDP alone does not stop its run from resuming (older checkpoints have none)."""
     if saved.get("skill_hash") is not None and current.get("skill_hash") is not None:
-        return tuple("skill_hash" if k == "spec_hash" else k for k in keys)
+        # a run recorded with the previous definition of the skill hash is compared under that definition
+        same = saved.get("skill_format") == current.get("skill_format") or "legacy_skill_hash" not in current
+        key = "skill_hash" if same else "legacy_skill_hash"
+        return tuple(key if k == "spec_hash" else k for k in keys)
     return tuple(keys)
+
+
+def _with_legacy_hash(saved: Mapping[str, Any]) -> Mapping[str, Any]:
+    """A checkpoint's metadata; one written before skill hashes had a format holds the legacy hash."""
+    if "skill_format" not in saved and saved.get("skill_hash") is not None:
+        return {**saved, "legacy_skill_hash": saved["skill_hash"]}
+    return saved
 
 
 def check_metadata(
@@ -185,6 +195,12 @@ def check_metadata(
     """
     for key in keys:
         old, new = saved.get(key), current.get(key)
+        if key == "skill_hash" and old != new and saved.get("skill_content") and current.get("skill_content"):
+            from sicdsl.learning.identity import first_difference
+
+            why = first_difference(saved["skill_content"], current["skill_content"]) or "its content"
+            raise CheckpointError(f"checkpoint {path} was trained for another skill ({why}); delete the checkpoint "
+                                  "or train into another directory")
         if _normalise(old) != _normalise(new):
             raise CheckpointError(
                 f"checkpoint {path} does not match this run: field {key!r} is {old!r} in the checkpoint "
@@ -200,7 +216,7 @@ def check_resumable(state: Mapping[str, Any], path: str | os.PathLike, metadata:
     for k, v in parts.items():
         if not isinstance(v, Mapping):
             raise CheckpointError(f"checkpoint {path} is corrupt (its {k} is not a mapping); delete it or retrain")
-    saved_meta, old_cfg = parts["metadata"], parts["config"]
+    saved_meta, old_cfg = _with_legacy_hash(parts["metadata"]), parts["config"]
     check_metadata(saved_meta, metadata, path, resume_keys(saved_meta, metadata))
     check_metadata(parts["dims"], dims, path, DIM_KEYS)
     check_metadata(old_cfg, config, path, FIXED_CONFIG_KEYS)

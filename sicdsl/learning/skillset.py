@@ -24,6 +24,7 @@ from sicdsl import ir
 from sicdsl.checked import CheckedSpec
 from sicdsl.errors import SicError
 from sicdsl.fileio import atomic_write
+from sicdsl.learning.identity import CONTENT_FORMAT, content_hash, skill_content, skill_hash
 from sicdsl.planning.starts import skill_starts, unfilled_context_slots
 
 PACKAGE_SKILLS = Path(__file__).resolve().parents[1] / "skills"
@@ -37,13 +38,10 @@ def _without_ask(pred: ir.Predicate) -> ir.Predicate:
     return pred.model_copy(update={"encoding": [e for e in pred.encoding if e.name != "ask"]})
 
 
-def skill_hash(checked: CheckedSpec, op_name: str, starts=None) -> str:
-    """Hash of what defines one skill's MDP: its operator, the predicates it and its initial set use, the
-    types, the settings, its training tasks and the initial set read off their plans.
-
-    Unlike the spec hash, it survives edits that leave the skill alone (a new operator, another operator's
-    precondition that changes no training plan), so such a run can still be resumed.
-    """
+def legacy_skill_hash(checked: CheckedSpec, op_name: str, starts=None) -> str:
+    """The skill hash of releases up to 0.1, which also covered each start's position in its plan (so an
+    operator that lengthens a training plan changed it); kept to resume runs and re-stamp skills recorded
+    with it."""
     d = checked.domain
     op = d.operators[op_name]
     starts = starts if starts is not None else skill_starts(checked, op_name)
@@ -74,11 +72,14 @@ def skill_dims(checked: CheckedSpec, op_name: str, starts: list[SkillStart] | No
 
 
 def skill_metadata(checked: CheckedSpec, op_name: str, starts=None) -> dict:
-    """What a run records and a resume compares: hashes, operator, signature and dimensions."""
+    """What a run records and a resume compares: hashes (and the content the skill hash is taken of, so that a
+    mismatch can be named), operator, signature and dimensions."""
     op = checked.domain.operators[op_name]
     starts = starts if starts is not None else skill_starts(checked, op_name)
-    return {"spec_hash": checked.spec_hash(), "skill_hash": skill_hash(checked, op_name, starts), "operator": op_name,
-            "signature": op.signature(), **skill_dims(checked, op_name, starts)}
+    content = skill_content(checked, op_name, starts)
+    return {"spec_hash": checked.spec_hash(), "skill_hash": content_hash(content), "skill_format": CONTENT_FORMAT,
+            "skill_content": content, "legacy_skill_hash": legacy_skill_hash(checked, op_name, starts),
+            "operator": op_name, "signature": op.signature(), **skill_dims(checked, op_name, starts)}
 
 
 def parse_overrides(items: list[str], base) -> object:
@@ -184,8 +185,8 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
         handoff_info["pool"] = portable_path(handoff, run_dir)
     manifest = {
         "operator": op_name, "signature": meta["signature"], "spec": portable_path(spec_path, run_dir),
-        "spec_hash": meta["spec_hash"], "skill_hash": meta["skill_hash"],
-        "command": portable_command(sys.argv, run_dir),
+        "spec_hash": meta["spec_hash"], "skill_hash": meta["skill_hash"], "skill_content": meta["skill_content"],
+        "command": portable_command(sys.argv, run_dir), "versions": versions(),
         "seed": seed, "steps": summary.get("env_steps"), "t80": summary.get("t80"),
         "final_success": summary.get("final_success"), "wall_s": summary.get("wall_s", time.time() - t0),
         "config": dataclasses.asdict(cfg), "obs_dim": meta["obs_dim"], "goal_dim": meta["goal_dim"],
@@ -204,6 +205,30 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
     text = json.dumps(manifest, indent=1, default=str).encode()
     atomic_write(prev, lambda f: f.write(text))  # a kill mid-write leaves the previous manifest, not half of one
     return manifest
+
+
+def versions() -> dict:
+    """The sicdsl commit (where a git checkout says), torch and MuJoCo versions a skill was trained with."""
+    import subprocess
+    from importlib import metadata
+
+    import mujoco
+    import torch
+
+    try:
+        version = metadata.version("sicdsl")
+    except metadata.PackageNotFoundError:
+        version = "unknown"
+    out = {"sicdsl": version, "torch": torch.__version__, "mujoco": mujoco.__version__}
+    try:
+        root = Path(__file__).resolve().parents[2]
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "--short=12", "HEAD"], capture_output=True,
+                                text=True, timeout=10)
+        if commit.returncode == 0:
+            out["commit"] = commit.stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        pass
+    return out
 
 
 def portable_path(path: str | Path, run_dir: Path) -> str:
@@ -267,7 +292,17 @@ def default_seed_dir(root: Path) -> Path:
 
 
 def load_skill_set(directory: Path, checked: CheckedSpec, operators: list[str] | None = None) -> dict:
-    """{operator: Policy} for the operators of `checked` (or those given), validated against the spec.
+    """{operator: Policy} for the operators of `checked` (or those given) from `directory`/<operator>/,
+    validated against the spec."""
+    ops = operators or list(checked.domain.operators)
+    if not directory.is_dir():
+        raise SkillSetError(f"skill set {directory} is not a directory")
+    read_manifest(directory / "manifest.json")
+    return load_skills({op: directory / op for op in ops}, checked, where=str(directory))
+
+
+def load_skills(paths: dict[str, Path], checked: CheckedSpec, where: str = "") -> dict:
+    """{operator: Policy} from one skill folder per operator, validated against the spec.
 
     Chained skills act on one observation at a time, where torch's intra-op threads only add overhead
     (and contend with any other process for the cores), so this sets torch to one thread for the process.
@@ -278,17 +313,12 @@ def load_skill_set(directory: Path, checked: CheckedSpec, operators: list[str] |
     from sicdsl.learning.ddpg_her import Policy
 
     torch.set_num_threads(1)
-
-    ops = operators or list(checked.domain.operators)
-    if not directory.is_dir():
-        raise SkillSetError(f"skill set {directory} is not a directory")
-    read_manifest(directory / "manifest.json")
     out = {}
-    for op in ops:
-        p = directory / op / "policy.pt"
-        read_manifest(directory / op / "manifest.json")
+    for op, skill_dir in paths.items():
+        p = skill_dir / "policy.pt"
+        read_manifest(skill_dir / "manifest.json")
         if not p.exists():
-            raise SkillSetError(f"no trained skill for operator `{op}` in {directory} (missing {p})")
+            raise SkillSetError(f"no trained skill for operator `{op}` in {where or skill_dir.parent} (missing {p})")
         try:
             pol = Policy.load(p)
         except CheckpointError as e:
@@ -302,3 +332,52 @@ def load_skill_set(directory: Path, checked: CheckedSpec, operators: list[str] |
             raise SkillSetError(f"skill {p} is for `{meta['signature']}`, not `{checked.domain.operators[op].signature()}`")
         out[op] = pol
     return out
+
+
+def skill_record(skill_dir: Path) -> dict:
+    """What a skill folder says of its skill: its manifest (hashes, content, provenance, measured success)."""
+    return read_manifest(skill_dir / "manifest.json") or {}
+
+
+def serves(record: dict, wanted_hash: str) -> bool:
+    """Whether a skill serves the MDP of hash `wanted_hash`: trained for it, or shipped for it as measured."""
+    return wanted_hash in (record.get("skill_hash"), (record.get("shipped_for") or {}).get("skill_hash"))
+
+
+def find_skill_sets(checked: CheckedSpec, roots: list[Path] | None = None) -> dict[str, dict[str, Path]]:
+    """{seed name: {operator: skill folder}} of the complete sets of skills whose hashes match the spec's
+    operators, found in `roots` (default: every shipped skill set).
+
+    A set of seed N takes, for each operator, the first matching `seed<N>/<operator>/` in the order of
+    `roots`. Without `roots`, the shipped sets are ranked: the one named after the spec first, then those that
+    serve more of the spec's operators (skills trained and measured together in one set's chains), then by
+    name. Only seeds with a skill for every operator are returned. Raises SkillSetError naming the operators
+    with no match.
+    """
+    ops = list(checked.domain.operators)
+    wanted = {op: skill_hash(checked, op) for op in ops}
+    if roots is None:
+        stem = Path(checked.path).stem
+
+        def served(root: Path) -> int:
+            return sum(any(serves(skill_record(d / op), wanted[op]) for d in seed_dirs(root)) for op in ops)
+
+        roots = sorted((p for p in PACKAGE_SKILLS.iterdir() if p.is_dir()),
+                       key=lambda p: (p.name != stem, -served(p), p.name))
+    found: dict[str, dict[str, Path]] = {}
+    for root in roots:
+        for seed_dir in seed_dirs(root) if root.is_dir() else []:
+            for op in ops:
+                skill_dir = seed_dir / op
+                if op in found.get(seed_dir.name, {}) or not (skill_dir / "policy.pt").exists():
+                    continue
+                if serves(skill_record(skill_dir), wanted[op]):
+                    found.setdefault(seed_dir.name, {})[op] = skill_dir
+    complete = {seed: {op: paths[op] for op in ops} for seed, paths in sorted(found.items()) if set(paths) == set(ops)}
+    if not complete:
+        have = {op for paths in found.values() for op in paths}
+        missing = [op for op in ops if op not in have] or ops
+        raise SkillSetError(f"no trained skill matches {', '.join(f'`{op}`' for op in missing)} of {checked.path} "
+                            f"(skill hash {', '.join(wanted[op] for op in missing)}); train with `sicdsl train` "
+                            "and pass --skills DIR")
+    return complete

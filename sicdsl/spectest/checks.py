@@ -63,12 +63,18 @@ class Context:
         return self._plans[key]
 
     def trained_skills(self):
-        """{op: Policy} from --skills or the spec's shipped skills (default seed); None if there are none."""
+        """{op: Policy} from --skills, the spec's shipped skills (default seed) or, where none are named after the
+        spec, the shipped skills found by their hash; None if there are none."""
         if self._skills is None:
-            from sicdsl.learning.skillset import SkillSetError, default_seed_dir, default_skills_dir, load_skill_set
+            from sicdsl.learning.skillset import (PACKAGE_SKILLS, SkillSetError, default_seed_dir, find_skill_sets,
+                                                  load_skill_set, load_skills)
 
             try:
-                root = Path(self.skills_dir) if self.skills_dir else default_skills_dir(self.checked.path)
+                named = PACKAGE_SKILLS / Path(self.checked.path).stem
+                if not self.skills_dir and not named.is_dir():
+                    self._skills = load_skills(next(iter(find_skill_sets(self.checked).values())), self.checked)
+                    return self._skills
+                root = Path(self.skills_dir) if self.skills_dir else named
                 if not root.is_dir():
                     raise SkillSetError(f"skills directory {root} does not exist")
                 d = default_seed_dir(root) if any(p.name.startswith("seed") for p in root.iterdir()) else root

@@ -59,9 +59,12 @@ def relative(value, base: str | None):
     return os.path.relpath(value, base) if os.path.isabs(value) else value
 
 
+PATH_FIELDS = ("command", "spec", "handoff", "ported")  # the fields that hold paths; the rest is left as it is
+
+
 def portable(manifest: dict, op: str | None) -> dict:
     base = run_folder(manifest.get("command"), op)
-    out = {k: relative(v, base) for k, v in manifest.items() if k != "history"}
+    out = {k: relative(v, base) if k in PATH_FIELDS else v for k, v in manifest.items() if k != "history"}
     if "history" in manifest:
         out["history"] = [relative(h, run_folder(h.get("command"), op) or base) for h in manifest["history"]]
     return out
@@ -79,11 +82,14 @@ def main() -> int:
         for path in sorted(set_dir.glob("seed*/*/manifest.json")):
             op = path.parent.name
             m = json.loads(path.read_text())
-            recorded = m.get("legacy_skill_hash", m.get("skill_hash")) if m.get("skill_format") else m.get("skill_hash")
+            recorded = m.get("legacy_skill_hash") if m.get("skill_format") else m.get("skill_hash")
             origins = [name for (name, o), h in legacy.items() if o == op and h == recorded]
             named = Path(m.get("spec") or "").stem  # the spec its training command named
             origin = next((o for o in (set_dir.name, named) if o in origins), origins[0] if origins else set_dir.name)
-            content = skill_content(specs[origin], op)
+            # a skill stamped with this definition keeps what it was stamped for (a later spec edit must not
+            # re-stamp a stale skill as serving the edited spec); otherwise its content is its origin spec's
+            current = m.get("skill_format") == CONTENT_FORMAT and m.get("skill_content")
+            content = m["skill_content"] if current else skill_content(specs[origin], op)
             content_here = skill_content(here, op)
             new = {k: v for k, v in m.items() if k not in ("skill_content", "shipped_for", "trained_for")}
             new.update(skill_hash=content_hash(content), skill_format=CONTENT_FORMAT, legacy_skill_hash=recorded,

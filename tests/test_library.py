@@ -128,3 +128,25 @@ def test_sicdsl_skills_lists_what_serves_a_spec(importing):
     serving = {row[0] for row in rows if row[-1] == "yes"}
     assert {f"{BEST.stem}/seed0/{op}" for op in ("LiftUp", "StackOn", "PutDown", "Retreat")} <= serving
     assert not any(row[0].startswith("blocks/") for row in rows if row[-1] == "yes")
+
+
+def test_order_of_named_fields_means_nothing_but_every_digit_counts(tmp_path):
+    base = check_spec(ROOT / "specs" / "blocks.sic")
+    reordered = tmp_path / "reordered.sic"
+    reordered.write_text('import "%s"\nreplace predicate in_goal(o: cube) := distance(o.pos, o.goal) <= 5 cm '
+                         'with { spread = 0 cm  tol = 2 cm }\n' % (ROOT / "specs" / "blocks.sic"))
+    assert skill_content(check_spec(reordered), "StackOn") == skill_content(base, "StackOn")
+    nudged = tmp_path / "nudged.sic"
+    nudged.write_text('import "%s"\nextend type cube {\n  half_size = 2.5000001 cm\n}\n' % (ROOT / "specs" / "blocks.sic"))
+    assert "half_size" in first_difference(skill_content(base, "StackOn"), skill_content(check_spec(nudged), "StackOn"))
+
+
+def test_a_skill_recorded_with_the_previous_hash_serves_by_it():
+    from sicdsl.learning.skillset import legacy_skill_hash, serves, skill_hash
+
+    checked = check_spec(ROOT / "specs" / "blocks.sic")
+    wanted = (skill_hash(checked, "Reach"), legacy_skill_hash(checked, "Reach"))
+    assert serves({"skill_hash": wanted[1]}, wanted)  # written before skill hashes had a format
+    assert not serves({"skill_hash": wanted[0]}, wanted)
+    assert serves({"skill_hash": wanted[0], "skill_format": "sicdsl-skill-3"}, wanted)
+    assert not serves({"skill_hash": wanted[1], "skill_format": "sicdsl-skill-3"}, wanted)

@@ -202,6 +202,11 @@ class Executor:
     def env_steps(self) -> int:
         return self.runner.env_steps
 
+    def use_skills(self, skills: dict[str, Skill]) -> None:
+        """Chain another skill set from the next episode on: the scene and the memo of plans stay (they do not
+        depend on the skills), so evaluating several seeds' sets compiles one scene and plans each state once."""
+        self.skills = skills
+
     def run_skill(self, action: tuple[str, ...]) -> SkillOutcome:
         return self.runner.run_skill(action, self.skills[action[0]], max_steps=self.step_budget - self.env_steps)
 

@@ -72,16 +72,15 @@ def warn_about_other_specs_skills(checked: CheckedSpec, paths: dict[str, Path]) 
     """One warning line per skill whose recorded skill hash is not this spec's for its operator (a skill
     trained for another MDP that the dimensions let through), naming where the two differ."""
     from sicdsl.learning.identity import first_difference, skill_content
-    from sicdsl.learning.skillset import content_hash, serves, skill_record
+    from sicdsl.learning.skillset import serves, skill_record, wanted_hashes
 
     lines = []
     for op, skill_dir in paths.items():
         record = skill_record(skill_dir)
-        if record.get("skill_hash") is None:
+        wanted = wanted_hashes(checked, op)
+        if record.get("skill_hash") is None or wanted[0] is None or serves(record, wanted):
             continue
         content = skill_content(checked, op)
-        if serves(record, content_hash(content)):
-            continue
         why = first_difference(record["skill_content"], content) if record.get("skill_content") else None
         trained_for = record.get("spec") or "another spec"
         lines.append(f"warning: skill {skill_dir} was trained for `{op}` of {trained_for}, not for `{op}` of "
@@ -91,8 +90,10 @@ def warn_about_other_specs_skills(checked: CheckedSpec, paths: dict[str, Path]) 
     return lines
 
 
-def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every_seed: bool) -> dict[Path, dict]:
-    """{source: {operator: policy}}: the skill sets to chain, each checked against the spec before anything runs.
+def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every_seed: bool,
+                    with_paths: bool = False) -> dict[Path, dict]:
+    """{source: {operator: policy}}: the skill sets to chain, each checked against the spec before anything runs
+    (with `with_paths`, {source: ({operator: skill folder}, {operator: policy})}).
 
     With --skills: its seed<N>/ sets (`every_seed`) or its default seed's, warned about where a skill was
     trained for another spec's operator. Without: the shipped set named after the spec if there is one, else
@@ -105,6 +106,7 @@ def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every
         find_skill_sets,
         load_skill_set,
         load_skills,
+        read_manifest,
         seed_dirs,
         skill_record,
     )
@@ -112,7 +114,9 @@ def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every
     ops = list(checked.domain.operators)
     if skills is None and not (PACKAGE_SKILLS / Path(spec).stem).is_dir():
         found = find_skill_sets(checked)
-        names = list(found) if every_seed else [next(iter(found))]
+        first = next(iter(found.values()))[ops[0]].parent.parent  # the best-ranked set: its default seed, if complete
+        default = (read_manifest(first / "manifest.json") or {}).get("default_seed")
+        names = list(found) if every_seed else [default if default in found else next(iter(found))]
         origin = {op: sorted({found[n][op].parent.parent.name for n in names}) for op in ops}
         print(f"note: skills found by their skill hash ({', '.join(names)}): " +
               ", ".join(f"{op} from {' and '.join(where)}" for op, where in origin.items()), file=sys.stderr)
@@ -122,12 +126,12 @@ def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every
             if shipped and shipped.get("skill_hash") != record.get("skill_hash"):
                 print(f"note: {op} was trained for a variant of its operator ({shipped.get('differs')}); it is "
                       f"shipped for {shipped.get('spec')}, with the success BENCHMARKS.md measured there", file=sys.stderr)
-        sets = {Path("shipped") / name: load_skills(found[name], checked) for name in names}
-        return sets
+        sets = {Path("shipped") / name: (found[name], load_skills(found[name], checked)) for name in names}
+        return sets if with_paths else {k: v[1] for k, v in sets.items()}
     root = resolve_skills(spec, skills)
     dirs = seed_dirs(root) if every_seed else [default_seed_dir(root)]
-    sets = {d: load_skill_set(d, checked) for d in dirs}
+    sets = {d: ({op: d / op for op in ops}, load_skill_set(d, checked)) for d in dirs}
     if skills is not None:  # the spec's own shipped skills are vouched for by its tests
         for d in dirs:
             warn_about_other_specs_skills(checked, {op: d / op for op in ops})
-    return sets
+    return sets if with_paths else {k: v[1] for k, v in sets.items()}

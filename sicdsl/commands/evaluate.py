@@ -12,7 +12,8 @@ from sicdsl.commands.common import at_least, load_checked, load_skill_sets, requ
 
 def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 20, open_loop: bool = False,
           json_out: Path | None = None, seed: int = 0, max_replans: int | None = None, plot: bool = True,
-          stop: Literal["goal", "effects"] = "goal", hold_steps: int | None = None, progress: bool = True) -> int:
+          stop: Literal["goal", "effects"] = "goal", hold_steps: int | None = None, progress: bool = True,
+          jobs: int = 1) -> int:
     """Evaluate chained skills on a task: success (mean ± std over training seeds), progressive completion, failures.
 
     Args:
@@ -28,6 +29,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
         stop: When a skill stops early: `goal` once it reaches the goal it was asked for (never looser than its effects), `effects` as soon as its effect fluents hold.
         hold_steps: Steps a skill keeps control with its effects holding before the executor holds still (default: the spec's settle_steps; 1 hands over at once).
         progress: Show a progress bar over the episodes (only on a terminal).
+        jobs: Worker processes the episodes are spread over (one core each); the results are those of the sequential run.
     """
     from tqdm import tqdm
 
@@ -38,23 +40,45 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
     valid_seed("--seed", seed)
     at_least("--hold-steps", hold_steps, 1)
     at_least("--max-replans", max_replans, 0)
+    at_least("--jobs", jobs, 1)
     checked = load_checked(spec)
     require_task(checked, task)
-    skill_sets = load_skill_sets(spec, checked, skills, every_seed=True)
-    results = {}
+    executor_kw = {"mode": "open" if open_loop else "closed", "max_replans": max_replans, "stop": stop,
+                   "hold_steps": hold_steps}
+    pool = None
+    if jobs > 1:
+        from sicdsl.chaining.parallel import run_episodes, start_workers, stop_workers
+
+        pool = start_workers(spec, task, executor_kw, jobs)  # they start up while the skills are checked here
+    try:
+        skill_sets = load_skill_sets(spec, checked, skills, every_seed=True, with_paths=True)
+    except BaseException:
+        if pool is not None:
+            stop_workers(pool)
+        raise
     bar = tqdm(total=len(skill_sets) * episodes, desc=f"eval {task}", unit="episode", file=sys.stderr,
                disable=not (progress and sys.stderr.isatty()), leave=False)
-    hold = None
-    for d, policies in skill_sets.items():
-        ex = Executor(checked, task, policies, mode="open" if open_loop else "closed", max_replans=max_replans, stop=stop,
-                      hold_steps=hold_steps)
-        hold = ex.runner.hold_steps
-        results[d.name] = []
-        for k in range(episodes):
-            results[d.name].append(ex.run(seed + k))
-            bar.update(1)
+    seeds = [seed + k for k in range(episodes)]
+    hold = hold_steps if hold_steps is not None else int(checked.setting("settle_steps", 10))
+    results: dict[str, list] = {}
+    if pool is not None:
+        sets = {d.name: paths for d, (paths, _) in skill_sets.items()}
+        results = run_episodes(pool, sets, seeds, jobs, on_episodes=lambda _, n: bar.update(n))
         bar.clear()
-        print(seed_line(d.name, summarize(results[d.name])))
+        for name, rs in results.items():
+            print(seed_line(name, summarize(rs)))
+    else:
+        ex = None
+        for d, (_, policies) in skill_sets.items():
+            if ex is None:
+                ex = Executor(checked, task, policies, **executor_kw)
+            ex.use_skills(policies)
+            results[d.name] = []
+            for s in seeds:
+                results[d.name].append(ex.run(s))
+                bar.update(1)
+            bar.clear()
+            print(seed_line(d.name, summarize(results[d.name])))
     bar.close()
     source = str(skills) if skills is not None else "shipped"
     result = aggregate(task, str(spec), source, "open-loop" if open_loop else "closed-loop", stop, hold, episodes, results)

@@ -16,8 +16,7 @@ def skills(directory: Path | None = None, /, spec: Path | None = None) -> int:
             shipped skills.
         spec: Also say which skills serve this spec's operators (same skill hash).
     """
-    from sicdsl.learning.identity import skill_hash
-    from sicdsl.learning.skillset import PACKAGE_SKILLS, serves, skill_record
+    from sicdsl.learning.skillset import PACKAGE_SKILLS, serves, skill_record, wanted_hashes
 
     root = directory if directory is not None else PACKAGE_SKILLS
     if not root.is_dir():
@@ -28,7 +27,7 @@ def skills(directory: Path | None = None, /, spec: Path | None = None) -> int:
     wanted = {}
     if spec is not None:
         checked = load_checked(spec, quiet=True)
-        wanted = {op: skill_hash(checked, op) for op in checked.domain.operators}
+        wanted = {op: wanted_hashes(checked, op) for op in checked.domain.operators}
     rows = [("skill", "hash", "trained for", "success", "steps", "provenance") + (("serves",) if spec else ())]
     for folder in folders:
         record = skill_record(folder)

@@ -10,7 +10,8 @@ A skill is the goal-conditioned MDP of one operator. Its content is, each writte
 - `settings`: the settings (episode length, settle window, sampler);
 - `scenes`: each scene it runs in, as its task's objects, initial scene, goal layout and facts (not the task's
   goal: the skill does not see it);
-- `starts`: the sets of literals its starts realise, each with its scene, without their positions in the plans.
+- `starts`: its starts, each as its scene, its ground action and the literals it realises, as often as the
+  sampler draws it, without their positions in the plans.
 
 Two specs that agree on all of it define the same skill, whatever else they hold (another operator, another
 task, an operator that only lengthens the plans); the skill hash is the hash of this content, so a trained
@@ -29,20 +30,28 @@ from sicdsl.language import formulas
 from sicdsl.language.formatter import format_spec
 from sicdsl.planning.starts import SkillStart, skill_starts
 
-CONTENT_FORMAT = "sicdsl-skill-2"
+CONTENT_FORMAT = "sicdsl-skill-3"
 FIELDS = ("operator", "predicates", "types", "settings", "scenes", "starts")
 
 
 _POSITIONS = ("span", "arg_spans", "type_span", "base_span", "text")
+_BY_NAME = ("props", "encoding", "config")  # read by name, never by position: their order means nothing
 
 
 def _without_positions(item):
-    """`item` as if written nowhere: the canonical text then depends on what it says, not on its layout."""
+    """`item` as if written nowhere, in SI units to full precision, its named fields in name order: the canonical
+    text then depends on what it says, not on how or in which order it was written."""
 
     def strip(x):
         if isinstance(x, dict):
-            return {k: ({c: ir.NOSPAN.model_dump() for c in v} if k == "clause_spans" else strip(v))
-                    for k, v in x.items() if k not in _POSITIONS}
+            out = {k: ({c: ir.NOSPAN.model_dump() for c in v} if k == "clause_spans" else strip(v))
+                   for k, v in x.items() if k not in _POSITIONS}
+            if out.get("kind") == "num":
+                out["text"] = repr(float(out["value"]))
+            for k in _BY_NAME:
+                if isinstance(out.get(k), list) and all(isinstance(v, dict) and "name" in v for v in out[k]):
+                    out[k] = sorted(out[k], key=lambda v: v["name"])
+            return out
         if isinstance(x, list):
             return [strip(v) for v in x]
         return x
@@ -76,7 +85,8 @@ def skill_content(checked: CheckedSpec, op_name: str, starts: list[SkillStart] |
         "settings": _text(ir.Settings(props=settings)) if settings else "",
         "scenes": {t: _text(domain.tasks[t].model_copy(update={"goal": [], "training": False, "config": []}))
                    for t in tasks},
-        "starts": sorted({f"{st.task}: " + ", ".join(sorted(map(formulas.literal_str, st.literals))) for st in starts}),
+        "starts": sorted(f"{st.task}: {formulas.action_str(st.action)}: " +
+                         ", ".join(sorted(map(formulas.literal_str, st.literals))) for st in starts),
     }
 
 
@@ -110,13 +120,19 @@ def first_difference(skill: dict, here: dict) -> str | None:
                         return f"{what}: here, not in the skill"
                     return f"{what}: {_line_difference(a[name], b[name])}"
         if field == "starts" and isinstance(a, list) and isinstance(b, list):
-            only_skill, only_here = sorted(set(a) - set(b)), sorted(set(b) - set(a))
+            from collections import Counter
+
+            only_skill, only_here = sorted((Counter(a) - Counter(b)).elements()), sorted((Counter(b) - Counter(a)).elements())
             if only_skill:
-                return f"starts: `{only_skill[0]}` in the skill, not here"
-            return f"starts: `{only_here[0]}` here, not in the skill"
+                return f"starts: `{only_skill[0]}` in the skill{' once more' if only_skill[0] in b else ''}, not here"
+            if only_here:
+                return f"starts: `{only_here[0]}` here{' once more' if only_here[0] in a else ''}, not in the skill"
+            return "starts: their order"
         if isinstance(a, str) and isinstance(b, str):
             return f"{field}: {_line_difference(a, b)}"
         return f"{field}: differs"
+    if skill.get("format") != here.get("format"):
+        return f"format: {skill.get('format')} in the skill, {here.get('format')} here"
     return None
 
 

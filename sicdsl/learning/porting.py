@@ -61,6 +61,12 @@ def drop_observation_features(policy: Policy, drop: list[int]) -> Policy:
     return Policy(actor, o_new, policy.g_norm, policy.action_low, policy.action_high, policy.hidden_sizes, meta)
 
 
+def _hashes(meta: dict) -> dict:
+    """The fields that say which skill a run is (its hashes, and the content the skill hash is taken of)."""
+    return {k: meta[k] for k in ("spec_hash", "skill_hash", "skill_format", "skill_content", "legacy_skill_hash")
+            if k in meta}
+
+
 def mean_slot_features(checked: CheckedSpec, op_name: str, slot_name: str, old_max: int) -> list[int]:
     """The observation features of slots 2..`old_max` of `slot_name`, which a `pred(o, *) max old_max` slot had
     and the spec's `mean pred(o, *)` slot of that name no longer has (the layout of `SkillView`)."""
@@ -94,7 +100,7 @@ def port_skill_dir(skill_dir: Path, checked: CheckedSpec, op_name: str, drop: li
         raise PortError(f"{skill_dir}: without {len(drop)} features the skill observes {new.obs_dim} and {new.goal_dim} "
                         f"numbers, but `{op_name}` in {checked.path} has {want['obs_dim']} and {want['goal_dim']}")
     old_meta = dict(pol.metadata)
-    new.metadata.update(spec_hash=want["spec_hash"], skill_hash=want["skill_hash"])
+    new.metadata.update(_hashes(want))
     new.save(skill_dir / "policy.pt")
     mpath = skill_dir / "manifest.json"
     manifest = json.loads(mpath.read_text()) if mpath.exists() else {}
@@ -102,7 +108,7 @@ def port_skill_dir(skill_dir: Path, checked: CheckedSpec, op_name: str, drop: li
         "command": how, "dropped_features": [int(i) for i in drop],
         "from": {k: old_meta.get(k) for k in ("spec_hash", "skill_hash", "obs_dim")},
     }]
-    manifest.update(spec_hash=new.metadata["spec_hash"], skill_hash=new.metadata["skill_hash"], obs_dim=new.obs_dim)
+    manifest.update(_hashes(want), obs_dim=new.obs_dim)
     text = json.dumps(manifest, indent=1, default=str).encode()
     atomic_write(mpath, lambda f: f.write(text))
     return manifest
@@ -150,7 +156,7 @@ def port_checkpoint_dir(src: Path, dst: Path, checked: CheckedSpec, op_name: str
         for k in ("exp_avg", "exp_avg_sq"):
             moments[k] = moments[k][:, cols].clone()
     state["o_norm"] = dict(state["o_norm"], mean=state["o_norm"]["mean"][keep].clone(), m2=state["o_norm"]["m2"][keep].clone())
-    state["metadata"] = dict(meta, spec_hash=want["spec_hash"], skill_hash=want["skill_hash"], obs_dim=len(keep))
+    state["metadata"] = dict(meta, **_hashes(want), obs_dim=len(keep))
     state["dims"] = dict(dims, obs_dim=len(keep))
     arrays = load_arrays(src / state["replay_file"])
     arrays["o"] = np.ascontiguousarray(arrays["o"][..., keep])
@@ -162,14 +168,14 @@ def port_checkpoint_dir(src: Path, dst: Path, checked: CheckedSpec, op_name: str
     save_torch(state, dst / "checkpoint.pt")
     if (src / "policy.pt").exists():
         pol = drop_observation_features(Policy.load(src / "policy.pt"), drop)
-        pol.metadata.update(spec_hash=want["spec_hash"], skill_hash=want["skill_hash"])
+        pol.metadata.update(_hashes(want))
         pol.save(dst / "policy.pt")
     manifest = json.loads((src / "manifest.json").read_text()) if (src / "manifest.json").exists() else {}
     manifest["ported"] = manifest.get("ported", []) + [{
         "command": how, "dropped_features": drop, "from": {k: meta.get(k) for k in ("spec_hash", "skill_hash", "obs_dim")},
         "run": str(src),
     }]
-    manifest.update(spec_hash=want["spec_hash"], skill_hash=want["skill_hash"], obs_dim=len(keep))
+    manifest.update(_hashes(want), obs_dim=len(keep))
     text = json.dumps(manifest, indent=1, default=str).encode()
     atomic_write(dst / "manifest.json", lambda f: f.write(text))
     return manifest

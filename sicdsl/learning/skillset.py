@@ -25,7 +25,7 @@ from sicdsl.checked import CheckedSpec
 from sicdsl.errors import SicError
 from sicdsl.fileio import atomic_write
 from sicdsl.learning.identity import CONTENT_FORMAT, content_hash, skill_content, skill_hash
-from sicdsl.planning.starts import skill_starts, unfilled_context_slots
+from sicdsl.planning.starts import NoStartsError, skill_starts, unfilled_context_slots
 
 PACKAGE_SKILLS = Path(__file__).resolve().parents[1] / "skills"
 
@@ -339,9 +339,23 @@ def skill_record(skill_dir: Path) -> dict:
     return read_manifest(skill_dir / "manifest.json") or {}
 
 
-def serves(record: dict, wanted_hash: str) -> bool:
-    """Whether a skill serves the MDP of hash `wanted_hash`: trained for it, or shipped for it as measured."""
-    return wanted_hash in (record.get("skill_hash"), (record.get("shipped_for") or {}).get("skill_hash"))
+def serves(record: dict, wanted: tuple[str | None, str | None]) -> bool:
+    """Whether a skill serves the MDP of hashes `wanted` (skill hash, legacy skill hash): trained for it or
+    shipped for it as measured; a skill recorded before skill hashes had a format is compared by the legacy one."""
+    if record.get("skill_hash") is None:
+        return False
+    if not record.get("skill_format"):
+        return wanted[1] is not None and record["skill_hash"] == wanted[1]
+    return wanted[0] is not None and wanted[0] in (record["skill_hash"], (record.get("shipped_for") or {}).get("skill_hash"))
+
+
+def wanted_hashes(checked: CheckedSpec, op_name: str) -> tuple[str | None, str | None]:
+    """(skill hash, legacy skill hash) of an operator, (None, None) for one with no starts (no training task)."""
+    try:
+        starts = skill_starts(checked, op_name)
+    except NoStartsError:
+        return None, None
+    return skill_hash(checked, op_name, starts), legacy_skill_hash(checked, op_name, starts)
 
 
 def find_skill_sets(checked: CheckedSpec, roots: list[Path] | None = None) -> dict[str, dict[str, Path]]:
@@ -355,7 +369,7 @@ def find_skill_sets(checked: CheckedSpec, roots: list[Path] | None = None) -> di
     with no match.
     """
     ops = list(checked.domain.operators)
-    wanted = {op: skill_hash(checked, op) for op in ops}
+    wanted = {op: wanted_hashes(checked, op) for op in ops}
     if roots is None:
         stem = Path(checked.path).stem
 
@@ -373,11 +387,15 @@ def find_skill_sets(checked: CheckedSpec, roots: list[Path] | None = None) -> di
                     continue
                 if serves(skill_record(skill_dir), wanted[op]):
                     found.setdefault(seed_dir.name, {})[op] = skill_dir
-    complete = {seed: {op: paths[op] for op in ops} for seed, paths in sorted(found.items()) if set(paths) == set(ops)}
+    def seed_order(name: str) -> tuple:
+        return (0, int(name[4:])) if name[4:].isdigit() else (1, name)  # seed2 before seed10
+
+    complete = {seed: {op: found[seed][op] for op in ops} for seed in sorted(found, key=seed_order)
+                if set(found[seed]) == set(ops)}
     if not complete:
         have = {op for paths in found.values() for op in paths}
         missing = [op for op in ops if op not in have] or ops
         raise SkillSetError(f"no trained skill matches {', '.join(f'`{op}`' for op in missing)} of {checked.path} "
-                            f"(skill hash {', '.join(wanted[op] for op in missing)}); train with `sicdsl train` "
+                            f"(skill hash {', '.join(str(wanted[op][0]) for op in missing)}); train with `sicdsl train` "
                             "and pass --skills DIR")
     return complete

@@ -15,6 +15,19 @@ ROOT = Path(__file__).resolve().parents[1]
 BLOCKS = ROOT / "specs" / "blocks.sic"
 
 
+@pytest.fixture
+def spec_dir(tmp_path: Path):
+    """tmp_path holding a copy of blocks.sic; returns write(name, text) -> path of the written spec."""
+    (tmp_path / "blocks.sic").write_text(BLOCKS.read_text())
+
+    def write(name: str, text: str) -> Path:
+        p = tmp_path / name
+        p.write_text(text)
+        return p
+
+    return write
+
+
 @pytest.fixture(scope="session")
 def blocks_path() -> Path:
     return BLOCKS

@@ -40,19 +40,6 @@ def blocks_without_tests() -> str:
     return text.split(SUITE_MARK)[0]
 
 
-@pytest.fixture
-def spec_dir(tmp_path: Path):
-    """tmp_path holding a copy of blocks.sic; returns write(name, text) -> path of the written spec."""
-    (tmp_path / "blocks.sic").write_text(BLOCKS.read_text())
-
-    def write(name: str, text: str) -> Path:
-        p = tmp_path / name
-        p.write_text(text)
-        return p
-
-    return write
-
-
 def sicdsl(*args: str, cwd: Path) -> subprocess.CompletedProcess:
     exe = Path(sys.executable).with_name("sicdsl")
     cmd = [str(exe)] if exe.exists() else [sys.executable, "-m", "sicdsl.cli"]

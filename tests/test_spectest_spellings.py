@@ -49,19 +49,6 @@ test composability {
 """
 
 
-@pytest.fixture
-def spec_dir(tmp_path: Path):
-    """tmp_path holding a copy of blocks.sic; returns write(name, text) -> path of the written spec."""
-    (tmp_path / "blocks.sic").write_text(BLOCKS.read_text())
-
-    def write(name: str, text: str) -> Path:
-        p = tmp_path / name
-        p.write_text(text)
-        return p
-
-    return write
-
-
 def _checks(text: str) -> list:
     (block,) = [it for it in parse_text(text, "probe.sic").items if isinstance(it, ir.TestBlock)]
     return block.checks

@@ -182,14 +182,17 @@ def test_a_manifest_must_be_a_json_object(tmp_path):
         read_manifest(m)
 
 
-def test_another_specs_skills_are_used_with_a_warning_naming_both_specs():
+def test_another_specs_skills_are_refused_with_the_difference_named_unless_allowed():
     blocks_skills = default_seed_dir(default_skills_dir(SPEC))
-    r = sicdsl("eval", "specs/blocks_no_reach.sic", "--task", "InTowerOfTwo", "--skills", str(blocks_skills),
-               "--episodes", "1", "--no-progress")
+    args = ("eval", "specs/blocks_no_reach.sic", "--task", "InTowerOfTwo", "--skills", str(blocks_skills),
+            "--episodes", "1", "--no-progress")
+    err = one_error_line(sicdsl(*args))
+    assert "`LiftUp` of specs/blocks.sic" in err and "blocks_no_reach.sic" in err and "--allow-mismatch" in err
+    assert "`pre: close_to(g, o)` in the skill" in err  # the field that differs
+    r = sicdsl(*args, "--allow-mismatch")
     assert r.returncode == 0, r.stderr
     warnings = [ln for ln in r.stderr.splitlines() if ln.startswith("warning: skill ") and "`LiftUp`" in ln]
-    assert len(warnings) == 1, r.stderr
-    assert "blocks.sic" in warnings[0] and "blocks_no_reach.sic" in warnings[0]
+    assert len(warnings) == 1 and "blocks_no_reach.sic" in warnings[0], r.stderr
     same = sicdsl("eval", str(SPEC), "--task", "InTowerOfTwo", "--skills", str(blocks_skills), "--episodes", "1",
                   "--no-progress")
     assert same.returncode == 0 and "warning: skill" not in same.stderr

@@ -80,3 +80,16 @@ def test_a_refusal_comes_before_any_skill_trains(tmp_path):
     r = sicdsl("train", SPEC, "--skills", "LiftUp", "Reach", "--steps", "50", "--out", "run", "--no-progress", cwd=tmp_path)
     assert "--overwrite" in one_error_line(r) and "Reach" in r.stderr
     assert not (tmp_path / "run" / "LiftUp").exists()
+
+
+def test_operators_a_skill_of_this_seed_already_serves_are_not_trained_again(tmp_path):
+    r = sicdsl("train", SPEC, "--steps", "50", "--out", "run", "--no-progress", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    skipped = [ln for ln in r.stdout.splitlines() if "skipped: the shipped skill blocks/seed0/" in ln]
+    assert len(skipped) == 3 and all("--retrain" in ln for ln in skipped)
+    assert "nothing to train" in r.stdout and not (tmp_path / "run").exists()
+    best = str(ROOT / "specs" / "blocks_goalframe_no_reach_retreat.sic")  # its LiftUp is shipped for it, not trained for it
+    r = sicdsl("train", best, "--steps", "50", "--out", "run", "--no-progress", "--config", "eval_episodes=2", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "LiftUp: skipped" not in r.stdout and (tmp_path / "run" / "LiftUp" / "policy.pt").exists()
+    assert not (tmp_path / "run" / "StackOn").exists()

@@ -68,9 +68,10 @@ def resolve_skills(spec: Path, skills: Path | None) -> Path:
     return skills if skills is not None else default_skills_dir(spec)
 
 
-def warn_about_other_specs_skills(checked: CheckedSpec, paths: dict[str, Path]) -> list[str]:
-    """One warning line per skill whose recorded skill hash is not this spec's for its operator (a skill
-    trained for another MDP that the dimensions let through), naming where the two differ."""
+def check_skills_serve(checked: CheckedSpec, paths: dict[str, Path], allow_mismatch: bool) -> list[str]:
+    """Refuse skills whose recorded skill hash is not this spec's for their operator (a skill trained for
+    another MDP that the dimensions let through), naming where the two differ; with `allow_mismatch`, use them
+    with one warning line each. Returns the lines."""
     from sicdsl.learning.identity import first_difference, skill_content
     from sicdsl.learning.skillset import serves, skill_record, wanted_hashes
 
@@ -83,20 +84,23 @@ def warn_about_other_specs_skills(checked: CheckedSpec, paths: dict[str, Path]) 
         content = skill_content(checked, op)
         why = first_difference(record["skill_content"], content) if record.get("skill_content") else None
         trained_for = record.get("spec") or "another spec"
-        lines.append(f"warning: skill {skill_dir} was trained for `{op}` of {trained_for}, not for `{op}` of "
-                     f"{checked.path} ({why or 'skill hash ' + str(record['skill_hash'])}); its success may not carry over")
+        lines.append(f"skill {skill_dir} was trained for `{op}` of {trained_for}, not for `{op}` of {checked.path} "
+                     f"({why or 'skill hash ' + str(record['skill_hash'])})")
+    if lines and not allow_mismatch:
+        more = f" (and {len(lines) - 1} more)" if len(lines) > 1 else ""
+        raise UserError(f"{lines[0]}{more}; pass --allow-mismatch to use it anyway, or train the skill for this spec")
     for line in lines:
-        print(line, file=sys.stderr)
+        print(f"warning: {line}; its success may not carry over", file=sys.stderr)
     return lines
 
 
 def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every_seed: bool,
-                    with_paths: bool = False) -> dict[Path, dict]:
+                    with_paths: bool = False, allow_mismatch: bool = False) -> dict[Path, dict]:
     """{source: {operator: policy}}: the skill sets to chain, each checked against the spec before anything runs
     (with `with_paths`, {source: ({operator: skill folder}, {operator: policy})}).
 
-    With --skills: its seed<N>/ sets (`every_seed`) or its default seed's, warned about where a skill was
-    trained for another spec's operator. Without: the shipped set named after the spec if there is one, else
+    With --skills: its seed<N>/ sets (`every_seed`) or its default seed's; a skill trained for another MDP
+    than the spec's operator is refused with the difference named (used with a warning with `allow_mismatch`). Without: the shipped set named after the spec if there is one, else
     the shipped skills found by their skill hash (any spec whose operators define the same skills: a spec
     that imports another and adds a task uses the other's skills), assembled per seed.
     """
@@ -130,8 +134,8 @@ def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every
         return sets if with_paths else {k: v[1] for k, v in sets.items()}
     root = resolve_skills(spec, skills)
     dirs = seed_dirs(root) if every_seed else [default_seed_dir(root)]
-    sets = {d: ({op: d / op for op in ops}, load_skill_set(d, checked)) for d in dirs}
     if skills is not None:  # the spec's own shipped skills are vouched for by its tests
         for d in dirs:
-            warn_about_other_specs_skills(checked, {op: d / op for op in ops})
+            check_skills_serve(checked, {op: d / op for op in ops}, allow_mismatch)
+    sets = {d: ({op: d / op for op in ops}, load_skill_set(d, checked)) for d in dirs}
     return sets if with_paths else {k: v[1] for k, v in sets.items()}

@@ -13,7 +13,7 @@ from sicdsl.commands.common import at_least, load_checked, load_skill_sets, requ
 def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 20, open_loop: bool = False,
           json_out: Path | None = None, seed: int = 0, max_replans: int | None = None, plot: bool = True,
           stop: Literal["goal", "effects"] = "goal", hold_steps: int | None = None, progress: bool = True,
-          jobs: int = 1) -> int:
+          jobs: int = 1, allow_mismatch: bool = False) -> int:
     """Evaluate chained skills on a task: success (mean ± std over training seeds), progressive completion, failures.
 
     Args:
@@ -30,6 +30,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
         hold_steps: Steps a skill keeps control with its effects holding before the executor holds still (default: the spec's settle_steps; 1 hands over at once).
         progress: Show a progress bar over the episodes (only on a terminal).
         jobs: Worker processes the episodes are spread over (one core each); the results are those of the sequential run.
+        allow_mismatch: Use --skills whose skill hash is not this spec's operator's (a warning names the difference).
     """
     from tqdm import tqdm
 
@@ -51,7 +52,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
 
         pool = start_workers(spec, task, executor_kw, jobs)  # they start up while the skills are checked here
     try:
-        skill_sets = load_skill_sets(spec, checked, skills, every_seed=True, with_paths=True)
+        skill_sets = load_skill_sets(spec, checked, skills, every_seed=True, with_paths=True, allow_mismatch=allow_mismatch)
     except BaseException:
         if pool is not None:
             stop_workers(pool)

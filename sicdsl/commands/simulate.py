@@ -39,7 +39,7 @@ def render(spec: Path, /, task: str, out: Path = Path("scene.png"), seed: int = 
 
 def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, video: Path | None = None,
         open_loop: bool = False, fps: int = 10, width: int = 320, height: int = 240,
-        stop: Literal["goal", "effects"] = "goal") -> int:
+        stop: Literal["goal", "effects"] = "goal", allow_mismatch: bool = False) -> int:
     """Plan a task, chain the (shipped) skills, print each skill's outcome, and write a video of the episode.
 
     Args:
@@ -53,6 +53,7 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
         width: Video width.
         height: Video height.
         stop: When a skill stops early: `goal` (reached what it was asked for) or `effects` (its fluents hold).
+        allow_mismatch: Use --skills whose skill hash is not this spec's operator's (a warning names the difference).
     """
     import imageio.v3 as iio
 
@@ -66,7 +67,7 @@ def run(spec: Path, /, task: str, skills: Path | None = None, seed: int = 0, vid
     at_least("--height", height, 1)
     checked = load_checked(spec)
     require_task(checked, task)
-    (d, policies), = load_skill_sets(spec, checked, skills, every_seed=False).items()
+    (d, policies), = load_skill_sets(spec, checked, skills, every_seed=False, allow_mismatch=allow_mismatch).items()
     video = video or Path(f"{task}.gif")
     if video.suffix.lower() not in (".gif", ".mp4"):
         raise UserError(f"video {video} must end in .gif or .mp4")

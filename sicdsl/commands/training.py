@@ -19,18 +19,20 @@ from sicdsl.errors import UserError
 
 
 def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, seed: int = 0,
-          out: Path = Path("runs/skills"), resume: bool = False, overwrite: bool = False, config: list[str] | None = None,
+          out: Path = Path("runs/skills"), resume: bool = False, overwrite: bool = False, retrain: bool = False,
+          config: list[str] | None = None,
           progress: bool = True, handoff: Path | None = None, handoff_fraction: float = 0.5) -> int:
     """Train one DDPG+HER skill per operator on the spec's training task(s).
 
     Args:
         spec: The .sic file.
-        skills: Operators to train (default: every operator of the spec).
+        skills: Operators to train (default: every operator of the spec that no trained skill of this seed serves).
         steps: Environment steps per skill.
         seed: Training seed (networks, exploration, scenes).
         out: Run directory; each skill goes to OUT/<Operator>/.
         resume: Continue each skill from its last checkpoint (after an interruption, even kill -9).
         overwrite: Replace a trained run in OUT instead of refusing to touch it.
+        retrain: Train every operator, also those a shipped skill of this seed already serves (same skill hash).
         config: Training config overrides, KEY=VALUE (fields of DDPGHERConfig, e.g. batch_size=512).
         progress: Show a progress bar per skill.
         handoff: A hand-off pool (`sicdsl handoff`): part of the episodes start where chained skills invoked the operator.
@@ -49,6 +51,18 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, 
         raise UserError(f"--out {out} is a file; give a directory for the run")
     checked = load_checked(spec)
     names = require_operators(checked, skills or list(checked.domain.operators))
+    if not skills and not resume and not retrain:  # a skill that exists for this MDP and seed is not trained again
+        from sicdsl.learning.skillset import PACKAGE_SKILLS, matching_skills
+
+        for n in list(names):
+            found = matching_skills(checked, n, f"seed{seed}")
+            if found:
+                names.remove(n)
+                print(f"{n}: skipped: the shipped skill {found[0].relative_to(PACKAGE_SKILLS)} serves it (same skill "
+                      "hash); pass --retrain to train it anyway")
+        if not names:
+            print("nothing to train: every operator has a trained skill of this seed")
+            return 0
     for n in names:  # refuse before training anything, so that no skill of the command trains in vain
         if (out / n).exists() and not (out / n).is_dir():
             raise UserError(f"{out / n} is a file; --out must hold a directory per operator")
@@ -85,7 +99,8 @@ def _record_in_set_manifest(out: Path, spec: Path, seed: int, op: str, manifest:
 
 
 def handoff(spec: Path, /, out: Path, skills: Path | None = None, tasks: list[str] | None = None, episodes: int = 50,
-            open_loop: bool = False, seed: int = 100_000, operators: list[str] | None = None, progress: bool = True) -> int:
+            open_loop: bool = False, seed: int = 100_000, operators: list[str] | None = None, progress: bool = True,
+            allow_mismatch: bool = False) -> int:
     """Record hand-off states: where chained skills invoke each operator, for `sicdsl train --handoff`.
 
     Args:
@@ -98,6 +113,7 @@ def handoff(spec: Path, /, out: Path, skills: Path | None = None, tasks: list[st
         seed: First episode seed (default 100000, away from the evaluation's 0..).
         operators: Record only these operators (default: all).
         progress: Show a progress bar over the episodes (only on a terminal).
+        allow_mismatch: Use --skills whose skill hash is not this spec's operator's (a warning names the difference).
     """
     from tqdm import tqdm
 
@@ -119,7 +135,7 @@ def handoff(spec: Path, /, out: Path, skills: Path | None = None, tasks: list[st
             raise UserError("the spec marks no task `training`; name the tasks with --tasks")
     for t in tasks:
         require_task(checked, t)
-    (src, policies), = load_skill_sets(spec, checked, skills, every_seed=False).items()
+    (src, policies), = load_skill_sets(spec, checked, skills, every_seed=False, allow_mismatch=allow_mismatch).items()
     print(f"skills: {src}")
     bar = tqdm(total=len(tasks) * episodes, desc="hand-offs", unit="episode", file=sys.stderr,
                disable=not (progress and sys.stderr.isatty()), leave=False)

@@ -358,6 +358,17 @@ def wanted_hashes(checked: CheckedSpec, op_name: str) -> tuple[str | None, str |
     return skill_hash(checked, op_name, starts), legacy_skill_hash(checked, op_name, starts)
 
 
+def matching_skills(checked: CheckedSpec, op_name: str, seed_name: str, roots: list[Path] | None = None) -> list[Path]:
+    """The trained skills of seed `seed_name` (`seed<N>/<operator>/` in `roots`, default every shipped set) that
+    were trained for `op_name` of `checked` (its skill hash; a skill only shipped for it does not count)."""
+    wanted = wanted_hashes(checked, op_name)[0]
+    if wanted is None:
+        return []
+    roots = roots if roots is not None else sorted(p for p in PACKAGE_SKILLS.iterdir() if p.is_dir())
+    found = [root / seed_name / op_name for root in roots]
+    return [d for d in found if (d / "policy.pt").exists() and skill_record(d).get("skill_hash") == wanted]
+
+
 def find_skill_sets(checked: CheckedSpec, roots: list[Path] | None = None) -> dict[str, dict[str, Path]]:
     """{seed name: {operator: skill folder}} of the complete sets of skills whose hashes match the spec's
     operators, found in `roots` (default: every shipped skill set).

@@ -214,3 +214,10 @@ def test_every_count_and_name_flag_is_validated(args, flag, tmp_path):
     r = sicdsl(*[a if a != "specs/blocks.sic" else str(SPEC) for a in args], cwd=tmp_path)
     assert flag in _clean(one_error_line(r))
     assert list(tmp_path.iterdir()) == []  # nothing written on a refused command
+
+
+def test_an_edited_spec_named_like_a_shipped_set_is_told_its_skills_differ(tmp_path):
+    edited = tmp_path / "blocks.sic"
+    edited.write_text(SPEC.read_text().replace("half_size = 2.5 cm", "half_size = 2 cm"))
+    err = one_error_line(sicdsl("eval", str(edited), "--task", "InTowerOfTwo", "--episodes", "1"))
+    assert "half_size" in err and "--allow-mismatch" in err

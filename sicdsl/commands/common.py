@@ -99,8 +99,9 @@ def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every
     """{source: {operator: policy}}: the skill sets to chain, each checked against the spec before anything runs
     (with `with_paths`, {source: ({operator: skill folder}, {operator: policy})}).
 
-    With --skills: its seed<N>/ sets (`every_seed`) or its default seed's; a skill trained for another MDP
-    than the spec's operator is refused with the difference named (used with a warning with `allow_mismatch`). Without: the shipped set named after the spec if there is one, else
+    With --skills (or the shipped set named after the spec): its seed<N>/ sets (`every_seed`) or its default
+    seed's; a skill trained for another MDP than the spec's operator is refused with the difference named (used
+    with a warning with `allow_mismatch`). Without: the shipped set named after the spec if there is one, else
     the shipped skills found by their skill hash (any spec whose operators define the same skills: a spec
     that imports another and adds a task uses the other's skills), assembled per seed.
     """
@@ -134,8 +135,7 @@ def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every
         return sets if with_paths else {k: v[1] for k, v in sets.items()}
     root = resolve_skills(spec, skills)
     dirs = seed_dirs(root) if every_seed else [default_seed_dir(root)]
-    if skills is not None:  # the spec's own shipped skills are vouched for by its tests
-        for d in dirs:
-            check_skills_serve(checked, {op: d / op for op in ops}, allow_mismatch)
+    for d in dirs:  # a shipped set named after the spec serves it too: an edited copy of blocks.sic is told
+        check_skills_serve(checked, {op: d / op for op in ops}, allow_mismatch)
     sets = {d: ({op: d / op for op in ops}, load_skill_set(d, checked)) for d in dirs}
     return sets if with_paths else {k: v[1] for k, v in sets.items()}

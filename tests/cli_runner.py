@@ -45,3 +45,12 @@ def one_error_line(r: subprocess.CompletedProcess) -> str:
     errors = [line for line in r.stderr.splitlines() if line.startswith("error:")]
     assert len(errors) == 1, r.stderr
     return errors[0]
+
+
+def absolute_paths(record) -> list[str]:
+    """Every word of every string in a JSON record (a manifest) that is an absolute path."""
+    if isinstance(record, dict):
+        return [w for v in record.values() for w in absolute_paths(v)]
+    if isinstance(record, list):
+        return [w for v in record for w in absolute_paths(v)]
+    return [w for w in record.split() if w.startswith("/")] if isinstance(record, str) else []

@@ -18,21 +18,18 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from toy_goal_env import EPISODE_LENGTH as T  # noqa: E402
+from toy_goal_env import RUN_METADATA as META  # noqa: E402
+from toy_goal_env import PointReachEnv  # noqa: E402
+
 _TESTS = pathlib.Path(__file__).resolve().parent
 _ROOT = _TESTS.parent
-for _p in (str(_TESTS), str(_ROOT)):
-    if _p not in sys.path:
-        sys.path.insert(0, _p)
-
-from toy_goal_env import PointReachEnv  # noqa: E402
 
 from sicdsl.learning import checkpoint as checkpoint_mod  # noqa: E402
 from sicdsl.learning import ddpg_her  # noqa: E402
 from sicdsl.learning.checkpoint import CheckpointError, CheckpointSchedule  # noqa: E402
 from sicdsl.learning.ddpg_her import DDPGHERConfig, Trainer  # noqa: E402
 
-T = 25
-META = {"spec_hash": "abc", "operator": "Reach", "signature": "reach(grip,obj)", "obs_dim": 2, "goal_dim": 2}
 # What the trajectory depends on; the checkpoint settings are not part of it.
 RUN = dict(hidden_sizes=(32,), torch_threads=1, eval_every=250, eval_episodes=2, batch_size=64)
 INTERVAL = 1.0

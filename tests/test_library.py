@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pytest
 
-from cli_runner import sicdsl
+from cli_runner import absolute_paths, sicdsl
 from sicdsl.language.checker import check_spec
 from sicdsl.learning.checkpoint import _with_legacy_hash, resume_keys
 from sicdsl.learning.identity import content_hash, first_difference, skill_content
@@ -99,15 +99,8 @@ def test_shipped_manifests_are_stamped_and_portable():
                        text=True, cwd=ROOT, timeout=600)
     assert r.returncode == 0, r.stdout + r.stderr
 
-    def words(x):
-        if isinstance(x, dict):
-            return [w for v in x.values() for w in words(v)]
-        if isinstance(x, list):
-            return [w for v in x for w in words(v)]
-        return x.split() if isinstance(x, str) else []
-
     for m in PACKAGE_SKILLS.rglob("manifest.json"):
-        assert [w for w in words(json.loads(m.read_text())) if w.startswith("/")] == [], m
+        assert absolute_paths(json.loads(m.read_text())) == [], m
     for m in PACKAGE_SKILLS.glob("*/seed*/*/manifest.json"):
         record = skill_record(m.parent)
         assert record["skill_hash"] == content_hash(record["skill_content"]), m

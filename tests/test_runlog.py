@@ -15,21 +15,18 @@ import pytest
 
 torch = pytest.importorskip("torch")
 
+from toy_goal_env import EPISODE_LENGTH as T  # noqa: E402
+from toy_goal_env import RUN_METADATA as META  # noqa: E402
+from toy_goal_env import PointReachEnv  # noqa: E402
+
 _TESTS = pathlib.Path(__file__).resolve().parent
 _ROOT = _TESTS.parent
-for _p in (str(_TESTS), str(_ROOT)):
-    if _p not in sys.path:
-        sys.path.insert(0, _p)
-
-from toy_goal_env import PointReachEnv  # noqa: E402
 
 from sicdsl.errors import SicError  # noqa: E402
 from sicdsl.learning.checkpoint import CheckpointError, Checkpointer, load_arrays, save_arrays  # noqa: E402
 from sicdsl.learning.ddpg_her import DDPGHERConfig, HerReplayBuffer, Policy, Trainer  # noqa: E402
 from sicdsl.learning.runlog import RunError, RunLock  # noqa: E402
 
-T = 25
-META = {"spec_hash": "abc", "operator": "Reach", "signature": "reach(grip,obj)", "obs_dim": 2, "goal_dim": 2}
 LIBRARY_TEXT = ("weights_only", "miniz", "allow_pickle", "Traceback", "zip", "EOFError", "pickle", "Unpickl")
 
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from cli_runner import both_entry_points, one_error_line, sicdsl  # noqa: F401 - the fixture runs every test both ways
+from cli_runner import absolute_paths, both_entry_points, one_error_line, sicdsl  # noqa: F401 - the fixture runs every test both ways
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = str(ROOT / "specs" / "blocks.sic")
@@ -46,16 +46,8 @@ def test_a_resume_without_a_checkpoint_says_so_on_the_terminal(tmp_path):
 def test_manifests_record_paths_relative_to_their_run_folder(tmp_path):
     r = sicdsl(*TRAIN, "--steps", "50", "--out", str(tmp_path / "abs"), cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    def strings(x):
-        if isinstance(x, dict):
-            return [s for v in x.values() for s in strings(v)]
-        if isinstance(x, list):
-            return [s for v in x for s in strings(v)]
-        return x.split() if isinstance(x, str) else []
-
     for m in (tmp_path / "abs" / "manifest.json", tmp_path / "abs" / "Reach" / "manifest.json"):
-        absolute = [s for s in strings(json.loads(m.read_text())) if s.startswith("/")]
-        assert absolute == [], (m, absolute)
+        assert absolute_paths(json.loads(m.read_text())) == [], m
     run = tmp_path / "abs" / "Reach"
     manifest = json.loads((run / "manifest.json").read_text())
     assert (run / manifest["spec"]).resolve() == Path(SPEC).resolve()

@@ -65,3 +65,8 @@ class PointReachEnv(gym.Env):
 def make_point_reach(**kwargs) -> PointReachEnv:
     """``env_fn`` for the trainer and ``bench/train_throughput.py --env-fn tests.toy_goal_env:make_point_reach``."""
     return PointReachEnv(**kwargs)
+
+
+# What the trainer tests record for a run on this env: the episode length and the run's metadata.
+EPISODE_LENGTH = 25
+RUN_METADATA = {"spec_hash": "abc", "operator": "Reach", "signature": "reach(grip,obj)", "obs_dim": 2, "goal_dim": 2}

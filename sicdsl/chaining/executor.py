@@ -74,6 +74,13 @@ class EpisodeResult:
 StopRule = Literal["goal", "effects"]
 
 
+def hold_window(checked: CheckedSpec, hold_steps: int | None = None, settle_window: int | None = None) -> int:
+    """How many steps a skill keeps control with its effects holding: `hold_steps`, else the settle window."""
+    if hold_steps is not None:
+        return hold_steps
+    return settle_window if settle_window is not None else int(checked.setting("settle_steps", 10))
+
+
 class SkillRunner:
     """Runs ground actions' skills on one scene, judging effects after the settle window.
 
@@ -97,7 +104,7 @@ class SkillRunner:
         self.start_hook = start_hook  # called with the ground action before its skill acts (hand-off recording)
         self.stop = stop
         self.settle_window = settle_window if settle_window is not None else int(checked.setting("settle_steps", 10))
-        self.hold_steps = hold_steps if hold_steps is not None else self.settle_window
+        self.hold_steps = hold_window(checked, hold_steps, self.settle_window)
         self.frame_hook = frame_hook
         self.views = {name: SkillView(op) for name, op in self.domain.operators.items()}
         self.env_steps = 0

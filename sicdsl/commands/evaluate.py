@@ -34,7 +34,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
     """
     from tqdm import tqdm
 
-    from sicdsl.chaining.executor import Executor, summarize
+    from sicdsl.chaining.executor import Executor, hold_window, summarize
     from sicdsl.chaining.report import aggregate, plot_progressive, seed_line, summary_table
 
     at_least("--episodes", episodes, 1)
@@ -60,7 +60,7 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
     bar = tqdm(total=len(skill_sets) * episodes, desc=f"eval {task}", unit="episode", file=sys.stderr,
                disable=not (progress and sys.stderr.isatty()), leave=False)
     seeds = [seed + k for k in range(episodes)]
-    hold = hold_steps if hold_steps is not None else int(checked.setting("settle_steps", 10))
+    hold = hold_window(checked, hold_steps)
     results: dict[str, list] = {}
     if pool is not None:
         sets = {d.name: paths for d, (paths, _) in skill_sets.items()}

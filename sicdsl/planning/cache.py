@@ -81,8 +81,3 @@ def _read(path: Path) -> list[Action] | None:
     if not isinstance(plan, list) or not all(isinstance(a, list) and a and all(isinstance(x, str) for x in a) for a in plan):
         return None  # not what this module writes: plan again
     return [tuple(a) for a in plan]
-
-
-def clear_memory() -> None:
-    """Forget the plans held in this process (the disk cache stays)."""
-    _MEMORY.clear()

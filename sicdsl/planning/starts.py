@@ -81,9 +81,4 @@ def unfilled_context_slots(checked: CheckedSpec, op_name: str, starts: list[Skil
     return out
 
 
-def training_tasks(starts: list[SkillStart]) -> list[str]:
-    """The tasks whose scenes a skill with these starts runs in, in order of first use."""
-    return list(dict.fromkeys(st.task for st in starts))
-
-
-__all__ = ["NoStartsError", "SkillStart", "skill_starts", "training_tasks", "unfilled_context_slots"]
+__all__ = ["NoStartsError", "SkillStart", "skill_starts", "unfilled_context_slots"]

@@ -277,10 +277,34 @@ class Box(Node):
 
 
 class PlaceTable(Node):
+    """`place a, b on table within (X +- DX, Y +- DY) [separation D] [yaw C +- H]`."""
+
     kind: typing.Literal["place_table"] = "place_table"
     objects: list[str]
     box: Box
     separation: Expr | None = None
+    yaw: Range | None = None  # turn about the vertical, uniform in the range; None: not turned
+
+
+class PlaceOn(Node):
+    """`place b on a [offset (DX +- HX, DY +- HY)] [yaw C +- H]`: b rests on a's top face, its centre
+    offset from a's by a draw from the offset box (default: right above it). `a` is placed on an earlier line."""
+
+    kind: typing.Literal["place_on"] = "place_on"
+    objects: list[str]
+    base: str
+    base_span: Span = NOSPAN
+    offset: Box | None = None
+    yaw: Range | None = None
+
+
+class PlaceAt(Node):
+    """`place a at (X, Y) [yaw C +- H]`: a rests on the table with its centre at a fixed (X, Y)."""
+
+    kind: typing.Literal["place_at"] = "place_at"
+    objects: list[str]
+    pos: Vec
+    yaw: Range | None = None
 
 
 class PlaceFree(Node):
@@ -290,7 +314,9 @@ class PlaceFree(Node):
     clearance: Expr | None = None
 
 
-InitStmt = Annotated[Union[PlaceTable, PlaceFree], Field(discriminator="kind")]
+InitStmt = Annotated[Union[PlaceTable, PlaceOn, PlaceAt, PlaceFree], Field(discriminator="kind")]
+# the statements that place bodies (every statement but the gripper's `place grip within`)
+BodyPlacement = Union[PlaceTable, PlaceOn, PlaceAt]
 
 
 class LayoutTable(Node):
@@ -529,7 +555,7 @@ BUILTIN_TYPES = ("gripper",)
 
 # Fields added after skills were shipped, left out of the structure while unset, so that the spec and skill
 # hashes of specs that do not use them (and so the runs and manifests keyed by them) stay what they were.
-_LATER_OPTIONAL = ("frame", "train_from", "side", "each")
+_LATER_OPTIONAL = ("frame", "train_from", "side", "each", "yaw", "offset")
 # Fields that say where a node was written or how, not what it means.
 _NOT_STRUCTURE = ("span", "arg_spans", "type_span", "base_span", "text", "clause_spans", "old_spelling")
 # Spec-test names changed after skills were shipped, by the node's `kind`: (the kind, {field: name}) the

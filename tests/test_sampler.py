@@ -241,12 +241,14 @@ def test_contradictory_literals_name_the_one_that_never_held(runtimes):
 
 
 def test_init_region_too_small_for_its_separation_names_the_object(tmp_path, blocks_path):
+    """A region with room for its bodies only in its corners (the checker rejects one with none at all) fails
+    at sampling, with the body named."""
     from compilers.dmc.tasks import SceneRuntime
     from sicdsl.language.checker import check_spec
 
     text = (blocks_path.read_text().split("task InTowerOfTwo {", 1)[1].split("task InTowerOfThree", 1)[0]
-            .replace("place a, b on table within (0 +- 15 cm, 0 +- 15 cm)", "place a, b on table within (0 +- 2 cm, 0 +- 2 cm)"))
-    assert "(0 +- 2 cm, 0 +- 2 cm) separation 8 cm" in text
+            .replace("place a, b on table within (0 +- 15 cm, 0 +- 15 cm)", "place a, b on table within (0 +- 2.85 cm, 0 +- 2.85 cm)"))
+    assert "(0 +- 2.85 cm, 0 +- 2.85 cm) separation 8 cm" in text
     p = _spec(tmp_path, blocks_path, "replace task InTowerOfTwo {" + text)
     rt = SceneRuntime(check_spec(p), "InTowerOfTwo")
     with pytest.raises(SamplerError, match=r"`b` could not be placed 8 cm from the other bodies"):

@@ -45,6 +45,21 @@ class Placement:
     fingers: float = FINGER_RANGE          # finger target per side (open)
     goals: dict[str, np.ndarray] = field(default_factory=dict)
     grasped: str | None = None
+    quats: dict[str, np.ndarray] = field(default_factory=dict)  # bodies turned about the vertical (others upright)
+    support: dict[str, str] = field(default_factory=dict)       # body -> the body it was placed on
+
+    def copy(self) -> "Placement":
+        """A copy whose positions, gripper, orientations and supports can be edited; goals are shared."""
+        return Placement(positions={k: v.copy() for k, v in self.positions.items()}, grip=self.grip.copy(),
+                         fingers=self.fingers, goals=self.goals, grasped=self.grasped,
+                         quats={k: v.copy() for k, v in self.quats.items()}, support=dict(self.support))
+
+    def carry(self, base: str, delta: np.ndarray) -> None:
+        """Move every body resting on `base` (and on those, up the stack) by `delta`, as `base` was moved."""
+        for top, under in self.support.items():
+            if under == base and top in self.positions:
+                self.positions[top] = self.positions[top] + delta
+                self.carry(top, delta)
 
 
 def _number(e) -> float:
@@ -55,6 +70,19 @@ def _box_sample(rng: np.random.Generator, box: ir.Box) -> np.ndarray:
     return np.array([_number(r.center) + rng.uniform(-1, 1) * _number(r.half) for r in box.ranges])
 
 
+def _yaw_quat(rng: np.random.Generator, r: ir.Range) -> np.ndarray:
+    """A turn about the vertical drawn uniformly from the range, as a unit quaternion (w, x, y, z)."""
+    yaw = _number(r.center) + rng.uniform(-1, 1) * _number(r.half)
+    return np.array([np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2)])
+
+
+def _rotate_xy(q: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """`v` (x, y) turned by the yaw of quaternion `q` about the vertical."""
+    yaw = 2.0 * np.arctan2(q[3], q[0])
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([c * v[0] - s * v[1], s * v[0] + c * v[1]])
+
+
 class SceneSampler:
     def __init__(self, domain: ir.Domain, task: ir.Task, idx: SceneIndex, labeller: Labeller,
                  settle_steps: int = 10, settle_tolerance: float = 0.01, attempts: int = 50):
@@ -63,6 +91,12 @@ class SceneSampler:
         self.settle_tolerance = settle_tolerance
         self.attempts = attempts
         self.half = {b.name: b.half_size for b in idx.bodies}
+        # the radius a body's footprint keeps from others: its half size, or its half diagonal once turned
+        self.footprint = dict(self.half)
+        for s in task.init:
+            if not isinstance(s, ir.PlaceFree) and s.yaw is not None:
+                for n in s.objects:
+                    self.footprint[n] = self.half[n] * np.sqrt(2.0)
         self.layout_order = [s.obj for s in task.layout if not isinstance(s, ir.LayoutSeparation)]
         self.stats = Counter()  # realise(): attempts and accepted states, for the sampler benchmark
 
@@ -72,22 +106,49 @@ class SceneSampler:
         last = "no placement was tried"
         for _ in range(tries):
             pos: dict[str, np.ndarray] = {}
+            quats: dict[str, np.ndarray] = {}
+            support: dict[str, str] = {}
             ok = True
             for s in t.init:
-                if not isinstance(s, ir.PlaceTable):
+                if isinstance(s, ir.PlaceFree):
                     continue
-                sep = _number(s.separation) if s.separation is not None else 0.0
-                for n in s.objects:
-                    for _k in range(200):
-                        xy = _box_sample(rng, s.box)
-                        p = np.array([xy[0], xy[1], self.half[n]])
-                        near = [m for m, q in pos.items() if np.linalg.norm(q[:2] - p[:2]) < max(sep, self.half[n] + self.half[m])]
-                        if not near:
-                            pos[n] = p
+                if isinstance(s, ir.PlaceTable):
+                    sep = _number(s.separation) if s.separation is not None else 0.0
+                    for n in s.objects:
+                        for _k in range(200):
+                            xy = _box_sample(rng, s.box)
+                            p = np.array([xy[0], xy[1], self.half[n]])
+                            near = [m for m, q in pos.items()
+                                    if np.linalg.norm(q[:2] - p[:2]) < max(sep, self.footprint[n] + self.footprint[m])]
+                            if not near:
+                                pos[n] = p
+                                break
+                        else:
+                            ok, last = False, f"`{n}` could not be placed {sep * 100:g} cm from the other bodies in its region"
                             break
+                        if s.yaw is not None:
+                            quats[n] = _yaw_quat(rng, s.yaw)
+                elif isinstance(s, ir.PlaceAt):
+                    n = s.objects[0]
+                    p = np.array([_number(s.pos.items[0]), _number(s.pos.items[1]), self.half[n]])
+                    clash = [m for m, q in pos.items()
+                             if np.linalg.norm(q[:2] - p[:2]) < self.footprint[n] + self.footprint[m]]
+                    if clash:
+                        ok, last = False, f"`{n}`, placed at a fixed position, overlaps `{clash[0]}`"
                     else:
-                        ok, last = False, f"`{n}` could not be placed {sep * 100:g} cm from the other bodies in its region"
-                        break
+                        pos[n] = p
+                        if s.yaw is not None:
+                            quats[n] = _yaw_quat(rng, s.yaw)
+                else:  # resting on an earlier body's top face; the offset is in the base's frame
+                    n, base = s.objects[0], s.base
+                    off = _box_sample(rng, s.offset) if s.offset is not None else np.zeros(2)
+                    if base in quats:
+                        off = _rotate_xy(quats[base], off)
+                    b = pos[base]
+                    pos[n] = np.array([b[0] + off[0], b[1] + off[1], b[2] + self.half[base] + self.half[n]])
+                    support[n] = base
+                    if s.yaw is not None:
+                        quats[n] = _yaw_quat(rng, s.yaw)
                 if not ok:
                     break
             if not ok:
@@ -100,7 +161,7 @@ class SceneSampler:
             if isinstance(grip, str):
                 last = grip
                 continue
-            return Placement(positions=pos, grip=grip, goals=goals)
+            return Placement(positions=pos, grip=grip, goals=goals, quats=quats, support=support)
         raise SamplerError(f"task `{t.name}`: could not sample its initial scene in {tries} tries; last failure: {last}")
 
     def _layout(self, rng, pos) -> dict[str, np.ndarray] | str:
@@ -158,7 +219,7 @@ class SceneSampler:
             for b, adr in zip(idx.bodies, idx.free_qpos):
                 p = pl.positions[b.name]
                 d.qpos[adr:adr + 3] = p
-                d.qpos[adr + 3:adr + 7] = (1, 0, 0, 0)
+                d.qpos[adr + 3:adr + 7] = pl.quats.get(b.name, (1, 0, 0, 0))
             d.qvel[:] = 0
             d.ctrl[[idx.actuators[a] for a in "xyz"]] = pl.grip
             finger_ctrl = 0.0 if pl.grasped else pl.fingers
@@ -167,6 +228,15 @@ class SceneSampler:
             for b, site in zip(idx.bodies, idx.goal_sites):
                 if b.name in pl.goals:
                     m.site_pos[site] = pl.goals[b.name]
+
+    def unsupported(self, physics, pl: Placement) -> list[str]:
+        """The bodies placed on another (`place b on a`) that no longer touch it: read from the contacts L reads.
+        A stack that toppled while settling is not the start the task describes."""
+        if not pl.support:
+            return []
+        s = snapshot(physics, self.idx, self.goals_array(pl.goals))
+        part = self.idx.part
+        return [top for top, base in pl.support.items() if not s.contacts[part[top], part[base]]]
 
     def settle(self, physics, max_steps: int | None = None) -> int:
         """Step with the controls held until bodies are still (or the budget ends); returns control steps taken."""
@@ -226,7 +296,8 @@ class SceneSampler:
             tried += 1
             self.stats["attempts"] += 1
             pl = scene if scene is not None and tried == 1 else self.sample_scene(rng)
-            pl = Placement(positions={k: v.copy() for k, v in pl.positions.items()}, grip=pl.grip.copy(), goals=pl.goals)
+            pl = pl.copy()
+            pl.fingers, pl.grasped = FINGER_RANGE, None  # built afresh from the literals below
             if not self._build(pl, at_goal, grasp, lift, near, rng):
                 continue
             self.apply(physics, pl)
@@ -256,10 +327,14 @@ class SceneSampler:
             # a body "at its goal" rests where a placing skill leaves it: anywhere in a disc of 0.4 r (at most
             # 2 cm) around the goal, so a skill that builds on it learns to cope with a base that is a little off
             rad, ang = min(0.4 * at_goal[o], 0.02) * np.sqrt(rng.uniform()), rng.uniform(0, 2 * np.pi)
+            old = pl.positions[o]
             pl.positions[o] = pl.goals[o] + np.array([rad * np.cos(ang), rad * np.sin(ang), 0.0])
+            pl.support.pop(o, None)
+            pl.carry(o, pl.positions[o] - old)  # what rested on it goes along
         placed = set(at_goal)
         # bodies not at their goal must not sit where a placed body now is
-        for o, p in pl.positions.items():
+        for o in list(pl.positions):
+            p = pl.positions[o]
             if o in placed:
                 continue
             for _k in range(50):
@@ -268,6 +343,9 @@ class SceneSampler:
                 p = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.15, 0.15), self.half[o]])
             else:
                 return False
+            if p is not pl.positions[o]:
+                pl.support.pop(o, None)  # moved to the table
+                pl.carry(o, p - pl.positions[o])
             pl.positions[o] = p
         if grasp is not None:
             h = self.half[grasp]

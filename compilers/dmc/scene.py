@@ -18,12 +18,10 @@ from dm_control import mjcf
 
 from sicdsl import ir
 from sicdsl.language import groundings
+from sicdsl.language.scenelimits import TABLE_HALF, WORKSPACE_HI, WORKSPACE_LO
 
 TIMESTEP = 0.002          # s, physics step
 N_SUBSTEPS = 20           # physics steps per control step: 25 Hz control
-TABLE_HALF = (0.45, 0.45, 0.02)
-WORKSPACE_LO = (-0.35, -0.35, 0.01)  # limits of the pinch point; z above the tabletop
-WORKSPACE_HI = (0.35, 0.35, 0.45)
 MAX_DISPLACEMENT = 0.05   # m per control step at |action| = 1
 FINGER_RANGE = 0.05       # m, travel of each finger from the centre line
 FINGER_HALF = (0.012, 0.005, 0.025)  # finger pad half extents (x, thickness, height)

@@ -28,7 +28,7 @@ from compilers.dmc.encoding import GoalEncoding
 from compilers.dmc.handoff import HandoffError, HandoffState, restore
 from compilers.dmc.labelling import Labeller, fluent_str
 from compilers.dmc.layout import observation_size, observed_objects
-from compilers.dmc.sampler import Placement, SceneSampler
+from compilers.dmc.sampler import Placement, SamplerError, SceneSampler
 from compilers.dmc.scene import (
     FINGER_RANGE,
     MAX_DISPLACEMENT,
@@ -124,6 +124,14 @@ class SceneRuntime:
 
     def goal_holds(self, state: set[formulas.Fact]) -> bool:
         return all(formulas.holds(f, state, {}, self.objs) for f in self.task.goal)
+
+    def out_of_reach(self, s=None) -> list[str]:
+        """The bodies whose centre lies outside the pinch point's horizontal workspace: the gripper cannot be
+        brought over them, so no skill can pick them up again (the table is wider than the workspace)."""
+        s = s if s is not None else self.snap()
+        xy = s.points[1:len(self.idx.names), :2]
+        out = np.any(np.abs(xy) > _HI[:2] + 1e-9, axis=1)
+        return [n for n, o in zip(self.idx.names[1:], out) if o]
 
     def off_table(self, s=None) -> list[str]:
         """The bodies whose centre is below the tabletop: fallen off it, out of every skill's reach."""
@@ -343,6 +351,14 @@ class SkillTask(SceneTask):
         self.rt.set_goals(pl)
         self.desired = self.encoding.sample_desired(self.rt.snap(), np.random.default_rng(rng.randint(2**31)))
 
+    def initialize_from_handoff(self, index: int) -> None:
+        """Start this episode from hand-off state `index` of the pool (instead of a random draw): measuring a
+        skill on held-back hand-off states runs each one once."""
+        if not 0 <= index < len(self.handoff):
+            raise IndexError(f"hand-off state {index} of {len(self.handoff)} for `{self.op.name}`")
+        self.state_changed()
+        self._start_from_handoff(self.handoff[index])
+
     def _start_from_handoff(self, h: HandoffState) -> None:
         st = SkillStart(h.task, -1, h.action, formulas.binding_of(self.op, h.action), frozenset(), [])
         self.start, self.rt = st, self.runtimes[h.task]
@@ -386,10 +402,18 @@ class EvalTask(SceneTask):
     def initialize_episode(self, physics=None) -> None:
         self.state_changed()
         rng = np.random.default_rng(self.random.randint(2**31))
-        pl = self.rt.sampler.sample_scene(rng)
-        self.rt.sampler.apply(self.rt.physics, pl)
-        self.rt.set_goals(pl)
-        self.rt.sampler.settle(self.rt.physics)
+        sampler = self.rt.sampler
+        for attempt in range(sampler.attempts):
+            pl = sampler.sample_scene(rng)
+            sampler.apply(self.rt.physics, pl)
+            self.rt.set_goals(pl)
+            sampler.settle(self.rt.physics)
+            fallen = sampler.unsupported(self.rt.physics, pl)  # a stacked start must still stand once settled
+            if not fallen:
+                break
+        else:
+            raise SamplerError(f"task `{self.rt.task.name}`: `{fallen[0]}` fell off the body it was placed on while "
+                               f"the scene settled, in each of {sampler.attempts} scenes; narrow its `offset`")
         self.desired = self.encoding.sample_desired(self.rt.snap(), rng)
 
     def get_observation(self, physics=None, s: Snapshot | None = None) -> collections.OrderedDict:

@@ -310,6 +310,10 @@ class Executor:
             if fallen:  # no skill can bring it back: name the cause instead of trying on
                 failure = f"{', '.join(fallen)} fell off the table during {action_str(a)}"
                 break
+            stranded = self._stranded()
+            if stranded:  # the gripper cannot reach it any more, and the goal still needs it moved
+                failure = f"{', '.join(stranded)} left the gripper's workspace during {action_str(a)}"
+                break
             if self.mode == "open":
                 if not out.success:
                     failure = f"skill {action_str(a)} did not achieve {', '.join(out.missing)}"
@@ -378,6 +382,16 @@ class Executor:
         completed = len(first_plan) if success else min(completed, len(first_plan))
         return EpisodeResult(self.rt.task.name, seed, success, first_plan, outcomes, replans, failure, self.env_steps, completed)
 
+    def _stranded(self) -> list[str]:
+        """The bodies outside the gripper's workspace that a goal fact which does not hold now names: the task
+        needs them moved, and no skill can reach them."""
+        far = self.rt.out_of_reach()
+        if not far:
+            return []
+        unmet = self._goal_facts() - self.rt.state()
+        needed = {x for _, args in unmet for x in args}
+        return [n for n in far if n in needed]
+
     def _goal_facts(self) -> set[formulas.Fact]:
         lits = [lit for f in self.rt.task.goal for lit in formulas.needed_literals(f, set(), {}, self.rt.objs, self.domain)]
         return {(p, a) for p, a, _ in lits}
@@ -413,7 +427,7 @@ def summarize(results: list[EpisodeResult]) -> dict:
 
 
 def _reason_kind(reason: str) -> str:
-    for key in ("fell off the table", "did not achieve", "no plan from the observed state", "re-plan budget", "step budget",
+    for key in ("fell off the table", "left the gripper's workspace", "did not achieve", "no plan from the observed state", "re-plan budget", "step budget",
                 "task goal not held", "no plan from the initial state"):
         if key in reason:
             return key

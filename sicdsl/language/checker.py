@@ -14,6 +14,7 @@ from sicdsl.compat import REMOVED_IN, moved
 from sicdsl.diagnostics import Diagnostic, SpecError, did_you_mean
 from sicdsl.language import formulas, groundings
 from sicdsl.language.resolve import resolve
+from sicdsl.language.scenelimits import TABLE_HALF, WORKSPACE_HI
 
 # Attributes an expression may read, by the type of the object (T = body types).
 VEC, NUM, BODY, BOOL, ANYT = "vector", "number", "body", "bool", "any"
@@ -27,8 +28,12 @@ FUNCS = {  # name: (argument kinds, result); 'point' = vector or object
     "max": ((NUM, NUM), NUM), "dot": ((VEC, VEC), NUM),
 }
 TYPE_PROPS = {"half_size": NUM, "mass": NUM, "friction": NUM, "color": VEC, "shape": "string"}
-SETTINGS = {"episode_steps": NUM, "settle_steps": NUM, "settle_tolerance": NUM, "table_height": NUM,
-            "sampler_attempts": NUM, "control_hz": NUM}
+SETTINGS = {"episode_steps": NUM, "settle_steps": NUM, "settle_tolerance": NUM, "sampler_attempts": NUM}
+# Settings that were accepted once but never read: naming one says why it went.
+REMOVED_SETTINGS = {
+    "table_height": "the tabletop is the plane z = 0 that every height is measured from",
+    "control_hz": "the control rate is fixed at 25 Hz (20 physics steps of 2 ms), the rate every skill was trained at",
+}
 SHAPES = ("box",)
 
 
@@ -111,7 +116,9 @@ class Checker:
 
     def check_settings(self):
         for p in self.d.settings.values():
-            if p.name not in SETTINGS:
+            if p.name in REMOVED_SETTINGS:
+                self.err(f"`{p.name}` is not a setting: {REMOVED_SETTINGS[p.name]}", p.span)
+            elif p.name not in SETTINGS:
                 self.err(f"unknown setting `{p.name}`{did_you_mean(p.name, SETTINGS)}", p.span, f"settings: {', '.join(SETTINGS)}")
             elif isinstance(p.value, str) or groundings.const_value(p.value) is None:
                 self.err(f"setting `{p.name}` must be a number", p.span)
@@ -468,23 +475,41 @@ class Checker:
                     return False
                 return True
 
+            centre_z: dict[str, float] = {}  # body -> height of its centre at the start, as placed
+            carries: dict[str, str] = {}     # base -> the body resting on it
             for s in t.init:
-                if isinstance(s, ir.PlaceTable):
-                    for n in s.objects:
-                        if need(n, s.span, "body"):
-                            if n in placed:
-                                self.err(f"`{n}` is placed twice in task `{t.name}`", s.span)
-                            placed[n] = s.span
-                    self.check_box(s.box, 2)
-                    self.check_length(s.separation, "separation")
-                else:
+                if isinstance(s, ir.PlaceFree):
                     if need(s.obj, s.span, "gripper"):
                         placed[s.obj] = s.span
                     self.check_box(s.box, 3)
                     self.check_length(s.clearance, "clearance")
+                    continue
+                if isinstance(s, (ir.PlaceOn, ir.PlaceAt)) and len(s.objects) > 1:
+                    how = f"on `{s.base}`" if isinstance(s, ir.PlaceOn) else "at a position"
+                    self.err(f"`place ... {how}` places one body, this line names {len(s.objects)}; write a line for each",
+                             s.span)
+                for n in s.objects:
+                    if need(n, s.span, "body"):
+                        if n in placed:
+                            self.err(f"`{n}` is placed twice in task `{t.name}`", s.span)
+                        placed[n] = s.span
+                if isinstance(s, ir.PlaceTable):
+                    self.check_box(s.box, 2)
+                    self.check_reach(s.box, "a body drawn there")
+                    self.check_length(s.separation, "separation")
+                    self.check_room(s, [env.get(n, "") for n in s.objects])
+                    for n in s.objects:
+                        centre_z[n] = self.half_size(env.get(n, ""))
+                elif isinstance(s, ir.PlaceAt):
+                    self.check_position(s, self.half_size(env.get(s.objects[0], "")))
+                    centre_z[s.objects[0]] = self.half_size(env.get(s.objects[0], ""))
+                else:
+                    self.check_place_on(s, t, env, placed, centre_z, carries)
+                self.check_yaw(s.yaw)
             for n in bodies:
                 if n not in placed:
-                    self.err(f"object `{n}` of task `{t.name}` has no initial placement; add it to a `place ... on table` line", t.clause_spans.get("init", t.span))
+                    self.err(f"object `{n}` of task `{t.name}` has no initial placement; add it to a `place ...` line "
+                             "(`on table within`, `on` another body or `at` a position)", t.clause_spans.get("init", t.span))
             goals: dict[str, ir.Span] = {}
             for s in t.layout:
                 if isinstance(s, ir.LayoutSeparation):
@@ -497,6 +522,7 @@ class Checker:
                 goals[s.obj] = s.span
                 if isinstance(s, ir.LayoutTable):
                     self.check_box(s.box, 2)
+                    self.check_reach(s.box, "a goal drawn there")
                 else:
                     if need(s.base, s.base_span, "body") and s.base not in goals:
                         self.err(f"the goal of `{s.obj}` is placed relative to `{s.base}`, whose goal is set later or not at all", s.base_span,
@@ -520,6 +546,125 @@ class Checker:
         p = self.d.predicates.get(pred)
         return p is not None and p.grounding is not None and any(
             isinstance(x, ir.Attr) and x.attr == "goal" for x in _walk(p.grounding))
+
+    def half_size(self, typ: str) -> float:
+        """The `half_size` of a declared type (0 where the type or the property is missing: reported elsewhere)."""
+        t = self.d.types.get(typ)
+        v = next((groundings.const_value(p.value) for p in (t.props if t else [])
+                  if p.name == "half_size" and not isinstance(p.value, str)), None)
+        return float(v) if v is not None and v > 0 else 0.0
+
+    def check_place_on(self, s: ir.PlaceOn, t: ir.Task, env: dict[str, str], placed: dict[str, ir.Span],
+                       centre_z: dict[str, float], carries: dict[str, str]) -> None:
+        """`place b on a`: a is another body placed on an earlier line and carries nothing else; b's centre stays
+        over a's top face whatever the offset draws, and the stack stays within the gripper's reach."""
+        n = s.objects[0]
+        if s.base == n:
+            self.err(f"`{n}` cannot be placed on itself", s.base_span)
+            return
+        if s.base not in env:
+            self.err(f"unknown object `{s.base}` in task `{t.name}` (objects: {', '.join(env)})"
+                     f"{did_you_mean(s.base, list(env))}", s.base_span)
+            return
+        if env[s.base] == "gripper":
+            self.err(f"`{s.base}` is the gripper; a body rests on the table or on another body", s.base_span)
+            return
+        if s.base not in centre_z:
+            self.err(f"`{n}` is placed on `{s.base}`, which is placed later or not at all", s.base_span,
+                     f"place `{s.base}` on an earlier line: bodies are placed in order, bases first")
+            return
+        if s.base in carries:
+            self.err(f"`{s.base}` already carries `{carries[s.base]}`; a body's top face holds one body", s.base_span)
+            return
+        carries[s.base] = n
+        base_half, half = self.half_size(env[s.base]), self.half_size(env.get(n, ""))
+        if s.offset is not None:
+            self.check_box(s.offset, 2)
+            reach = [abs(groundings.const_value(r.center) or 0.0) + abs(groundings.const_value(r.half) or 0.0)
+                     for r in s.offset.ranges]
+            if base_half > 0 and max(reach, default=0.0) > base_half + 1e-9:
+                self.err(f"this offset can put `{n}`'s centre {max(reach) * 100:g} cm from `{s.base}`'s, off its top "
+                         f"face ({base_half * 100:g} cm from the centre to the edge); `{n}` would fall", s.offset.span)
+        z = centre_z[s.base] + base_half + half
+        centre_z[n] = z
+        top = WORKSPACE_HI[2]
+        if z > top + 1e-9 and centre_z[s.base] <= top + 1e-9:  # once per stack: at the first body out of reach
+            self.err(f"the stack is too tall for the workspace: on `{s.base}`, `{n}`'s centre is {z * 100:g} cm above "
+                     f"the table, and the gripper's pinch point reaches {top * 100:g} cm", s.span,
+                     "a body the gripper cannot close on can never be moved; build a lower stack")
+
+    def check_position(self, s: ir.PlaceAt, half: float) -> None:
+        """`place a at (x, y)`: two numbers, and the body's footprint on the table."""
+        vals = [groundings.const_value(x) for x in s.pos.items]
+        if len(vals) != 2 or any(v is None for v in vals):
+            self.err("a position on the table is `(x, y)` with two numbers; the height follows from the body", s.pos.span)
+            return
+        if any(abs(v) + half > lim + 1e-9 for v, lim in zip(vals, TABLE_HALF)):
+            self.err(f"({', '.join(f'{v * 100:g} cm' for v in vals)}) puts the body off the table, whose top spans "
+                     f"±{TABLE_HALF[0] * 100:g} cm by ±{TABLE_HALF[1] * 100:g} cm", s.pos.span)
+        elif any(abs(v) > hi + 1e-9 for v, hi in zip(vals, WORKSPACE_HI)):
+            self.err(f"({', '.join(f'{v * 100:g} cm' for v in vals)}) is outside the gripper's workspace "
+                     f"(±{WORKSPACE_HI[0] * 100:g} cm by ±{WORKSPACE_HI[1] * 100:g} cm): no skill could reach the body",
+                     s.pos.span)
+
+    def check_reach(self, box: ir.Box, what: str) -> None:
+        """A table region against the pinch point's horizontal workspace: an error when the whole region lies
+        outside it, a warning when part of it does (`what` placed there could not be picked up)."""
+        if len(box.ranges) != 2:
+            return
+        spans = []
+        for r, hi in zip(box.ranges, WORKSPACE_HI):
+            c, h = groundings.const_value(r.center), groundings.const_value(r.half)
+            if c is None or h is None:
+                return  # reported by check_box
+            spans.append((c - abs(h), c + abs(h), hi))
+        reach = f"the gripper's workspace (±{WORKSPACE_HI[0] * 100:g} cm by ±{WORKSPACE_HI[1] * 100:g} cm)"
+        if any(lo > hi + 1e-9 or up < -hi - 1e-9 for lo, up, hi in spans):
+            self.err(f"this region lies outside {reach}: {what} could never be reached", box.span)
+        elif any(lo < -hi - 1e-9 or up > hi + 1e-9 for lo, up, hi in spans):
+            self.warn(f"this region reaches past {reach}: {what} may be out of the gripper's reach", box.span)
+
+    def check_yaw(self, r: ir.Range | None) -> None:
+        """`yaw C +- H`: an angle range (a number without a unit is in radians)."""
+        if r is None:
+            return
+        for x in (r.center, r.half):
+            if isinstance(x, ir.Num) and x.unit in ("m", "cm", "mm", "kg"):
+                self.err(f"`yaw` is an angle (`deg` or `rad`), not `{x.text}`", x.span)
+                return
+            if isinstance(x, ir.Neg) and isinstance(x.operand, ir.Num) and x.operand.unit in ("m", "cm", "mm", "kg"):
+                self.err(f"`yaw` is an angle (`deg` or `rad`), not `-{x.operand.text}`", x.span)
+                return
+        c, h = groundings.const_value(r.center), groundings.const_value(r.half)
+        if c is None or h is None:
+            self.err("a yaw range is `centre +- half-width` with numbers, e.g. `yaw 0 +- 45 deg`", r.span)
+        elif h < 0:
+            self.err("the half-width of a range must not be negative", r.half.span)
+
+    def check_room(self, s: ir.PlaceTable, types: list[str]) -> None:
+        """The region of `place a, b, ... on table within BOX separation D` must have room for its bodies D apart
+        (and at least their sizes apart, as the sampler keeps them): an error when no arrangement exists.
+
+        Two bodies need a region whose diagonal is at least D; for more, Oler's inequality bounds how many
+        points at mutual distance D fit in a W x H rectangle: 2/sqrt(3) W H / D^2 + (W + H) / D + 1.
+        """
+        n = len(s.objects)
+        if n < 2 or len(s.box.ranges) != 2:
+            return
+        halves = [groundings.const_value(r.half) for r in s.box.ranges]
+        sep = groundings.const_value(s.separation) if s.separation is not None else 0.0
+        if any(h is None or h < 0 for h in halves) or sep is None:
+            return  # reported by check_box and check_length
+        sizes = sorted(self.half_size(ty) for ty in types)
+        d = max(sep, sizes[0] + sizes[1])
+        if d <= 0:
+            return
+        w, h = 2 * halves[0], 2 * halves[1]
+        fit = 1 if (w * w + h * h) ** 0.5 < d - 1e-9 else int(2 / 3 ** 0.5 * w * h / d ** 2 + (w + h) / d + 1 + 1e-9)
+        if n > fit:
+            self.err(f"this region has no room for {n} bodies {d * 100:g} cm apart: at most {fit} fit "
+                     f"in {w * 100:g} cm by {h * 100:g} cm", s.box.span,
+                     "widen the region or lower the `separation`")
 
     def check_box(self, box: ir.Box, dims: int):
         if len(box.ranges) != dims:

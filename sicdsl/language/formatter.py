@@ -82,6 +82,11 @@ def _box(b: ir.Box) -> str:
     return "(" + ", ".join(f"{format_expr(r.center)} +- {format_expr(r.half)}" for r in b.ranges) + ")"
 
 
+def _yaw(r: ir.Range | None) -> str:
+    """` yaw C +- H` of a body placement, or nothing when it has no yaw range."""
+    return "" if r is None else f" yaw {format_expr(r.center)} +- {format_expr(r.half)}"
+
+
 class _Out:
     def __init__(self, comment_lines: set[int]):
         self.lines: list[tuple[int, int, int, str]] = []  # (anchor start, anchor end, indent, text)
@@ -203,6 +208,14 @@ def _emit_item(out: _Out, it):
                     t = f"place {', '.join(s.objects)} on table within {_box(s.box)}"
                     if s.separation is not None:
                         t += f" separation {format_expr(s.separation)}"
+                    t += _yaw(s.yaw)
+                elif isinstance(s, ir.PlaceOn):
+                    t = f"place {', '.join(s.objects)} on {s.base}"
+                    if s.offset is not None:
+                        t += f" offset {_box(s.offset)}"
+                    t += _yaw(s.yaw)
+                elif isinstance(s, ir.PlaceAt):
+                    t = f"place {', '.join(s.objects)} at {format_expr(s.pos)}" + _yaw(s.yaw)
                 else:
                     t = f"place {s.obj} within {_box(s.box)}"
                     if s.clearance is not None:

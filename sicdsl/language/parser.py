@@ -311,7 +311,17 @@ class ToIR(Transformer):
         return ir.Box(ranges=list(c), span=self.span_of(meta))
 
     def place_table(self, meta, c):
-        return ir.PlaceTable(objects=c[0], box=c[1], separation=c[2], span=self.span_of(meta))
+        return ir.PlaceTable(objects=c[0], box=c[1], separation=c[2], yaw=c[3], span=self.span_of(meta))
+
+    def place_on(self, meta, c):
+        return ir.PlaceOn(objects=c[0], base=str(c[1]), base_span=self.token_span(c[1]), offset=c[2], yaw=c[3],
+                          span=self.span_of(meta))
+
+    def place_at(self, meta, c):
+        return ir.PlaceAt(objects=c[0], pos=c[1], yaw=c[2], span=self.span_of(meta))
+
+    def yaw(self, meta, c):
+        return c[0]
 
     def place_free(self, meta, c):
         return ir.PlaceFree(obj=str(c[0]), box=c[1], clearance=c[2], span=self.span_of(meta))

@@ -71,6 +71,10 @@ def usage_error(box: str, argv: list[str]) -> str:
     if m := re.search(r"Error parsing (\S+): invalid literal for (int|float)\(\)[^:]*: '([^']*)'", text):
         kind = "a whole number" if m.group(2) == "int" else "a number"
         return f"error: {m.group(1)} expects {kind}, not '{m.group(3)}' ({see})"
+    if m := re.search(r"Error parsing (\S+): no type matching \{None\}\|(INT|FLOAT) could be instantiated from "
+                      r"\['([^']*)'\]", text):  # an optional number
+        kind = "a whole number" if m.group(2) == "INT" else "a number"
+        return f"error: {m.group(1)} expects {kind}, not '{m.group(3)}' ({see})"
     if m := re.search(r"Error parsing (\S+): could not convert string to float: '([^']*)'", text):
         return f"error: {m.group(1)} expects a number, not '{m.group(2)}' ({see})"
     if m := re.search(r"nvalid choice '([^']*)' for argument '([^']*)'\. Expected one of \(([^)]*)\)", text):

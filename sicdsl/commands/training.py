@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import sys
 from pathlib import Path
@@ -18,48 +19,74 @@ from sicdsl.commands.common import (
 from sicdsl.errors import UserError
 
 
-def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, seed: int = 0,
-          out: Path = Path("runs/skills"), resume: bool = False, overwrite: bool = False, retrain: bool = False,
-          config: list[str] | None = None,
-          progress: bool = True, handoff: Path | None = None, handoff_fraction: float = 0.5) -> int:
-    """Train one DDPG+HER skill per operator on the spec's training task(s).
+def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = None, seed: int | None = None,
+          seeds: list[int] | None = None, out: Path | None = None, target: str | None = None,
+          budget: int | None = None, rounds: int | None = None, resume: bool = False, overwrite: bool = False,
+          retrain: bool = False, config: list[str] | None = None, recipe: list[str] | None = None,
+          progress: bool = True, handoff: Path | None = None, handoff_fraction: float | None = None) -> int:
+    """Train the spec's skill set: every operator's skill until it meets the target (the staged recipe).
+
+    Without --steps or --handoff this runs the staged recipe: round 0 trains each skill from L⁻¹ samples; each
+    round ends by chaining the skills on the training tasks and recording their hand-off states; a skill under
+    the target (from fresh samples or from held-back hand-offs, each measured to ±5 points) trains on with part
+    of its episodes from them. With --steps (or --handoff) it trains each skill once for that many steps.
 
     Args:
         spec: The .sic file.
-        skills: Operators to train (default: every operator of the spec that no trained skill of this seed serves).
-        steps: Environment steps per skill.
-        seed: Training seed (networks, exploration, scenes).
-        out: Run directory; each skill goes to OUT/<Operator>/.
-        resume: Continue each skill from its last checkpoint (after an interruption, even kill -9).
+        skills: Operators to train (default: every operator of the spec that no trained skill of the seed serves).
+        steps: Train each skill once to this many env steps (no rounds, no measurements): the manual mode.
+        seed: Training seed of the manual mode (networks, exploration, scenes); for the recipe, like --seeds S.
+        seeds: Training seeds of the recipe, one skill set each, into OUT/seed<N>/ (default 0).
+        out: Run directory (default runs/<spec name> for the recipe, runs/skills for --steps); each skill goes to
+            OUT/<Operator>/ (the recipe: OUT/seed<N>/<Operator>/).
+        target: Success each skill must reach from samples and from hand-offs (default 95%; `90%` or `0.9`).
+        budget: Most env steps per skill in all rounds (default 800000); a skill that misses the target within it
+            is kept with its measured success and the command exits 1.
+        rounds: Most rounds of the recipe (default 4).
+        resume: Continue an interrupted run (after kill -9 too): the recipe where it stopped, or each skill from
+            its last checkpoint.
         overwrite: Replace a trained run in OUT instead of refusing to touch it.
         retrain: Train every operator, also those a shipped skill of this seed already serves (same skill hash).
-        config: Training config overrides, KEY=VALUE (fields of DDPGHERConfig, e.g. batch_size=512).
-        progress: Show a progress bar per skill.
-        handoff: A hand-off pool (`sicdsl handoff`): part of the episodes start where chained skills invoked the operator.
-        handoff_fraction: Fraction of episodes that start from the hand-off pool (the rest from L⁻¹ samples).
+        config: Trainer config overrides, KEY=VALUE (fields of DDPGHERConfig, e.g. batch_size=512).
+        recipe: Recipe setting overrides, KEY=VALUE (fields of RecipeConfig, e.g. handoff_episodes=50).
+        progress: Show a progress bar per training chunk.
+        handoff: Manual mode: a hand-off pool (`sicdsl handoff`) part of the episodes start from.
+        handoff_fraction: Fraction of episodes that start from hand-off states (default 0.5).
     """
     from sicdsl.learning.checkpoint import CHECKPOINT_NAME
     from sicdsl.learning.runlog import RunLock, claim_run_dir
     from sicdsl.learning.skillset import train_skill
 
     at_least("--steps", steps, 1)
-    valid_seed("--seed", seed)
-    in_range("--handoff-fraction", handoff_fraction, 0.0, 1.0)
+    at_least("--budget", budget, 1)
+    at_least("--rounds", rounds, 1)
+    for flag, value in (("--seed", seed), *(("--seeds", s) for s in seeds or [])):
+        if value is not None:
+            valid_seed(flag, value)
+    if handoff_fraction is not None:
+        in_range("--handoff-fraction", handoff_fraction, 0.0, 1.0)
     if resume and overwrite:
         raise UserError("--resume and --overwrite exclude each other: --resume continues a run, --overwrite replaces it")
+    manual = steps is not None or handoff is not None
+    if manual:
+        recipe_flags = [f for f, v in (("--target", target), ("--budget", budget), ("--rounds", rounds),
+                                       ("--seeds", seeds), ("--recipe", recipe)) if v]
+        if recipe_flags:
+            raise UserError(f"{recipe_flags[0]} is a setting of the staged recipe, which --steps/--handoff turn off; "
+                            "leave out --steps (and --handoff) to train in rounds until the target")
+    elif seed is not None and seeds:
+        raise UserError("give the recipe's seeds with --seeds only (--seed S is the same as --seeds S)")
+    out = out if out is not None else Path("runs") / ("skills" if manual else Path(spec).stem)
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} is a file; give a directory for the run")
     checked = load_checked(spec)
+    if not manual:
+        return _train_recipe(spec, checked, skills, seeds or [seed or 0], out, target, budget, rounds, resume,
+                             overwrite, retrain, config or [], recipe or [], progress, handoff_fraction)
+    seed = seed or 0
     names = require_operators(checked, skills or list(checked.domain.operators))
     if not skills and not resume and not retrain:  # a skill that exists for this MDP and seed is not trained again
-        from sicdsl.learning.skillset import PACKAGE_SKILLS, matching_skills
-
-        for n in list(names):
-            found = matching_skills(checked, n, f"seed{seed}")
-            if found:
-                names.remove(n)
-                print(f"{n}: skipped: the shipped skill {found[0].relative_to(PACKAGE_SKILLS)} serves it (same skill "
-                      "hash); pass --retrain to train it anyway")
+        names = _unserved(checked, names, seed)
         if not names:
             print("nothing to train: every operator has a trained skill of this seed")
             return 0
@@ -72,8 +99,10 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, 
     try:
         manifests = {}
         for n in names:
-            manifests[n] = train_skill(checked, str(spec), n, steps, seed, out, config or [], resume, progress,
-                                       handoff=handoff, handoff_fraction=handoff_fraction, overwrite=overwrite)
+            manifests[n] = train_skill(checked, str(spec), n, steps or 100_000, seed, out, config or [], resume,
+                                       progress, handoff=handoff,
+                                       handoff_fraction=0.5 if handoff_fraction is None else handoff_fraction,
+                                       overwrite=overwrite)
             m = manifests[n]
             t80 = "not reached" if m.get("t80") is None else f"{m['t80']} steps"
             print(f"{n}: final success {m.get('final_success')}, t80 {t80}, {m.get('steps')} steps, {m.get('wall_s', 0):.0f} s")
@@ -81,6 +110,117 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int = 100_000, 
     finally:
         lock.release()
     return 0
+
+
+def _unserved(checked, names: list[str], seed: int) -> list[str]:
+    """The operators of `names` that no shipped skill of this seed serves (those it does are named)."""
+    from sicdsl.learning.skillset import PACKAGE_SKILLS, matching_skills
+
+    left = []
+    for n in names:
+        found = matching_skills(checked, n, f"seed{seed}")
+        if found:
+            print(f"{n}: skipped: the shipped skill {found[0].relative_to(PACKAGE_SKILLS)} serves it (same skill "
+                  "hash); pass --retrain to train it anyway")
+        else:
+            left.append(n)
+    return left
+
+
+def parse_target(text: str | None) -> float | None:
+    """`95%`, `95 %` or `0.95` as a fraction; UserError otherwise."""
+    if text is None:
+        return None
+    t = text.strip()
+    try:
+        value = float(t[:-1]) / 100 if t.endswith("%") else float(t)
+    except ValueError:
+        raise UserError(f"--target expects a success rate such as 95% or 0.95, not '{text}'") from None
+    if not 0.0 <= value <= 1.0:
+        raise UserError(f"--target must lie between 0% and 100%, not {text}")
+    return value
+
+
+def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int], out: Path, target: str | None,
+                  budget: int | None, rounds: int | None, resume: bool, overwrite: bool, retrain: bool,
+                  config: list[str], recipe: list[str], progress: bool, handoff_fraction: float | None) -> int:
+    """The staged recipe for each seed into OUT/seed<N>/, then one summary table."""
+    from sicdsl.chaining.recipe import STATE_NAME, Recipe, summary_table
+    from sicdsl.learning.checkpoint import CHECKPOINT_NAME
+    from sicdsl.learning.ddpg_her import DDPGHERConfig
+    from sicdsl.learning.runlog import RunLock, trained_run_files
+    from sicdsl.learning.schedule import RecipeConfig
+    from sicdsl.learning.skillset import matching_skills, parse_overrides, spec_config, spec_recipe_config
+
+    cfg = parse_overrides(recipe, RecipeConfig())
+    changes = {k: v for k, v in (("target", parse_target(target)), ("budget", budget), ("max_rounds", rounds),
+                                 ("handoff_fraction", handoff_fraction)) if v is not None}
+    cfg = dataclasses.replace(cfg, **changes)
+    for name in checked.domain.operators:  # bad config blocks and overrides are found before anything trains
+        parse_overrides(config, spec_config(checked, name, DDPGHERConfig()))
+        spec_recipe_config(checked, name, cfg)
+    asked = require_operators(checked, skills or list(checked.domain.operators))
+    plans = {}
+    for seed in seeds:
+        seed_dir = out / f"seed{seed}"
+        state = seed_dir / STATE_NAME
+        if state.exists() and not (resume or overwrite):
+            raise UserError(f"{seed_dir} holds a staged run; pass --resume to continue it or --overwrite to start it again")
+        if resume and state.exists():
+            import json
+
+            names = json.loads(state.read_text()).get("operators") or asked
+        elif skills or retrain:
+            names = asked
+        else:
+            names = _unserved(checked, asked, seed)
+        if not overwrite and not (resume and state.exists()):
+            for n in names:  # refuse before training anything, so that no skill of the command trains in vain
+                run = seed_dir / n
+                if run.exists() and not run.is_dir():
+                    raise UserError(f"{run} is a file; --out must hold a directory per operator")
+                if trained_run_files(run) or (run / CHECKPOINT_NAME).exists():
+                    raise UserError(f"{run} holds a trained run; pass --resume to continue it or --overwrite to replace it")
+        library = {}
+        for op in checked.domain.operators:
+            if op not in names:
+                found = matching_skills(checked, op, f"seed{seed}")
+                if not found:
+                    raise UserError(f"`{op}` is not trained by this command and no shipped skill of seed {seed} serves it; "
+                                    "the chains that record hand-offs need one: leave out --skills, or add it")
+                library[op] = found[0]
+        plans[seed] = (seed_dir, names, library)
+    results, targets = {}, {}
+    for seed, (seed_dir, names, library) in plans.items():
+        if not names:
+            print(f"seed {seed}: nothing to train: every operator has a trained skill of this seed")
+            continue
+        seed_dir.mkdir(parents=True, exist_ok=True)
+        lock = RunLock(seed_dir)
+        try:
+            print(f"seed {seed}: training {', '.join(names)} into {seed_dir}"
+                  + (f" (chained with {', '.join(f'{op} from {p}' for op, p in library.items())})" if library else ""))
+            run = Recipe(checked, str(spec), seed, seed_dir, names, library, cfg, config, progress, overwrite)
+            results[seed] = run.run()
+            targets.update({op: c.target for op, c in run.per_skill.items()})
+            for op in names:
+                _record_in_set_manifest(seed_dir, spec, seed, op, _read(seed_dir / op / "manifest.json"))
+        finally:
+            lock.release()
+    if not results:
+        return 0
+    print(summary_table(results, targets))
+    missed = [f"{op} (seed {seed})" for seed, per_op in results.items() for op, r in per_op.items() if r.status != "met"]
+    if missed:
+        raise UserError(f"{len(missed)} skill(s) missed the target: {', '.join(missed)}; they are kept with their measured "
+                        "success in their manifests; continue with a larger --budget or --rounds and --resume")
+    return 0
+
+
+def _read(path: Path) -> dict:
+    from sicdsl.learning.skillset import read_manifest
+
+    return read_manifest(path) or {}
 
 
 def _record_in_set_manifest(out: Path, spec: Path, seed: int, op: str, manifest: dict) -> None:
@@ -92,7 +232,8 @@ def _record_in_set_manifest(out: Path, spec: Path, seed: int, op: str, manifest:
         return
     top = out / "manifest.json"
     prev = read_manifest(top) or {}
-    prev.setdefault("skills", {})[op] = {k: manifest.get(k) for k in ("final_success", "t80", "steps", "seed", "spec_hash")}
+    prev.setdefault("skills", {})[op] = {k: manifest.get(k) for k in ("final_success", "t80", "steps", "seed", "spec_hash", "measured")
+                                       if k != "measured" or k in manifest}
     prev.update({"spec": portable_path(spec, out), "seed": seed})
     text = json.dumps(prev, indent=1).encode()
     atomic_write(top, lambda f: f.write(text))

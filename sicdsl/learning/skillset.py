@@ -93,18 +93,21 @@ def parse_overrides(items: list[str], base) -> object:
     return apply_config(base, changes, "the command line")
 
 
-def apply_config(base, changes: dict, where: str):
+def apply_config(base, changes: dict, where: str, elsewhere: frozenset[str] = frozenset()):
+    """`base` with `changes` (values as strings or numbers) applied; keys in `elsewhere` belong to another
+    config and are skipped, any other unknown key is an error naming it."""
     import ast
 
     fields = {f.name: f for f in dataclasses.fields(base)}
     out = {}
     for k, v in changes.items():
-        if k == "episode_steps":
-            continue  # read by the env, not the trainer
+        if k == "episode_steps" or (k in elsewhere and k not in fields):
+            continue  # episode_steps is read by the env; `elsewhere` by the other config
         if k not in fields:
             from sicdsl.diagnostics import did_you_mean
 
-            raise SkillSetError(f"unknown training config field `{k}` in {where}{did_you_mean(k, fields)}")
+            known = set(fields) | set(elsewhere)
+            raise SkillSetError(f"unknown training config field `{k}` in {where}{did_you_mean(k, known)}")
         cur = getattr(base, k)
         try:
             if isinstance(v, str):
@@ -124,21 +127,38 @@ def apply_config(base, changes: dict, where: str):
     return dataclasses.replace(base, **out)
 
 
-def spec_config(checked: CheckedSpec, op_name: str, base):
-    """The operator's `config { ... }` block applied to `base`."""
+def _config_block(checked: CheckedSpec, op_name: str) -> dict:
     from sicdsl.language import groundings
+
     op = checked.domain.operators[op_name]
-    changes = {p.name: (p.value if isinstance(p.value, str) else groundings.const_value(p.value)) for p in op.config}
-    return apply_config(base, changes, f"operator `{op_name}`'s config")
+    return {p.name: (p.value if isinstance(p.value, str) else groundings.const_value(p.value)) for p in op.config}
+
+
+def spec_config(checked: CheckedSpec, op_name: str, base):
+    """The operator's `config { ... }` block applied to trainer config `base` (the recipe's per-skill fields,
+    `sicdsl/learning/schedule.py`, are left to `spec_recipe_config`)."""
+    from sicdsl.learning.schedule import PER_SKILL
+
+    return apply_config(base, _config_block(checked, op_name), f"operator `{op_name}`'s config", frozenset(PER_SKILL))
+
+
+def spec_recipe_config(checked: CheckedSpec, op_name: str, base):
+    """The recipe settings of one operator's skill: `base` with the per-skill fields its `config { }` sets."""
+    from sicdsl.learning.schedule import PER_SKILL
+
+    block = _config_block(checked, op_name)
+    return apply_config(base, {k: v for k, v in block.items() if k in PER_SKILL}, f"operator `{op_name}`'s config")
 
 
 def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, seed: int, out: Path, overrides: list[str],
                 resume: bool, progress: bool = True, handoff: Path | None = None, handoff_fraction: float = 0.5,
-                overwrite: bool = False) -> dict:
+                overwrite: bool = False, leg: str | None = None) -> dict:
     """Train (or resume) one operator's skill into OUT/<operator>/ and write its manifest.
 
     With `handoff` (a pool from `sicdsl handoff`), `handoff_fraction` of the episodes start from the states
-    where chained skills invoked this operator; the pool's hash and size go into the manifest.
+    where chained skills invoked this operator; the pool's hash and size go into the manifest. `leg` names a
+    stage of the staged recipe (`round 1`): successive calls of one leg, with the same command and pool, are
+    one entry of the manifest's history.
     """
     from sicdsl.learning.ddpg_her import DDPGHERConfig, Trainer
     from sicdsl.runtime.env import make_env
@@ -161,7 +181,7 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
                         "tasks": sorted({h.task for h in pool})}
 
     unfilled = unfilled_context_slots(checked, op_name, starts)
-    if unfilled:
+    if unfilled and not resume:  # said once, when the run starts
         print(f"warning: {op_name}: context slot(s) {', '.join(unfilled)} are empty in every training start; the skill "
               "learns nothing about them (they read 0 to it wherever a task fills them)", file=sys.stderr)
 
@@ -194,10 +214,16 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
     history, ported = [], []
     old = read_manifest(prev) if resume else None
     if old is not None:
-        history = old.get("history", []) + [{k: old.get(k) for k in ("command", "steps", "t80", "final_success", "handoff")}]
+        history = old.get("history", [])
+        same_leg = old.get("command") == manifest["command"] and old.get("handoff") == handoff_info
+        if not (same_leg and leg is not None and old.get("leg") == leg):  # a leg that continues adds no entry
+            history = history + [{k: old.get(k) for k in ("command", "steps", "t80", "final_success", "handoff", "leg")
+                                  if k != "leg" or old.get(k) is not None}]
         ported = old.get("ported", [])
     if handoff_info is not None:
         manifest["handoff"] = handoff_info
+    if leg is not None:
+        manifest["leg"] = leg
     if history:
         manifest["history"] = history  # the earlier legs of a resumed run, oldest first
     if ported:

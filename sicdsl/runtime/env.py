@@ -113,7 +113,12 @@ class SicEnv(gym.Env):
         super().reset(seed=seed)
         if seed is not None:
             self.task.reseed(seed)
-        self.task.initialize_episode(self.task.physics)
+        if options and "handoff" in options:  # a chosen hand-off state of the skill's pool, not a random start
+            if not isinstance(self.task, SkillTask):
+                raise InvalidArgumentError("reset(options={'handoff': i}) is for a skill's env, not a task's")
+            self.task.initialize_from_handoff(int(options["handoff"]))
+        else:
+            self.task.initialize_episode(self.task.physics)
         self._t = 0
         obs, _, info = self._observe()
         return obs, info

@@ -1,0 +1,55 @@
+"""The staged recipe's settings: how long a skill trains, when it stops, and where its starts come from.
+
+`sicdsl train SPEC` (without `--steps`) trains every operator's skill in rounds (`sicdsl/chaining/recipe.py`);
+this dataclass is the one place its defaults live. An operator's `config { }` block in the spec may set the
+per-skill fields (`target`, `budget`, `round_steps`, `check_every`, `stall_steps`, `handoff_fraction`) beside
+the trainer's (`DDPGHERConfig`); the command line sets them for every skill (`--target`, `--budget`, ...).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, fields
+
+
+@dataclass
+class RecipeConfig:
+    """Settings of the staged recipe (defaults chosen so that the blocks specs' sets train on one core)."""
+
+    target: float = 0.95
+    """Success a skill must reach, both from fresh L⁻¹ samples and from held-back hand-off states."""
+    budget: int = 800_000
+    """Most env steps one skill trains in all rounds together; a skill that misses the target within it is
+    shipped with its measured success, named in the summary, and the command exits non-zero."""
+    round_steps: int = 300_000
+    """Most env steps a skill trains within one round before the hand-offs are recorded again."""
+    check_every: int = 10_000
+    """Env steps between two success checks of a training skill (a check that is clearly under the target
+    stops after 20 episodes)."""
+    stall_steps: int = 60_000
+    """A skill whose checked success has not risen by `stall_gain` within this many env steps of a round ends
+    the round early: its starts teach it nothing yet, and the next round's hand-off states may."""
+    stall_gain: float = 0.05
+    """The rise in checked success that counts as progress for `stall_steps`."""
+    handoff_fraction: float = 0.5
+    """Fraction of a skill's episodes that start from the round's hand-off states (the rest from L⁻¹)."""
+    handoff_episodes: int = 100
+    """Chained closed-loop episodes per training task that record a round's hand-off states for training."""
+    heldback_episodes: int = 50
+    """Further chained episodes per training task whose hand-off states are held back, for measuring only."""
+    max_heldback_episodes: int = 200
+    """Most held-back episodes per training task: an operator with fewer held-back states than its measurement
+    needs gets more episodes recorded, up to this many."""
+    half_width: float = 0.05
+    """Precision of every success measurement: episodes run until the Wilson 95 % interval is at most ± this."""
+    max_rounds: int = 4
+    """Most rounds (round 0 from L⁻¹ samples, then rounds with hand-off states)."""
+    max_measure_episodes: int = 600
+    """Most episodes of one measurement (enough for ±5 points at any success rate)."""
+
+
+PER_SKILL = ("target", "budget", "round_steps", "check_every", "stall_steps", "stall_gain", "handoff_fraction")
+"""The fields an operator's `config { }` block may set for its own skill."""
+
+RECIPE_FIELDS = frozenset(f.name for f in fields(RecipeConfig))
+
+__all__ = ["RecipeConfig", "PER_SKILL", "RECIPE_FIELDS"]

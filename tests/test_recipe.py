@@ -1,0 +1,174 @@
+"""The staged recipe of `sicdsl train SPEC` on a tiny budget: rounds are entered, hand-offs recorded, a skill at
+its target stops while the others train on, a missed target exits 1 with the skills kept, and a run killed
+(-9) mid-round resumes to exactly the result of one never interrupted. (Each trains for real, so these run
+through the console script only; tests/test_train_cli.py covers both entry points.)"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import time
+from pathlib import Path
+
+import pytest
+
+from cli_runner import absolute_paths, command, one_error_line, sicdsl
+from sicdsl.learning.measure import Measurement, episodes_needed, measure, wilson
+
+ROOT = Path(__file__).resolve().parents[1]
+TINY = ("--budget", "400", "--rounds", "2", "--no-progress",
+        "--recipe", "round_steps=200", "check_every=200", "stall_steps=100000", "handoff_episodes=2",
+        "heldback_episodes=2", "max_heldback_episodes=4", "half_width=0.3", "max_measure_episodes=20",
+        "--config", "eval_episodes=2", "hidden_sizes=16,16")
+
+
+def _spec(tmp_path: Path, reach_config: str = "") -> Path:
+    """blocks.sic, with a `config { }` block on Reach."""
+    text = (ROOT / "specs" / "blocks.sic").read_text()
+    head = "operator Reach(g: gripper, o: cube) {"
+    assert head in text
+    spec = tmp_path / "blocks.sic"
+    spec.write_text(text.replace(head, f"{head}\n  config {{ {reach_config} }}") if reach_config else text)
+    return spec
+
+
+def _state(run: Path) -> dict:
+    return json.loads((run / "recipe.json").read_text())
+
+
+# ---- the measurement ------------------------------------------------------------------------------------------
+def test_wilson_interval_matches_hand_computed_values():
+    lo, hi = wilson(0, 20)
+    assert lo == 0.0 and hi == pytest.approx(0.1611, abs=1e-4)
+    lo, hi = wilson(19, 20)
+    assert (lo, hi) == (pytest.approx(0.7639, abs=1e-4), pytest.approx(0.9911, abs=1e-4))
+    assert wilson(0, 0) == (0.0, 1.0)
+
+
+def test_episodes_needed_gives_the_first_size_within_the_half_width():
+    for p in (0.5, 0.8, 0.95, 1.0):
+        n = episodes_needed(p, 0.05)
+        lo, hi = wilson(round(p * n), n)
+        assert (hi - lo) / 2 <= 0.05
+        lo, hi = wilson(round(p * (n - 1)), n - 1)
+        assert (hi - lo) / 2 > 0.05 or n > 64  # past 64 the search steps by 5 %
+    assert episodes_needed(0.5, 0.05) > episodes_needed(0.95, 0.05) > episodes_needed(1.0, 0.05)
+
+
+def test_measure_stops_when_precise_when_hopeless_or_when_the_starts_run_out():
+    always = measure(lambda kw: True, ({"seed": i} for i in range(10_000)), "samples", half_width=0.05)
+    assert always.stopped == "precise" and always.rate == 1.0 and always.half_width <= 0.05
+    assert always.episodes == episodes_needed(1.0, 0.05) or always.episodes == 20
+    never = measure(lambda kw: False, ({"seed": i} for i in range(10_000)), "samples", 0.05, target=0.95, give_up=True)
+    assert never.stopped == "below" and never.episodes == 20
+    few = measure(lambda kw: kw["seed"] % 2 == 0, ({"seed": i} for i in range(7)), "handoffs", 0.05)
+    assert few.stopped == "exhausted" and (few.successes, few.episodes) == (4, 7)
+    assert Measurement.from_json(few.to_json()) == few
+
+
+# ---- the command ----------------------------------------------------------------------------------------------
+def test_a_skill_at_its_target_stops_while_the_others_enter_the_next_round(tmp_path):
+    spec = _spec(tmp_path, "target = 0")  # Reach's own target: met by any skill at its first check
+    r = sicdsl("train", str(spec), "--retrain", *TINY, cwd=tmp_path)
+    err = one_error_line(r)  # LiftUp and StackOn cannot reach 95% in 400 steps
+    assert "missed the target" in err and "LiftUp (seed 0)" in err and "StackOn (seed 0)" in err and "Reach" not in err
+    run = tmp_path / "runs" / "blocks" / "seed0"
+    state = _state(run)
+    reach, lift = state["skills"]["Reach"], state["skills"]["LiftUp"]
+    assert [(e["round"], e["stopped"]) for e in reach["rounds"]] == [(0, "target")]
+    assert reach["status"] == "met" and reach["steps"] == 200
+    assert [(e["round"], e["stopped"]) for e in lift["rounds"]] == [(0, "round steps"), (1, "budget")]
+    assert lift["status"] == "missed" and lift["steps"] == 400
+    for k in (1, 2):  # each round ends with hand-offs recorded by chaining the skills as they stood
+        assert (run / "pools" / f"round{k}.npz").is_file() and (run / "pools" / f"round{k}_heldback.npz").is_file()
+    from compilers.dmc.handoff import load_pool
+
+    header, states = load_pool(run / "pools" / "round1.npz")
+    assert header["info"]["round"] == 1 and any(h.operator == "Reach" for h in states)
+    # the summary table names every skill and its verdict
+    rows = {ln.split()[1]: ln for ln in r.stdout.splitlines() if ln.startswith("0 ")}
+    assert "at target" in rows["Reach"] and "MISSED 95%" in rows["LiftUp"]
+    for op in ("Reach", "LiftUp", "StackOn"):
+        manifest = json.loads((run / op / "manifest.json").read_text())
+        assert manifest["measured"]["status"] == state["skills"][op]["status"]
+        assert manifest["measured"]["samples"]["episodes"] >= 20
+        assert absolute_paths(manifest) == [], op
+    assert absolute_paths(state) == []
+    # the second round continues LiftUp's run: its manifest keeps one history entry per round, not per chunk
+    assert [h.get("leg") for h in json.loads((run / "LiftUp" / "manifest.json").read_text())["history"]] == ["round 0"]
+
+
+def test_a_staged_run_is_refused_without_resume_and_finishes_with_it(tmp_path):
+    spec = _spec(tmp_path, "target = 0")
+    args = ("train", str(spec), "--retrain", "--skills", "Reach", *TINY)
+    assert sicdsl(*args, cwd=tmp_path).returncode == 0
+    run = tmp_path / "runs" / "blocks" / "seed0"
+    before = (run / "recipe.json").read_bytes()
+    assert "--resume" in one_error_line(sicdsl(*args, cwd=tmp_path))
+    r = sicdsl(*args, "--resume", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert (run / "recipe.json").read_bytes() == before  # decided already: nothing measured or trained again
+
+
+def test_recipe_flags_and_bad_targets_are_one_line(tmp_path):
+    spec = str(ROOT / "specs" / "blocks.sic")
+    assert "--target is a setting of the staged recipe" in one_error_line(
+        sicdsl("train", spec, "--steps", "100", "--target", "90%", cwd=tmp_path))
+    assert "--target expects a success rate" in one_error_line(sicdsl("train", spec, "--target", "most", cwd=tmp_path))
+    assert "between 0% and 100%" in one_error_line(sicdsl("train", spec, "--target", "120%", cwd=tmp_path))
+    assert "unknown training config field `rounds_steps`" in one_error_line(
+        sicdsl("train", spec, "--recipe", "rounds_steps=5", cwd=tmp_path))
+    assert not (tmp_path / "runs").exists()
+
+
+def _weights(run: Path) -> dict:
+    from sicdsl.learning.ddpg_her import Policy
+
+    return {op: Policy.load(run / op / "policy.pt").actor.state_dict() for op in ("Reach", "LiftUp", "StackOn")
+            if (run / op / "policy.pt").exists()}
+
+
+def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(tmp_path):
+    import torch
+
+    spec = _spec(tmp_path)
+    args = [*command(), "train", str(spec), "--retrain", *TINY]
+    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+    (tmp_path / "a").mkdir()
+    (tmp_path / "b").mkdir()
+    whole = subprocess.run(args, cwd=tmp_path / "a", capture_output=True, text=True, env=env, timeout=600)
+    assert whole.returncode == 1, whole.stderr
+    run_a, run_b = (tmp_path / p / "runs" / "blocks" / "seed0" for p in ("a", "b"))
+    proc = subprocess.Popen(args, cwd=tmp_path / "b", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
+    deadline = time.time() + 300
+    try:
+        while time.time() < deadline and proc.poll() is None:  # kill it once round 1 has begun training
+            try:
+                state = _state(run_b)
+            except (OSError, json.JSONDecodeError):
+                state = {}
+            if any(e["round"] == 1 for s in state.get("skills", {}).values() for e in s["rounds"]):
+                os.kill(proc.pid, signal.SIGKILL)
+                break
+            time.sleep(0.02)
+    finally:
+        proc.wait(timeout=60)
+    assert proc.returncode == -signal.SIGKILL, "the run ended before round 1 began"
+    resumed = subprocess.run(args + ["--resume"], cwd=tmp_path / "b", capture_output=True, text=True, env=env,
+                             timeout=600)
+    assert resumed.returncode == 1, resumed.stderr
+    sa, sb = _state(run_a), _state(run_b)
+    assert sa["skills"] == sb["skills"] and sa["measurements"] == sb["measurements"] and sa["chains"] == sb["chains"]
+    wa, wb = _weights(run_a), _weights(run_b)
+    assert wa.keys() == wb.keys()
+    for op in wa:
+        for name, value in wa[op].items():
+            torch.testing.assert_close(wb[op][name], value, rtol=0, atol=0, msg=f"{op}.{name}")
+    from compilers.dmc.handoff import load_pool
+
+    for k in (1, 2):
+        for name in (f"round{k}.npz", f"round{k}_heldback.npz"):
+            (ha, pa), (hb, pb) = (load_pool(r / "pools" / name) for r in (run_a, run_b))
+            assert ha == hb and len(pa) == len(pb) and all((x.state == y.state).all() for x, y in zip(pa, pb))

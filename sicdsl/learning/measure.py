@@ -2,7 +2,7 @@
 interval is narrow enough.
 
 A skill is measured on two kinds of starts: fresh L⁻¹ samples of its initial set (episode seeds reserved for
-measuring, never drawn in training), and hand-off states held back from training (each state run once: the
+measuring), and hand-off states held back from training (each state run once: the
 simulation and the deterministic policy repeat an episode exactly, so running a state twice adds no
 information). Episodes run one at a time until the Wilson interval's half-width is at most `half_width`, or
 (with `target` and `give_up`) until its upper bound lies below the target, or the starts run out.
@@ -14,32 +14,30 @@ the episodes run.
 
 from __future__ import annotations
 
-import math
 from dataclasses import asdict, dataclass
 from typing import Any, Callable, Iterable
 
-Z95 = 1.959963984540054
 MEASURE_FIRST_SEED = 900_000
-"""L⁻¹ episodes for measuring use seeds from here on: away from training's (seed * 1000 + ...) and from the
-evaluation's (0..) and hand-off recording's (100000..) episode seeds."""
+"""L⁻¹ episodes for measuring use seeds from here on: away from the evaluation's (0..) and hand-off recording's
+(100000..) episode seeds; training resets with 32-bit hashes, which meet this range about once in four million
+episodes."""
 
 
-def wilson(successes: int, n: int, z: float = Z95) -> tuple[float, float]:
-    """The Wilson score interval (low, high) of `successes` out of `n`; (0, 1) for n = 0."""
+def wilson(successes: int, n: int) -> tuple[float, float]:
+    """The Wilson score interval (low, high) of `successes` out of `n` at 95 % (scipy's); (0, 1) for n = 0."""
     if n <= 0:
         return 0.0, 1.0
-    p = successes / n
-    denom = 1 + z * z / n
-    centre = (p + z * z / (2 * n)) / denom
-    half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / denom
-    return max(0.0, centre - half), min(1.0, centre + half)
+    from scipy.stats import binomtest
+
+    ci = binomtest(int(successes), int(n)).proportion_ci(confidence_level=0.95, method="wilson")
+    return max(0.0, float(ci.low)), min(1.0, float(ci.high))
 
 
-def episodes_needed(p: float, half_width: float, z: float = Z95) -> int:
+def episodes_needed(p: float, half_width: float) -> int:
     """The fewest episodes whose Wilson interval at success rate `p` is at most ±`half_width`."""
     n = 1
     while True:
-        lo, hi = wilson(round(p * n), n, z)
+        lo, hi = wilson(round(p * n), n)
         if (hi - lo) / 2 <= half_width:
             return n
         n = n + 1 if n < 64 else int(n * 1.05) + 1
@@ -159,5 +157,5 @@ def measure_skill(checked, op_name: str, policy, handoff: list | None = None, ha
 
 
 __all__ = ["wilson", "episodes_needed", "Measurement", "measure", "measure_skill", "run_episode", "sample_starts",
-           "handoff_starts", "MEASURE_FIRST_SEED", "Z95"]
+           "handoff_starts", "MEASURE_FIRST_SEED"]
 

@@ -3,7 +3,8 @@
 A skill is the goal-conditioned MDP of one operator. Its content is, each written as the canonical spec text
 `sicdsl fmt` prints (so that a difference reads like the spec):
 
-- `operator`: the operator without its side effects (they are the planner's, not the skill's);
+- `operator`: the operator without its side effects (they are the planner's, not the skill's) and without the
+  training settings of its `config { }` (how a skill is trained is not what it is; `episode_steps` stays);
 - `predicates`: the predicates its preconditions, effects, context slots and starts use, without `ask` (what a
   chain asks for, not what training draws from);
 - `types`: the types of every object in the scenes it runs in;
@@ -69,7 +70,9 @@ def skill_content(checked: CheckedSpec, op_name: str, starts: list[SkillStart] |
     op = domain.operators[op_name]
     starts = starts if starts is not None else skill_starts(checked, op_name)
     tasks = sorted({st.task for st in starts})
-    op_text = _text(op.model_copy(update={"side": []}))
+    # side effects are the planner's; of the config only the episode length defines the MDP (the trainer's and
+    # the recipe's settings say how a skill is trained, not what it is)
+    op_text = _text(op.model_copy(update={"side": [], "config": [p for p in op.config if p.name == "episode_steps"]}))
     used = {lit[0] for st in starts for lit in st.literals} | {lit.atom.pred for lit in op.eff}
     used |= {slot.pred for slot in op.context if slot.pred}
     used |= {name for name in domain.predicates if re.search(rf"\b{re.escape(name)}\(", op_text)}

@@ -199,7 +199,7 @@ class Prop(Node):
     """`name = value`: a physical property, a setting or a config field."""
 
     name: str
-    value: Union[Expr, str]
+    value: Union[Expr, "Box", str]  # a region only for the gripper's `workspace`
 
 
 class TypeDef(Node):

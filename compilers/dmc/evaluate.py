@@ -35,8 +35,10 @@ def evaluate(e, sub: dict[str, str], s: Snapshot, idx: SceneIndex):
                 return s.angvel[ent]
             if e.attr == "opening":
                 return float(s.fingers.sum())
-            if e.attr == "half_size":
+            if e.attr in ("half_size", "half_height"):  # the vertical half extent
                 return float(idx.half[ent])
+            if e.attr == "radius":
+                return float(idx.radius[ent])
             if e.attr == "mass":
                 return float(next(b.mass for b in idx.bodies if b.name == name))
             if e.attr in ("up", "tilt"):
@@ -52,6 +54,11 @@ def evaluate(e, sub: dict[str, str], s: Snapshot, idx: SceneIndex):
             pa = _parts(a, idx, None)
             pb = _parts(b, idx, pa)
             return bool(s.contacts[np.ix_(pa, pb)].any()) if pa and pb else False
+        if f == "inside":  # a point within the interior of a fixture of the named type (a tray)
+            p = evaluate(e.args[0], sub, s, idx)
+            p = s.point(idx.entity[p[1]], "pos") if isinstance(p, tuple) else np.asarray(p)
+            kind = e.args[1].id if isinstance(e.args[1], ir.Name) else ""
+            return any(bool(np.all(p >= lo) and np.all(p <= hi)) for lo, hi in idx.interiors.get(kind, []))
         args = [evaluate(x, sub, s, idx) for x in e.args]
         args = [s.point(idx.entity[a[1]], "pos") if isinstance(a, tuple) else a for a in args]
         if f == "distance":

@@ -81,6 +81,10 @@ class Labeller:
                         self.constraint_of[key] = ("scalar", len(scalars))
                         scalars.append((c.expr, sub))
                         ranges["scalar"].append(c.range)
+                    elif isinstance(c, groundings.Inside):  # interpreted: 1 inside the fixture's interior, else 0
+                        self.constraint_of[key] = ("scalar", len(scalars))
+                        scalars.append((c.expr, sub))
+                        ranges["scalar"].append(groundings.Interval(lo=0.5))
                     else:
                         self.constraint_of[key] = ("contact", len(contacts))
                         contacts.append(contact_mask(idx, c))

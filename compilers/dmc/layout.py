@@ -73,6 +73,10 @@ def slice_shape(text: str, c: groundings.Constraint, tol_o: float | None, frame_
         if r.hi == groundings.INF:
             return "rel_shell", 3, tol_o or 0.05
         raise EncodingError(f"effect `{text}`: a distance band ({r}) has no default goal encoding")
+    if isinstance(c, groundings.Inside):
+        raise EncodingError(f"effect `{text}` has no goal encoding: `inside` is a region, not a point a skill can be asked "
+                            "for; make the skill's effect a goal position in the tray (`in_goal(o)` with a layout there) "
+                            "and `inside` a side effect")
     if isinstance(c, (groundings.Height, groundings.Scalar)):
         return ("height" if isinstance(c, groundings.Height) else "scalar"), 1, tol_o or groundings.DEFAULT_TOL[
             "height" if isinstance(c, groundings.Height) else "scalar"]

@@ -26,11 +26,11 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from compilers.dmc.labelling import Labeller, fluent_str
-from compilers.dmc.scene import FINGER_RANGE, MAX_DISPLACEMENT, N_SUBSTEPS, WORKSPACE_HI, WORKSPACE_LO
+from compilers.dmc.scene import FINGER_RANGE, MAX_DISPLACEMENT, N_SUBSTEPS, body_specs, fixture_position
 from compilers.dmc.state import SceneIndex, snapshot
 from sicdsl import ir
 from sicdsl.errors import SicError
-from sicdsl.language import groundings
+from sicdsl.language import bodies, groundings
 from sicdsl.language.formulas import GroundLiteral, literal_str
 
 
@@ -90,13 +90,26 @@ class SceneSampler:
         self.settle_steps = settle_steps
         self.settle_tolerance = settle_tolerance
         self.attempts = attempts
-        self.half = {b.name: b.half_size for b in idx.bodies}
-        # the radius a body's footprint keeps from others: its half size, or its half diagonal once turned
-        self.footprint = dict(self.half)
+        self.half = {b.name: b.half_size for b in idx.bodies}  # vertical half extents: a resting centre's height
+        self.radius = {b.name: b.radius for b in idx.bodies}  # horizontal reach from the centre
+        self.shape = {b.name: b.shape for b in idx.bodies}
+        # the radius a body's footprint keeps from others: its half size, or a box's half diagonal once turned
+        self.footprint = dict(self.radius)
         for s in task.init:
             if not isinstance(s, ir.PlaceFree) and s.yaw is not None:
                 for n in s.objects:
-                    self.footprint[n] = self.half[n] * np.sqrt(2.0)
+                    if self.shape.get(n) == "box":
+                        self.footprint[n] = self.half[n] * np.sqrt(2.0)
+        gs = bodies.gripper(domain)
+        self.workspace = (np.array(gs.workspace_lo), np.array(gs.workspace_hi))
+        # fixtures stand where the task put them; bodies are not drawn into their footprint (x, y, half x, half y)
+        self.fixtures = []
+        self.fixture_top: dict[str, np.ndarray] = {}  # fixture -> the centre of its top face (a shelf's)
+        for b in body_specs(domain, task, fixed=True):
+            x, y, z = fixture_position(task, b.name, b.half_size)
+            ext = b.geometry.half_extents if b.geometry and b.geometry.half_extents else (b.radius, b.radius, 0.0)
+            self.fixtures.append((x, y, ext[0], ext[1]))
+            self.fixture_top[b.name] = np.array([x, y, z + b.half_size])
         self.layout_order = [s.obj for s in task.layout if not isinstance(s, ir.LayoutSeparation)]
         self.stats = Counter()  # realise(): attempts and accepted states, for the sampler benchmark
 
@@ -120,7 +133,7 @@ class SceneSampler:
                             p = np.array([xy[0], xy[1], self.half[n]])
                             near = [m for m, q in pos.items()
                                     if np.linalg.norm(q[:2] - p[:2]) < max(sep, self.footprint[n] + self.footprint[m])]
-                            if not near:
+                            if not near and not self._on_fixture(p, n):
                                 pos[n] = p
                                 break
                         else:
@@ -130,6 +143,8 @@ class SceneSampler:
                             quats[n] = _yaw_quat(rng, s.yaw)
                 elif isinstance(s, ir.PlaceAt):
                     n = s.objects[0]
+                    if n not in self.half:
+                        continue  # a fixture: built into the scene where it stands
                     p = np.array([_number(s.pos.items[0]), _number(s.pos.items[1]), self.half[n]])
                     clash = [m for m, q in pos.items()
                              if np.linalg.norm(q[:2] - p[:2]) < self.footprint[n] + self.footprint[m]]
@@ -144,8 +159,12 @@ class SceneSampler:
                     off = _box_sample(rng, s.offset) if s.offset is not None else np.zeros(2)
                     if base in quats:
                         off = _rotate_xy(quats[base], off)
-                    b = pos[base]
-                    pos[n] = np.array([b[0] + off[0], b[1] + off[1], b[2] + self.half[base] + self.half[n]])
+                    if base in self.fixture_top:  # on a fixture's top face (a shelf)
+                        b = self.fixture_top[base]
+                        pos[n] = np.array([b[0] + off[0], b[1] + off[1], b[2] + self.half[n]])
+                    else:
+                        b = pos[base]
+                        pos[n] = np.array([b[0] + off[0], b[1] + off[1], b[2] + self.half[base] + self.half[n]])
                     support[n] = base
                     if s.yaw is not None:
                         quats[n] = _yaw_quat(rng, s.yaw)
@@ -164,6 +183,11 @@ class SceneSampler:
             return Placement(positions=pos, grip=grip, goals=goals, quats=quats, support=support)
         raise SamplerError(f"task `{t.name}`: could not sample its initial scene in {tries} tries; last failure: {last}")
 
+    def _on_fixture(self, p: np.ndarray, n: str) -> bool:
+        """Would body `n` centred at `p` overlap a fixture's footprint?"""
+        r = self.footprint[n]
+        return any(abs(p[0] - x) < hx + r and abs(p[1] - y) < hy + r for x, y, hx, hy in self.fixtures)
+
     def _layout(self, rng, pos) -> dict[str, np.ndarray] | str:
         goals: dict[str, np.ndarray] = {}
         sep = next((_number(s.value) for s in self.task.layout if isinstance(s, ir.LayoutSeparation)), 0.0)
@@ -176,7 +200,7 @@ class SceneSampler:
                     # kept clear of every start, its own too (a task does not begin solved), and of the goals
                     # drawn before it (two towers' bases must not overlap, nor stand too close to let go of a cube)
                     clash = [m for m, q in itertools.chain(pos.items(), placed.items())
-                             if np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m])]
+                             if np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.radius[m])]
                     if not clash:
                         goals[s.obj] = placed[s.obj] = g
                         break
@@ -186,7 +210,7 @@ class SceneSampler:
             elif isinstance(s, ir.LayoutOffset):
                 g = goals[s.base] + np.array([_number(x) for x in s.offset.items])
                 if abs(g[2] - self.half[s.obj]) < 1e-6:  # on the table: keep it clear of other bodies' start
-                    if any(np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.half[m]) for m, q in pos.items()):
+                    if any(np.linalg.norm(q[:2] - g[:2]) < max(sep, 2 * self.radius[m]) for m, q in pos.items()):
                         return f"the goal of `{s.obj}` lands on another body's start"
                 goals[s.obj] = g
         return goals
@@ -198,7 +222,7 @@ class SceneSampler:
         clear = _number(s.clearance) if s.clearance is not None else 0.0
         for _k in range(200):
             g = _box_sample(rng, s.box)
-            g = np.clip(g, WORKSPACE_LO, WORKSPACE_HI)
+            g = np.clip(g, *self.workspace)
             if all(np.linalg.norm(g - q) >= clear for q in pos.values()):
                 return g
         return f"the gripper could not be kept {clear * 100:g} cm from every body"
@@ -338,7 +362,7 @@ class SceneSampler:
             if o in placed:
                 continue
             for _k in range(50):
-                if all(np.linalg.norm(p[:2] - pl.positions[m][:2]) >= 2.5 * self.half[o] for m in placed):
+                if all(np.linalg.norm(p[:2] - pl.positions[m][:2]) >= 2.5 * self.radius[o] for m in placed):
                     break
                 p = np.array([rng.uniform(-0.15, 0.15), rng.uniform(-0.15, 0.15), self.half[o]])
             else:
@@ -359,7 +383,7 @@ class SceneSampler:
                 return False
             pl.positions[grasp] = p
             pl.grip = p.copy()
-            pl.fingers = max(h - 0.001, 0.0)
+            pl.fingers = max(self.radius[grasp] - 0.001, 0.0)  # the pads close on its sides
             pl.grasped = grasp
         elif near:
             o, r = next(iter(near.items()))
@@ -367,7 +391,7 @@ class SceneSampler:
                 off = np.array([rng.uniform(-1, 1) * 0.6 * r, rng.uniform(-1, 1) * 0.25 * r, rng.uniform(0.05, 0.6) * r])
                 if np.linalg.norm(off) <= 0.7 * r:
                     break
-            pl.grip = np.clip(pl.positions[o] + off, WORKSPACE_LO, WORKSPACE_HI)
+            pl.grip = np.clip(pl.positions[o] + off, *self.workspace)
             pl.fingers = FINGER_RANGE
         else:
             # keep the init sampler's clearance from the bodies as they are now

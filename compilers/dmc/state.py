@@ -17,7 +17,7 @@ import mujoco
 import numpy as np
 
 from compilers.dmc.layout import GRIPPER_OBS, OBJECT_OBS  # re-exported: the observation's layout
-from compilers.dmc.scene import FINGER_RANGE, body_specs, gripper_name
+from compilers.dmc.scene import FINGER_RANGE, body_specs, fixture_position, gripper_name
 from sicdsl import ir
 
 POINT_ATTRS = ("pos", "goal", "bottom", "top")
@@ -35,7 +35,12 @@ class SceneIndex:
         self.names = [self.grip] + [b.name for b in self.bodies]
         self.entity = {n: i for i, n in enumerate(self.names)}
         self.types = {o.name: o.type for o in task.objects}
-        self.half = np.array([0.0] + [b.half_size for b in self.bodies])
+        self.half = np.array([0.0] + [b.half_size for b in self.bodies])  # vertical half extents
+        self.radius = np.array([0.0] + [b.radius for b in self.bodies])   # horizontal reach of each footprint
+        # how each entity's rotation is observed (its shape); a scene of cubes alone needs none of it
+        self.shapes: tuple[str, ...] = () if all(b.shape == "box" for b in self.bodies) else \
+            ("gripper",) + tuple(b.shape for b in self.bodies)
+        self.fixtures = body_specs(domain, task, fixed=True)  # static bodies: contact parts, never entities
         self.body_ids = np.array([m.name2id(b.name, "body") for b in self.bodies], dtype=int)
         self.pinch_site = m.name2id(f"{self.grip}_pinch", "site")
         self.goal_sites = np.array([m.name2id(f"goal_{b.name}", "site") for b in self.bodies], dtype=int)
@@ -49,7 +54,8 @@ class SceneIndex:
         self.free_qpos = np.array([jadr(b.name) for b in self.bodies], dtype=int)
         self.free_qvel = np.array([vadr(b.name) for b in self.bodies], dtype=int)
         # contact parts
-        self.parts = ["table"] + [b.name for b in self.bodies] + [f"{g}.{p}" for p in GRIPPER_PARTS]
+        self.parts = ["table"] + [b.name for b in self.bodies] + [f"{g}.{p}" for p in GRIPPER_PARTS] + \
+            [f.name for f in self.fixtures]
         self.part = {p: i for i, p in enumerate(self.parts)}
         geom2part = np.full(m.ngeom, -1, dtype=int)
         geom2part[m.name2id("table", "geom")] = 0
@@ -57,6 +63,19 @@ class SceneIndex:
             geom2part[m.name2id(b.name, "geom")] = self.part[b.name]
         for p in GRIPPER_PARTS:
             geom2part[m.name2id(f"{g}_{p}", "geom")] = self.part[f"{g}.{p}"]
+        for f in self.fixtures:  # every geom of a fixture (a tray's floor and walls) is the fixture
+            geom2part[m.body_geomadr[m.name2id(f.name, "body")] + np.arange(m.body_geomnum[m.name2id(f.name, "body")])] = \
+                self.part[f.name]
+        self.fixture_types = {f.type for f in self.fixtures}
+        # each tray fixture's interior in world coordinates, by type: (lo corner, hi corner), for `inside(o, T)`
+        self.interiors: dict[str, list[tuple[np.ndarray, np.ndarray]]] = {}
+        for f in self.fixtures:
+            inner = f.geometry.interior() if f.geometry is not None else None
+            if inner is not None:
+                c = np.array(fixture_position(task, f.name, f.half_size))
+                (hx, hy), (z0, z1) = inner
+                self.interiors.setdefault(f.type, []).append((c + (-hx, -hy, z0), c + (hx, hy, z1)))
+        self.n_object_parts = 1 + len(self.bodies) + len(GRIPPER_PARTS)
         self.n_parts = len(self.parts)
         geom2part[geom2part < 0] = self.n_parts
         self.geom2part = geom2part
@@ -73,14 +92,17 @@ class SceneIndex:
         self.ctrl_fingers = np.array([self.actuators["left_finger"], self.actuators["right_finger"]])
 
     def parts_of(self, var: str, part: str | None) -> list[int]:
-        """Contact parts of an object (all of the gripper's parts for the gripper itself)."""
+        """Contact parts of an object (all of the gripper's parts for the gripper itself; for a fixture type's
+        name, as in `contact(o, wall)`, every fixture of that type)."""
+        if var not in self.part and var != self.grip:  # a fixture type (the checker allows no other name): none, if the
+            return [self.part[f.name] for f in self.fixtures if f.type == var]  # task has no fixture of it
         if var == self.grip:
             return [self.part[f"{var}.{part}"]] if part else [self.part[f"{var}.{p}"] for p in GRIPPER_PARTS]
         return [self.part[var]]
 
     def object_parts(self) -> set[int]:
-        """Parts that count as `any` object (everything but the table)."""
-        return set(range(1, self.n_parts))
+        """Parts that count as `any` object (everything but the table and the fixtures)."""
+        return set(range(1, self.n_object_parts))
 
 
 @dataclass
@@ -95,6 +117,7 @@ class Snapshot:
     finger_vel: np.ndarray  # (2,)
     contacts: np.ndarray   # (P, P) bool
     n_entities: int
+    shapes: tuple[str, ...] = ()  # each entity's shape, for its observed rotation; () when every body is a box
 
     def point(self, entity: int, attr: str) -> np.ndarray:
         return self.points[POINT_ATTRS.index(attr) * self.n_entities + entity]
@@ -119,7 +142,8 @@ def snapshot(physics, idx: SceneIndex, goals: np.ndarray) -> Snapshot:
         parts = idx.geom2part[d.contact.geom]
         contacts[parts[:, 0], parts[:, 1]] = True
         contacts[parts[:, 1], parts[:, 0]] = True
-    return Snapshot(points, vel, ang, quat, d.qpos[idx.finger_qpos], qvel[idx.finger_qvel], contacts[:n_parts, :n_parts], len(idx.names))
+    return Snapshot(points, vel, ang, quat, d.qpos[idx.finger_qpos], qvel[idx.finger_qvel], contacts[:n_parts, :n_parts],
+                    len(idx.names), idx.shapes)
 
 
 def rotation_vectors(quat: np.ndarray) -> np.ndarray:
@@ -175,11 +199,30 @@ def canonical_cube_quat(q: np.ndarray, out: np.ndarray | None = None) -> np.ndar
     return out
 
 
+def cylinder_rotation(q: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """A cylinder's observed rotation: the rotation vector of the shortest turn that takes the vertical to its
+    axis, the axis taken in the direction closer to up. A cylinder turned about its axis, or end over end, is
+    the same cylinder, so neither turn is observed; its tilt is."""
+    w, x, y, z = q
+    u = np.array([2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)])  # the body's z axis
+    if u[2] < 0:
+        u = -u
+    s = float(np.hypot(u[0], u[1]))
+    angle = float(np.arctan2(s, u[2]))
+    if s < 1e-12:
+        out[:] = 0.0
+    else:
+        out[:] = np.array([-u[1], u[0], 0.0]) * (angle / s)
+    return out
+
+
 def write_obs(s: Snapshot, entities: list[int], out: np.ndarray) -> np.ndarray:
     """Gripper (10) then 15 numbers per entity into `out`; an entity of -1 is an empty slot (zeros).
 
-    A body's rotation is that of its orientation closest to upright under the cube's symmetries
-    (`canonical_cube_quat`): a cube a skill placed turned by 90° looks like one that was never turned.
+    A box's rotation is that of its orientation closest to upright under the cube's symmetries
+    (`canonical_cube_quat`): a cube a skill placed turned by 90° looks like one that was never turned. A
+    cylinder's is its tilt (`cylinder_rotation`), a sphere's is zero (every turn of it looks alike; its angular
+    velocity is still observed), so every object takes the same 15 numbers.
     Slices of a preallocated array and mju_quat2Vel per body: cheaper than stacking arrays at this size.
     """
     out[0:3] = s.points[0]
@@ -195,7 +238,13 @@ def write_obs(s: Snapshot, entities: list[int], out: np.ndarray) -> np.ndarray:
         else:
             p = s.points[e]
             out[k:k + 3] = p
-            mujoco.mju_quat2Vel(out[k + 3:k + 6], canonical_cube_quat(s.quat[e], q), 1.0)
+            shape = s.shapes[e] if s.shapes else "box"
+            if shape == "box":
+                mujoco.mju_quat2Vel(out[k + 3:k + 6], canonical_cube_quat(s.quat[e], q), 1.0)
+            elif shape == "cylinder":
+                cylinder_rotation(s.quat[e], out[k + 3:k + 6])
+            else:
+                out[k + 3:k + 6] = 0.0
             out[k + 6:k + 9] = s.vel[e]
             out[k + 9:k + 12] = s.angvel[e]
             out[k + 12:k + 15] = p - g
@@ -203,5 +252,6 @@ def write_obs(s: Snapshot, entities: list[int], out: np.ndarray) -> np.ndarray:
     return out
 
 
-__all__ = ["SceneIndex", "Snapshot", "snapshot", "write_obs", "rotation_vectors", "canonical_cube_quat", "CUBE_SYMMETRIES", "GRIPPER_OBS", "OBJECT_OBS",
+__all__ = ["SceneIndex", "Snapshot", "snapshot", "write_obs", "rotation_vectors", "canonical_cube_quat", "cylinder_rotation",
+           "CUBE_SYMMETRIES", "GRIPPER_OBS", "OBJECT_OBS",
            "FINGER_RANGE"]

@@ -12,29 +12,35 @@ from pathlib import Path
 from sicdsl import checked, ir
 from sicdsl.compat import REMOVED_IN, moved
 from sicdsl.diagnostics import Diagnostic, SpecError, did_you_mean
-from sicdsl.language import formulas, groundings
+from sicdsl.language import bodies, formulas, groundings
 from sicdsl.language.resolve import resolve
-from sicdsl.language.scenelimits import TABLE_HALF, WORKSPACE_HI
+from sicdsl.language.scenelimits import CONTROL_PERIOD, FINGER_RANGE, TABLE_HALF
 
 # Attributes an expression may read, by the type of the object (T = body types).
-VEC, NUM, BODY, BOOL, ANYT = "vector", "number", "body", "bool", "any"
+VEC, NUM, BODY, BOOL, ANYT, FIXT = "vector", "number", "body", "bool", "any", "fixture"
 GRIPPER_ATTRS = {"pos": VEC, "vel": VEC, "opening": NUM, "left_finger": BODY, "right_finger": BODY}
 BODY_ATTRS = {"pos": VEC, "vel": VEC, "angvel": VEC, "goal": VEC, "bottom": VEC, "top": VEC,
-              "up": VEC, "tilt": NUM, "half_size": NUM, "mass": NUM}
+              "up": VEC, "tilt": NUM, "half_size": NUM, "radius": NUM, "half_height": NUM, "mass": NUM}
 VEC_ATTRS = {"x": NUM, "y": NUM, "z": NUM}
 FUNCS = {  # name: (argument kinds, result); 'point' = vector or object
     "distance": (("point", "point"), NUM), "height": (("point",), NUM), "norm": ((VEC,), NUM),
     "contact": (("body", "body_or_any"), BOOL), "abs": ((NUM,), NUM), "min": ((NUM, NUM), NUM),
-    "max": ((NUM, NUM), NUM), "dot": ((VEC, VEC), NUM),
+    "max": ((NUM, NUM), NUM), "dot": ((VEC, VEC), NUM), "inside": (("point", "tray"), BOOL),
 }
-TYPE_PROPS = {"half_size": NUM, "mass": NUM, "friction": NUM, "color": VEC, "shape": "string"}
+TYPE_PROPS = {"half_size": NUM, "radius": NUM, "half_height": NUM, "half_extents": VEC, "wall": NUM, "mass": NUM,
+              "friction": NUM, "color": VEC, "shape": "string", "fixed": "flag"}
+# The attributes a body's shape gives it beyond BODY_ATTRS' common ones.
+SHAPE_ATTRS = {"box": ("half_size",), "cylinder": ("radius", "half_height"), "sphere": ("radius",), "slab": (), "tray": ()}
+# What a unit measures; a property or setting of one dimension refuses a number in another's unit.
+UNIT_DIM = {"m": "length", "cm": "length", "mm": "length", "kg": "mass", "deg": "angle", "rad": "angle", "N": "force",
+            "m/s": "speed"}
 SETTINGS = {"episode_steps": NUM, "settle_steps": NUM, "settle_tolerance": NUM, "sampler_attempts": NUM}
 # Settings that were accepted once but never read: naming one says why it went.
 REMOVED_SETTINGS = {
     "table_height": "the tabletop is the plane z = 0 that every height is measured from",
     "control_hz": "the control rate is fixed at 25 Hz (20 physics steps of 2 ms), the rate every skill was trained at",
 }
-SHAPES = ("box",)
+SHAPES = tuple(bodies.SHAPE_PROPS)
 
 
 ENCODING_FIELDS = ("tol", "frame", "span", "spread", "ask")
@@ -45,6 +51,7 @@ class Checker:
     def __init__(self, domain: ir.Domain):
         self.d = domain
         self.diags: list[Diagnostic] = []
+        self.grip = bodies.gripper(domain)  # its workspace bounds the regions of every task
 
     def err(self, msg: str, span: ir.Span, *notes: str):
         self.diags.append(Diagnostic("error", msg, span, list(notes)))
@@ -54,7 +61,7 @@ class Checker:
 
     # ---- names -------------------------------------------------------------
     def known_types(self) -> list[str]:
-        return list(ir.BUILTIN_TYPES) + list(self.d.types)
+        return list(dict.fromkeys([*ir.BUILTIN_TYPES, *self.d.types]))
 
     def check_type_name(self, name: str, span: ir.Span) -> bool:
         if name in ir.BUILTIN_TYPES or name in self.d.types:
@@ -67,15 +74,27 @@ class Checker:
         for p in params:
             if p.name in env:
                 self.err(f"duplicate parameter `{p.name}` in {what}", p.span)
-            self.check_type_name(p.type, p.type_span)
+            if self.check_type_name(p.type, p.type_span):
+                self.check_not_fixture(p.type, p.type_span)
             env[p.name] = p.type
         return env
+
+    def fixed(self, typ: str) -> bool:
+        return typ in self.d.types and bodies.is_fixed(self.d, typ)
+
+    def check_not_fixture(self, typ: str, span: ir.Span) -> None:
+        """A fixture is part of the scene, not something a skill is bound to or a planner reasons about."""
+        if self.fixed(typ):
+            use = f"inside(o.pos, {typ})" if bodies.geometry(self.d, typ).shape == "tray" else f"contact(o, {typ})"
+            self.err(f"`{typ}` is a fixture (`fixed = true`): it is no parameter, but a grounding names its type, as in "
+                     f"`{use}`", span)
 
     # ---- types and settings ---------------------------------------------------
     def check_types(self):
         for t in self.d.types.values():
             if t.name in ir.BUILTIN_TYPES:
-                self.err(f"type `{t.name}` is built in and cannot be redefined", t.span)
+                self.check_gripper_type(t)
+                continue
             seen = set()
             for p in t.props:
                 if p.name in seen:
@@ -87,12 +106,97 @@ class Checker:
                              f"properties: {', '.join(TYPE_PROPS)}")
                     continue
                 self.check_prop_value(p, want)
-            names = {p.name for p in t.props}
-            if "half_size" not in names:
-                self.err(f"type `{t.name}` needs a `half_size` (its body's half extent, e.g. `half_size = 2.5 cm`)", t.span)
+            self.check_shape(t)
+
+    def check_shape(self, t: ir.TypeDef) -> None:
+        """The type's shape has the properties it needs and none of another shape's; slabs and trays are fixtures."""
+        pr = bodies.prop_values(t)
+        shape = pr.get("shape") if isinstance(pr.get("shape"), str) else "box"
+        if shape not in bodies.SHAPE_PROPS:
+            return  # reported by check_prop_value
+        fixed = pr.get("fixed") == "true"
+        span = next((p.span for p in t.props if p.name == "shape"), t.span)
+        if not fixed and shape not in bodies.MOVABLE_SHAPES:
+            self.err(f"a {shape} is a fixture's shape: declare `fixed = true` in type `{t.name}`, or use one of "
+                     f"{', '.join(bodies.MOVABLE_SHAPES)}", span)
+        needs = bodies.SHAPE_PROPS[shape]
+        for p in t.props:
+            if p.name in bodies.GEOMETRY_PROPS and p.name not in needs:
+                self.err(f"`{p.name}` is not a property of a {shape}; a {shape} has {' and '.join(needs)}", p.span)
+        names = {p.name for p in t.props}
+        for n in needs:
+            if n not in names:
+                example = {"half_size": "half_size = 2.5 cm", "radius": "radius = 2 cm", "half_height": "half_height = 3 cm",
+                           "half_extents": "half_extents = (10 cm, 8 cm, 2 cm)", "wall": "wall = 5 mm"}[n]
+                what = {"half_size": "its body's half extent", "radius": "its radius",
+                        "half_height": "half its height", "half_extents": "the half extents of its outer box",
+                        "wall": "the thickness of its walls and floor"}[n]
+                self.err(f"type `{t.name}` needs a `{n}` ({what}, e.g. `{example}`)", t.span)
+        if shape == "tray" and isinstance(pr.get("half_extents"), tuple) and isinstance(pr.get("wall"), float):
+            ext, wall = pr["half_extents"], pr["wall"]
+            if len(ext) == 3 and wall > 0 and 2 * wall >= min(ext[0], ext[1], 2 * ext[2]):
+                self.err(f"the walls of tray `{t.name}` ({wall * 100:g} cm) leave it no interior", t.span)
+
+    def check_gripper_type(self, t: ir.TypeDef) -> None:
+        """`type gripper { ... }`: the built-in gripper's physical properties, each with its unit."""
+        seen = set()
+        for p in t.props:
+            if p.name in seen:
+                self.err(f"property `{p.name}` is set twice in type `gripper`", p.span)
+            seen.add(p.name)
+            dim = bodies.GRIPPER_PROPS.get(p.name)
+            if dim is None:
+                self.err(f"unknown property `{p.name}` of the gripper{did_you_mean(p.name, bodies.GRIPPER_PROPS)}", p.span,
+                         f"the gripper's properties: {', '.join(bodies.GRIPPER_PROPS)}")
+                continue
+            v = p.value
+            if dim == "region":
+                if not isinstance(v, ir.Box):
+                    self.err("`workspace` is a region of the pinch point, e.g. "
+                             "`(0 +- 35 cm, 0 +- 35 cm, 23 cm +- 22 cm)`", getattr(v, "span", p.span))
+                    continue
+                self.check_box(v, 3)
+                for r in v.ranges:
+                    self.check_unit(r.center, "length", "`workspace`")
+                    self.check_unit(r.half, "length", "`workspace`")
+                if len(v.ranges) == 3:
+                    c, h = groundings.const_value(v.ranges[2].center), groundings.const_value(v.ranges[2].half)
+                    if c is not None and h is not None and c - h < 0:
+                        self.err("the workspace reaches below the tabletop (z = 0), where the fingers cannot go",
+                                 v.ranges[2].span)
+                    if any(groundings.const_value(r.half) == 0 for r in v.ranges):
+                        self.err("the workspace needs room along every axis (a half-width above 0)", v.span)
+                continue
+            c = None if isinstance(v, (str, ir.Box)) else groundings.const_value(v)
+            if c is None:
+                unit = {"force": "N", "speed": "m/s", "length": "cm"}[dim]
+                self.err(f"`{p.name}` must be a number (a {dim}, in {unit})", getattr(v, "span", p.span))
+                continue
+            if not self.check_unit(v, dim, f"`{p.name}`"):
+                continue
+            if c <= 0:
+                self.err(f"`{p.name}` must be positive, got {c:g}", v.span)
+            elif p.name == "finger_speed" and c * CONTROL_PERIOD > FINGER_RANGE + 1e-12:
+                self.warn(f"at {c:g} m/s a finger crosses its whole travel ({FINGER_RANGE * 100:g} cm) within one "
+                          f"control step ({CONTROL_PERIOD * 1000:g} ms); a faster finger moves no faster",
+                          v.span)
+
+    def check_unit(self, v, dim: str, what: str) -> bool:
+        """`v`'s unit, if it has one, measures `dim` (a length, a force, a speed); else an error. A number without
+        a unit is in SI units."""
+        x = v.operand if isinstance(v, ir.Neg) else v
+        if isinstance(x, ir.Num) and x.unit is not None and UNIT_DIM.get(x.unit) != dim:
+            unit = {"force": "N", "speed": "m/s", "length": "m, cm or mm", "mass": "kg", "angle": "deg or rad"}[dim]
+            self.err(f"{what} is a {dim} ({unit}), not `{x.text}`", x.span)
+            return False
+        return True
 
     def check_prop_value(self, p: ir.Prop, want: str):
         v = p.value
+        if want == "flag":
+            if not (isinstance(v, ir.Name) and v.id in ("true", "false")):
+                self.err(f"`{p.name}` is `true` or `false`", getattr(v, "span", p.span))
+            return
         if want == "string":
             if not isinstance(v, str):
                 self.err(f"`{p.name}` must be a string", p.span)
@@ -100,19 +204,24 @@ class Checker:
                 self.err(f"unknown shape \"{v}\"; supported: {', '.join(SHAPES)}", p.span)
             return
         if want == NUM:
-            c = None if isinstance(v, str) else groundings.const_value(v)
+            c = None if isinstance(v, (str, ir.Box)) else groundings.const_value(v)
             if c is None:
                 self.err(f"`{p.name}` must be a number", getattr(v, "span", p.span))
-            elif p.name in ("half_size", "mass") and c <= 0:
+            elif p.name in bodies.GEOMETRY_PROPS and not self.check_unit(v, "length", f"`{p.name}`"):
+                pass
+            elif p.name in ("half_size", "mass", "radius", "half_height", "wall") and c <= 0:
                 self.err(f"`{p.name}` must be positive, got {c:g}", v.span)
             elif p.name == "friction" and c < 0:
                 self.err("`friction` must not be negative", v.span)
             return
         if want == VEC:
             if not isinstance(v, ir.Vec) or any(groundings.const_value(x) is None for x in v.items):
-                self.err(f"`{p.name}` must be a tuple of numbers, e.g. (0.8, 0.2, 0.2, 1)", getattr(v, "span", p.span))
+                example = "(10 cm, 8 cm, 2 cm)" if p.name == "half_extents" else "(0.8, 0.2, 0.2, 1)"
+                self.err(f"`{p.name}` must be a tuple of numbers, e.g. {example}", getattr(v, "span", p.span))
             elif p.name == "color" and (len(v.items) not in (3, 4) or not all(0 <= groundings.const_value(x) <= 1 for x in v.items)):
                 self.err("`color` is (r, g, b) or (r, g, b, a) with each in [0, 1]", v.span)
+            elif p.name == "half_extents" and (len(v.items) != 3 or not all(groundings.const_value(x) > 0 for x in v.items)):
+                self.err("`half_extents` is three positive lengths (x, y, z)", v.span)
 
     def check_settings(self):
         for p in self.d.settings.values():
@@ -138,6 +247,8 @@ class Checker:
         if isinstance(e, ir.Name):
             if e.id in ("any", "table"):
                 return ANYT
+            if e.id not in env and self.fixed(e.id):
+                return FIXT  # a fixture type: any fixture of it in the scene
             if e.id not in env:
                 self.err(f"unknown name `{e.id}`{did_you_mean(e.id, list(env))}", e.span,
                          "a grounding may use its predicate's parameters" + (f": {', '.join(env)}" if env else ""))
@@ -145,7 +256,7 @@ class Checker:
             return BODY
         if isinstance(e, ir.Attr):
             if isinstance(e.base, ir.Name) and e.base.id in env:
-                attrs = GRIPPER_ATTRS if env[e.base.id] == "gripper" else BODY_ATTRS
+                attrs = GRIPPER_ATTRS if env[e.base.id] == "gripper" else self.body_attrs(env[e.base.id])
                 if e.attr not in attrs:
                     self.err(f"`{env[e.base.id]}` has no attribute `{e.attr}`{did_you_mean(e.attr, attrs)}", e.span,
                              f"attributes of {env[e.base.id]}: {', '.join(attrs)}")
@@ -175,8 +286,14 @@ class Checker:
                 t = self.expr_type(a, env)
                 if t is None:
                     continue
-                ok = {"point": (VEC, BODY), "body": (BODY,), "body_or_any": (BODY, ANYT)}.get(k, (k,))
-                if t not in ok or (t == ANYT and k != "body_or_any"):
+                if k == "tray":
+                    shape = bodies.geometry(self.d, a.id).shape if isinstance(a, ir.Name) and t == FIXT else ""
+                    if shape != "tray":
+                        self.err(f"the second argument of `inside` is a tray fixture's type (`fixed = true`, "
+                                 f"`shape = \"tray\"`), not {'a ' + shape if shape else 'a ' + t}", a.span)
+                    continue
+                ok = {"point": (VEC, BODY), "body": (BODY,), "body_or_any": (BODY, ANYT, FIXT)}.get(k, (k,))
+                if t not in ok or (t in (ANYT, FIXT) and k != "body_or_any"):
                     self.err(f"argument of `{e.func}` must be {'a position or an object' if k == 'point' else 'a body' if k.startswith('body') else 'a ' + k}, not {'`' + a.id + '`' if t == ANYT else 'a ' + t}", a.span)
                 elif k == "point" and t == BODY and isinstance(a, ir.Attr):
                     self.err(f"`{groundings.term_text(a, {})}` is a body part; use a position such as `.pos`", a.span)
@@ -282,6 +399,13 @@ class Checker:
             self.err(f"`ask` {v:g} m is outside the goal set `{p.name}`'s skills are trained on, [{lo:g} m, {hi:g} m] "
                      "(the condition shrunk by its tol, with its span above a threshold)", e.span)
 
+    def body_attrs(self, typ: str) -> dict[str, str]:
+        """The attributes of an object of `typ`: the common ones, and its shape's properties (`o.half_size` of a
+        box, `o.radius` of a cylinder or sphere, `o.half_height` of a cylinder)."""
+        shape = bodies.geometry(self.d, typ).shape
+        own = SHAPE_ATTRS.get(shape, ())
+        return {k: v for k, v in BODY_ATTRS.items() if k not in ("half_size", "radius", "half_height") or k in own}
+
     # ---- formulas -----------------------------------------------------------
     def check_atom(self, a: ir.Atom, env: dict[str, str], where: str) -> bool:
         pred = self.d.predicates.get(a.pred)
@@ -314,6 +438,7 @@ class Checker:
             if f.var in env:
                 self.err(f"quantified variable `{f.var}` shadows `{f.var}`", f.span)
             if self.check_type_name(f.type, f.type_span):
+                self.check_not_fixture(f.type, f.type_span)
                 self.check_formula(f.body, {**env, f.var: f.type}, where)
 
     # ---- operators ------------------------------------------------------------
@@ -366,7 +491,9 @@ class Checker:
                     self.err(f"operator `{op.name}` has two context slots named `{s.name}`", s.span)
                 seen_slots.add(s.name)
                 if s.form == "nearest":
-                    self.check_type_name(s.type, s.span)
+                    if self.check_type_name(s.type, s.span) and self.fixed(s.type):
+                        self.err(f"`{s.type}` is a fixture: skills do not observe fixtures (they stand where the task "
+                                 "puts them)", s.span)
                 else:
                     pred = self.d.predicates.get(s.pred)
                     if pred is None:
@@ -460,7 +587,7 @@ class Checker:
             if len(grippers) != 1:
                 self.err(f"task `{t.name}` needs exactly one object of type `gripper`, it has {len(grippers)}", t.span)
             where = f"in task `{t.name}` (objects: {', '.join(env) or 'none'})"
-            bodies = [n for n, ty in env.items() if ty != "gripper"]
+            placeable = [n for n, ty in env.items() if ty != "gripper"]
             placed: dict[str, ir.Span] = {}
 
             def need(name: str, span: ir.Span, kind: str | None = None) -> bool:
@@ -493,6 +620,10 @@ class Checker:
                         if n in placed:
                             self.err(f"`{n}` is placed twice in task `{t.name}`", s.span)
                         placed[n] = s.span
+                        if self.fixed(env[n]) and not isinstance(s, ir.PlaceAt):
+                            self.err(f"`{n}` is a fixture: it stands at one position, `place {n} at (x, y)`", s.span)
+                        elif self.fixed(env[n]) and s.yaw is not None:
+                            self.err(f"`{n}` is a fixture and stands square to the table; it takes no `yaw`", s.yaw.span)
                 if isinstance(s, ir.PlaceTable):
                     self.check_box(s.box, 2)
                     self.check_reach(s.box, "a body drawn there")
@@ -501,12 +632,15 @@ class Checker:
                     for n in s.objects:
                         centre_z[n] = self.half_size(env.get(n, ""))
                 elif isinstance(s, ir.PlaceAt):
-                    self.check_position(s, self.half_size(env.get(s.objects[0], "")))
+                    ty = env.get(s.objects[0], "")
+                    geo = bodies.geometry(self.d, ty) if ty in self.d.types else None
+                    ext = geo.half_extents if geo is not None and geo.half_extents else (self.footprint(ty),) * 2
+                    self.check_position(s, (ext[0], ext[1]), fixture=self.fixed(ty))
                     centre_z[s.objects[0]] = self.half_size(env.get(s.objects[0], ""))
                 else:
                     self.check_place_on(s, t, env, placed, centre_z, carries)
                 self.check_yaw(s.yaw)
-            for n in bodies:
+            for n in placeable:
                 if n not in placed:
                     self.err(f"object `{n}` of task `{t.name}` has no initial placement; add it to a `place ...` line "
                              "(`on table within`, `on` another body or `at` a position)", t.clause_spans.get("init", t.span))
@@ -516,6 +650,9 @@ class Checker:
                     self.check_length(s.value, "separation")
                     continue
                 if not need(s.obj, s.span, "body"):
+                    continue
+                if self.fixed(env[s.obj]):
+                    self.err(f"`{s.obj}` is a fixture: it does not move, so it has no goal position", s.span)
                     continue
                 if s.obj in goals:
                     self.err(f"the goal of `{s.obj}` is set twice in task `{t.name}`", s.span)
@@ -548,11 +685,13 @@ class Checker:
             isinstance(x, ir.Attr) and x.attr == "goal" for x in _walk(p.grounding))
 
     def half_size(self, typ: str) -> float:
-        """The `half_size` of a declared type (0 where the type or the property is missing: reported elsewhere)."""
-        t = self.d.types.get(typ)
-        v = next((groundings.const_value(p.value) for p in (t.props if t else [])
-                  if p.name == "half_size" and not isinstance(p.value, str)), None)
-        return float(v) if v is not None and v > 0 else 0.0
+        """The vertical half extent of a declared type's body (a box's `half_size`, a cylinder's `half_height`, a
+        sphere's `radius`; 0 where the type or the property is missing: reported elsewhere)."""
+        return bodies.geometry(self.d, typ).half_height if typ in self.d.types else 0.0
+
+    def footprint(self, typ: str) -> float:
+        """How far a type's body reaches horizontally from its centre."""
+        return bodies.geometry(self.d, typ).radius if typ in self.d.types else 0.0
 
     def check_place_on(self, s: ir.PlaceOn, t: ir.Task, env: dict[str, str], placed: dict[str, ir.Span],
                        centre_z: dict[str, float], carries: dict[str, str]) -> None:
@@ -576,36 +715,46 @@ class Checker:
         if s.base in carries:
             self.err(f"`{s.base}` already carries `{carries[s.base]}`; a body's top face holds one body", s.base_span)
             return
+        base_geo = bodies.geometry(self.d, env[s.base]) if env[s.base] in self.d.types else None
+        if base_geo is not None and not base_geo.supports and base_geo.shape in ("sphere", "tray"):
+            why = "its top is a point" if base_geo.shape == "sphere" else "bodies go inside a tray, not on its rim"
+            self.err(f"nothing can rest on `{s.base}`, a {base_geo.shape}: {why}", s.base_span)
+            return
         carries[s.base] = n
         base_half, half = self.half_size(env[s.base]), self.half_size(env.get(n, ""))
+        face = base_geo.top_half if base_geo is not None else 0.0
         if s.offset is not None:
             self.check_box(s.offset, 2)
             reach = [abs(groundings.const_value(r.center) or 0.0) + abs(groundings.const_value(r.half) or 0.0)
                      for r in s.offset.ranges]
-            if base_half > 0 and max(reach, default=0.0) > base_half + 1e-9:
-                self.err(f"this offset can put `{n}`'s centre {max(reach) * 100:g} cm from `{s.base}`'s, off its top "
-                         f"face ({base_half * 100:g} cm from the centre to the edge); `{n}` would fall", s.offset.span)
+            # a box's or slab's face reaches its half extent along each axis; a cylinder's, its radius in any direction
+            far = (sum(x * x for x in reach) ** 0.5 if base_geo is not None and base_geo.shape == "cylinder"
+                   else max(reach, default=0.0))
+            if face > 0 and far > face + 1e-9:
+                self.err(f"this offset can put `{n}`'s centre {far * 100:g} cm from `{s.base}`'s, off its top "
+                         f"face ({face * 100:g} cm from the centre to the edge); `{n}` would fall", s.offset.span)
         z = centre_z[s.base] + base_half + half
         centre_z[n] = z
-        top = WORKSPACE_HI[2]
+        top = self.grip.workspace_hi[2]
         if z > top + 1e-9 and centre_z[s.base] <= top + 1e-9:  # once per stack: at the first body out of reach
             self.err(f"the stack is too tall for the workspace: on `{s.base}`, `{n}`'s centre is {z * 100:g} cm above "
                      f"the table, and the gripper's pinch point reaches {top * 100:g} cm", s.span,
                      "a body the gripper cannot close on can never be moved; build a lower stack")
 
-    def check_position(self, s: ir.PlaceAt, half: float) -> None:
-        """`place a at (x, y)`: two numbers, and the body's footprint on the table."""
+    def check_position(self, s: ir.PlaceAt, half: tuple[float, float], fixture: bool = False) -> None:
+        """`place a at (x, y)`: two numbers, and the body's footprint on the table; a movable body within the
+        gripper's reach (a fixture need not be: no skill picks it up)."""
         vals = [groundings.const_value(x) for x in s.pos.items]
         if len(vals) != 2 or any(v is None for v in vals):
             self.err("a position on the table is `(x, y)` with two numbers; the height follows from the body", s.pos.span)
             return
-        if any(abs(v) + half > lim + 1e-9 for v, lim in zip(vals, TABLE_HALF)):
+        if any(abs(v) + h > lim + 1e-9 for v, h, lim in zip(vals, half, TABLE_HALF)):
             self.err(f"({', '.join(f'{v * 100:g} cm' for v in vals)}) puts the body off the table, whose top spans "
                      f"±{TABLE_HALF[0] * 100:g} cm by ±{TABLE_HALF[1] * 100:g} cm", s.pos.span)
-        elif any(abs(v) > hi + 1e-9 for v, hi in zip(vals, WORKSPACE_HI)):
+        elif not fixture and any(v < lo - 1e-9 or v > hi + 1e-9
+                                 for v, lo, hi in zip(vals, self.grip.workspace_lo, self.grip.workspace_hi)):
             self.err(f"({', '.join(f'{v * 100:g} cm' for v in vals)}) is outside the gripper's workspace "
-                     f"(±{WORKSPACE_HI[0] * 100:g} cm by ±{WORKSPACE_HI[1] * 100:g} cm): no skill could reach the body",
-                     s.pos.span)
+                     f"({self.grip.describe_workspace()}): no skill could reach the body", s.pos.span)
 
     def check_reach(self, box: ir.Box, what: str) -> None:
         """A table region against the pinch point's horizontal workspace: an error when the whole region lies
@@ -613,15 +762,15 @@ class Checker:
         if len(box.ranges) != 2:
             return
         spans = []
-        for r, hi in zip(box.ranges, WORKSPACE_HI):
+        for r, wlo, whi in zip(box.ranges, self.grip.workspace_lo, self.grip.workspace_hi):
             c, h = groundings.const_value(r.center), groundings.const_value(r.half)
             if c is None or h is None:
                 return  # reported by check_box
-            spans.append((c - abs(h), c + abs(h), hi))
-        reach = f"the gripper's workspace (±{WORKSPACE_HI[0] * 100:g} cm by ±{WORKSPACE_HI[1] * 100:g} cm)"
-        if any(lo > hi + 1e-9 or up < -hi - 1e-9 for lo, up, hi in spans):
+            spans.append((c - abs(h), c + abs(h), wlo, whi))
+        reach = f"the gripper's workspace ({self.grip.describe_workspace()})"
+        if any(lo > whi + 1e-9 or up < wlo - 1e-9 for lo, up, wlo, whi in spans):
             self.err(f"this region lies outside {reach}: {what} could never be reached", box.span)
-        elif any(lo < -hi - 1e-9 or up > hi + 1e-9 for lo, up, hi in spans):
+        elif any(lo < wlo - 1e-9 or up > whi + 1e-9 for lo, up, wlo, whi in spans):
             self.warn(f"this region reaches past {reach}: {what} may be out of the gripper's reach", box.span)
 
     def check_yaw(self, r: ir.Range | None) -> None:
@@ -655,7 +804,7 @@ class Checker:
         sep = groundings.const_value(s.separation) if s.separation is not None else 0.0
         if any(h is None or h < 0 for h in halves) or sep is None:
             return  # reported by check_box and check_length
-        sizes = sorted(self.half_size(ty) for ty in types)
+        sizes = sorted(self.footprint(ty) for ty in types)
         d = max(sep, sizes[0] + sizes[1])
         if d <= 0:
             return

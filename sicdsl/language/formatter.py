@@ -75,7 +75,9 @@ def format_formula(f, parent: int = 0) -> str:
 
 
 def _value(v) -> str:
-    return f'"{v}"' if isinstance(v, str) else format_expr(v)
+    if isinstance(v, str):
+        return f'"{v}"'
+    return _box(v) if isinstance(v, ir.Box) else format_expr(v)
 
 
 def _box(b: ir.Box) -> str:

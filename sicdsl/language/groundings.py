@@ -124,7 +124,26 @@ class Contact:
         return s if self.positive else f"not {s}"
 
 
-Constraint = Distance | Height | Scalar | Contact
+@dataclass(frozen=True)
+class Inside:
+    """`inside(o, T)`: the point lies within the interior of a fixture of type T (a tray's, floor to rim).
+    A condition between a point and a fixture, as a contact is between two bodies: no distance or height
+    can say it, since the interior is a box of the fixture's own size."""
+
+    p: Point
+    fixture: str  # the fixture type
+    expr: object  # the call, for the interpreter
+    positive: bool = True
+
+    def key(self):
+        return ("inside", self.p, self.fixture)
+
+    def __str__(self) -> str:
+        s = f"inside({self.p}, {self.fixture})"
+        return s if self.positive else f"not {s}"
+
+
+Constraint = Distance | Height | Scalar | Contact | Inside
 
 DEFAULT_TOL = {"height": 0.02, "scalar": 0.01}
 DEFAULT_SPAN = 0.1
@@ -216,6 +235,9 @@ def constraints(expr, sub: dict[str, str] | None = None) -> list[Constraint] | N
             n = negate(inner[0])
             return None if n is None else [n]
         return None
+    if isinstance(expr, ir.Call) and expr.func == "inside" and len(expr.args) == 2 and isinstance(expr.args[1], ir.Name):
+        p = _point(expr.args[0], sub)
+        return None if p is None else [Inside(p, expr.args[1].id, expr)]
     if isinstance(expr, ir.Call) and expr.func == "contact" and len(expr.args) == 2:
         a, b = _body(expr.args[0], sub), _body(expr.args[1], sub)
         return None if a is None or b is None else [Contact(a, b, True)]
@@ -240,7 +262,7 @@ def constraints(expr, sub: dict[str, str] | None = None) -> list[Constraint] | N
 
 
 def negate(c: Constraint) -> Constraint | None:
-    if isinstance(c, Contact):
+    if isinstance(c, (Contact, Inside)):
         return replace(c, positive=not c.positive)
     r = c.range
     if r.lo == -INF and r.hi != INF:
@@ -277,7 +299,9 @@ def excludes(c1: Constraint, c2: Constraint) -> bool:
         if c2.positive and not c1.positive:
             return contact_excludes(c2, c1)
         return False
-    if isinstance(c1, Contact) or isinstance(c2, Contact):
+    if isinstance(c1, Inside) and isinstance(c2, Inside):
+        return c1.key() == c2.key() and c1.positive != c2.positive
+    if isinstance(c1, (Contact, Inside)) or isinstance(c2, (Contact, Inside)):
         return False
     if c1.key() != c2.key():
         return False
@@ -296,6 +320,8 @@ def never_holds(cs: list[Constraint]) -> str | None:
     """Why a conjunction can never hold, or None."""
     by_key: dict = {}
     for c in cs:
+        if isinstance(c, Inside):
+            continue
         if isinstance(c, Contact):
             if not c.positive and c.a == c.b:
                 return f"{c} is always false (a body touches itself)"
@@ -311,6 +337,6 @@ def never_holds(cs: list[Constraint]) -> str | None:
         by_key[c.key()] = r
     for i, x in enumerate(cs):
         for y in cs[i + 1:]:
-            if isinstance(x, Contact) and isinstance(y, Contact) and excludes(x, y):
+            if isinstance(x, (Contact, Inside)) and type(x) is type(y) and excludes(x, y):
                 return f"`{x}` and `{y}` exclude each other"
     return None

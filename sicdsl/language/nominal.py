@@ -15,15 +15,12 @@ from dataclasses import dataclass, field
 from itertools import product
 
 from sicdsl import ir
-from sicdsl.language import groundings
+from sicdsl.language import bodies, groundings
 
 
 def _half_size(domain: ir.Domain, typ: str) -> float:
-    t = domain.types.get(typ)
-    for p in t.props if t else []:
-        if p.name == "half_size":
-            return float(groundings.const_value(p.value))
-    return 0.0
+    """The vertical half extent of a type's body (a box's half size, a cylinder's half height, a sphere's radius)."""
+    return bodies.geometry(domain, typ).half_height if typ in domain.types else 0.0
 
 
 @dataclass
@@ -39,6 +36,7 @@ class SceneBounds:
     centre_z: dict[str, float] = field(default_factory=dict)  # every placed body -> height of its centre
     support: dict[str, tuple[str, float]] = field(default_factory=dict)  # stacked body -> (its base, max offset)
     fixed_xy: dict[str, tuple[float, float]] = field(default_factory=dict)  # `place a at (x, y)` -> (x, y)
+    radius: dict[str, float] = field(default_factory=dict)  # every placed body -> horizontal reach of its footprint
 
     @classmethod
     def of(cls, domain: ir.Domain, task: ir.Task) -> "SceneBounds":
@@ -53,8 +51,11 @@ class SceneBounds:
                     b.zrange[s.obj] = (c - h, c + h)
                 continue
             for n in s.objects:
+                if bodies.is_fixed(domain, types.get(n, "")):
+                    continue  # a fixture: part of the scene, no object the planner's fluents are about
                 h = _half_size(domain, types.get(n, ""))
                 b.half[n] = h
+                b.radius[n] = bodies.geometry(domain, types[n]).radius if types.get(n) in domain.types else 0.0
                 if isinstance(s, ir.PlaceOn):
                     base = s.base
                     off = max((abs(num(r.center)) + abs(num(r.half)) for r in s.offset.ranges), default=0.0) \
@@ -124,7 +125,7 @@ class SceneBounds:
             if other.var in self.clearance and self.zrange.get(other.var, (0.0, 0.0))[0] > 0.05:
                 return False
             return None
-        biggest = 2 * max(self.half.values(), default=0.0)
+        biggest = 2 * max([*self.half.values(), *self.radius.values()], default=0.0)
         for x, y in ((a, b), (b, a)):
             if x.var in self.clearance and self.clearance[x.var] > biggest and (y == groundings.ANY or y.var in self.half):
                 return False
@@ -134,7 +135,7 @@ class SceneBounds:
             if y == groundings.ANY and x.var in self.half and any(base == x.var for base, _ in self.support.values()):
                 return True  # a base touches the body it carries
         if a.var in self.on_table and b.var in self.on_table and a.var != b.var:
-            return False if self.sep[a.var] > self.on_table[a.var] + self.on_table[b.var] else None
+            return False if self.sep[a.var] > self.radius[a.var] + self.radius[b.var] else None
         return None
 
     def guaranteed(self, c: groundings.Constraint) -> bool:
@@ -146,6 +147,8 @@ class SceneBounds:
             iv = self.distance(c.a, c.b)
         elif isinstance(c, groundings.Height):
             iv = self.height(c.p)
+        elif isinstance(c, groundings.Scalar) and c.term.endswith(".tilt") and c.term[:-5] in self.half:
+            iv = groundings.Interval(0.0, 0.0)  # every placed body starts upright (a yaw turns it about the vertical)
         else:
             return False
         return iv.intersect(c.range) == iv  # the start's interval lies inside the range

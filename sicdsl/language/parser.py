@@ -31,7 +31,8 @@ MAX_FILE_BYTES = 1_000_000  # a spec is text a person writes; blocks.sic is abou
 MAX_DEPTH = 100  # levels of nesting of one expression or formula (see `_limit_diagnostics`)
 MAX_TERMS = 100  # numbers and names of one expression, atoms of one formula
 
-UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "kg": 1.0, "deg": 3.141592653589793 / 180.0, "rad": 1.0}
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001, "kg": 1.0, "deg": 3.141592653589793 / 180.0, "rad": 1.0, "N": 1.0,
+         "m/s": 1.0}
 ITEM_START = re.compile(r"^(domain|import|drop|settings|type|predicate|operator|task|test|replace|extend)\b", re.M)
 
 # Readable names for the terminals Lark reports in "expected ..." lists.
@@ -72,7 +73,7 @@ def _span(path: str, meta_or_tok) -> ir.Span:
 
 
 def parse_number(text: str) -> tuple[float, str | None]:
-    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*([a-z]+)?\s*", text)
+    m = re.fullmatch(r"\s*([0-9.eE+-]+)\s*([a-zA-Z/]+)?\s*", text)
     assert m, text
     unit = m.group(2)
     return float(m.group(1)) * UNITS.get(unit or "m", 1.0), unit

@@ -24,6 +24,7 @@ from dm_control.rl import control
 from dm_control.suite import base
 from dm_env import specs
 
+from compilers.dmc.curriculum import CurriculumChecks, CurriculumStart, ReverseCurriculum, after_literals
 from compilers.dmc.encoding import GoalEncoding
 from compilers.dmc.handoff import HandoffError, HandoffState, restore
 from compilers.dmc.labelling import Labeller, fluent_str
@@ -31,7 +32,6 @@ from compilers.dmc.layout import observation_size, observed_objects
 from compilers.dmc.sampler import Placement, SamplerError, SceneSampler
 from compilers.dmc.scene import (
     FINGER_RANGE,
-    MAX_DISPLACEMENT,
     N_SUBSTEPS,
     TIMESTEP,
     WORKSPACE_HI,
@@ -43,7 +43,7 @@ from compilers.dmc.state import GRIPPER_OBS, OBJECT_OBS, SceneIndex, Snapshot, s
 from sicdsl import ir
 from sicdsl.checked import CheckedSpec
 from sicdsl.compat import moved
-from sicdsl.language import formulas, groundings
+from sicdsl.language import bodies, formulas, groundings
 
 CONTROL_DT = TIMESTEP * N_SUBSTEPS
 _LO, _HI = np.array(WORKSPACE_LO), np.array(WORKSPACE_HI)
@@ -89,6 +89,9 @@ class SceneRuntime:
         self.objs = formulas.objects_by_type(self.task)
         self.goals = np.full((len(self.idx.names), 3), np.nan)
         self.placement: Placement | None = None
+        # the spec's gripper (`type gripper { ... }`, today's constants by default): workspace and action scale
+        self.gripper = bodies.gripper(self.domain)
+        self._lo, self._hi = np.array(self.gripper.workspace_lo), np.array(self.gripper.workspace_hi)
 
     @functools.cached_property
     def scene_hash(self) -> str:
@@ -108,15 +111,17 @@ class SceneRuntime:
         return self.labeller.true_fluents(s if s is not None else self.snap()) | self.facts
 
     def apply_action(self, action: np.ndarray) -> None:
-        """Fetch-like: move the pinch point's target by at most 5 cm per step; grip command -1 close .. 1 open."""
+        """Fetch-like: move the pinch point's target by at most the gripper's `max_step` (5 cm) per step; grip
+        command -1 close .. 1 open, moving the fingers' target by at most `finger_speed` x the control period."""
         a = np.minimum(np.maximum(np.asarray(action, dtype=np.float64), -1.0), 1.0)  # np.clip costs more here
         d = self.physics.data.ptr
         idx = self.idx
-        target = np.minimum(np.maximum(d.qpos[idx.grip_qpos] + MAX_DISPLACEMENT * a[:3], _LO), _HI)
+        target = np.minimum(np.maximum(d.qpos[idx.grip_qpos] + self.gripper.max_step * a[:3], self._lo), self._hi)
         d.ctrl[idx.ctrl_xyz] = target
         # The grip command moves the fingers' target (each finger's travel per unit command): 0 keeps the
         # target, so a closed grasp keeps squeezing and an open hand stays open; -1 closes fully, +1 opens fully
-        d.ctrl[idx.ctrl_fingers] = np.minimum(np.maximum(d.ctrl[idx.ctrl_fingers] + a[3] * FINGER_RANGE, 0.0), FINGER_RANGE)
+        d.ctrl[idx.ctrl_fingers] = np.minimum(np.maximum(d.ctrl[idx.ctrl_fingers] + a[3] * self.gripper.finger_step, 0.0),
+                                              FINGER_RANGE)
 
     def step_physics(self) -> None:
         """The physics of one control step (N_SUBSTEPS physics steps); `SceneTask.step` is the whole step."""
@@ -130,7 +135,7 @@ class SceneRuntime:
         brought over them, so no skill can pick them up again (the table is wider than the workspace)."""
         s = s if s is not None else self.snap()
         xy = s.points[1:len(self.idx.names), :2]
-        out = np.any(np.abs(xy) > _HI[:2] + 1e-9, axis=1)
+        out = np.any((xy < self._lo[:2] - 1e-9) | (xy > self._hi[:2] + 1e-9), axis=1)
         return [n for n, o in zip(self.idx.names[1:], out) if o]
 
     def off_table(self, s=None) -> list[str]:
@@ -291,13 +296,18 @@ class SkillTask(SceneTask):
     """The goal-conditioned MDP of one operator: ρ0 from L⁻¹ of states along training plans, G from its effects.
 
     With `handoff` (states recorded where chained skills invoked this operator, see compilers/dmc/handoff.py),
-    a `handoff_fraction` of episodes starts from one of them instead of an L⁻¹ sample.
+    a `handoff_fraction` of episodes starts from one of them instead of an L⁻¹ sample. With `curriculum` (a
+    reverse start curriculum, compilers/dmc/curriculum.py), part of the other episodes (all of them with its
+    `for_checks()` view) start a few random steps from a state where the operator has just succeeded.
     """
 
     def __init__(self, checked: CheckedSpec, op_name: str, starts: list[SkillStart] | None = None, random=None,
                  runtimes: dict[str, SceneRuntime] | None = None, handoff: list[HandoffState] | None = None,
-                 handoff_fraction: float = 0.5):
+                 handoff_fraction: float = 0.5, curriculum: ReverseCurriculum | CurriculumChecks | None = None):
         super().__init__(random=random)
+        self.curriculum = curriculum
+        self.curriculum_start: CurriculumStart | None = None  # what this episode's start was drawn as, if drawn
+        self._after: dict[int, bool] = {}  # start index -> whether its after-state can be realised
         self.checked = checked
         self.op = checked.domain.operators[op_name]
         if starts is None:
@@ -340,9 +350,14 @@ class SkillTask(SceneTask):
     def initialize_episode(self, physics=None) -> None:
         self.state_changed()
         rng = self.random
+        self.curriculum_start = None
         if self.handoff_fraction and rng.uniform() < self.handoff_fraction:
             self._start_from_handoff(self.handoff[rng.randint(len(self.handoff))])
             return
+        if self.curriculum is not None:
+            drawn = self.curriculum.draw(rng)
+            if drawn is not None and self._start_from_after_state(drawn, rng):
+                return
         st = self.starts[rng.randint(len(self.starts))]
         self.start, self.rt = st, self.runtimes[st.task]
         self.encoding = self._encoding(st)
@@ -351,12 +366,59 @@ class SkillTask(SceneTask):
         self.rt.set_goals(pl)
         self.desired = self.encoding.sample_desired(self.rt.snap(), np.random.default_rng(rng.randint(2**31)))
 
+    # ---- the reverse start curriculum ------------------------------------------------------------------
+    def after_literals(self, st: SkillStart) -> list[formulas.GroundLiteral]:
+        """The literals of `st` with the operator's effects applied: what holds right after it succeeded."""
+        return after_literals(st.literals, effect_literals(self.op, st.binding))
+
+    def _after_state_realisable(self, i: int) -> bool:
+        """Whether start `i`'s after-state can be built with L⁻¹: tried once, with a fixed seed, the first time
+        it is asked (so the answer does not depend on the episodes before it, and a resumed run gets it too)."""
+        if i not in self._after:
+            st = self.starts[i]
+            rt = self.runtimes[st.task]
+            try:
+                rt.sampler.realise(rt.physics, self.after_literals(st), rng=np.random.default_rng(i))
+                self._after[i] = True
+            except SamplerError:
+                self._after[i] = False
+        return self._after[i]
+
+    def _start_from_after_state(self, drawn: CurriculumStart, rng: np.random.RandomState) -> bool:
+        """Start `drawn.steps` random control steps from a realised after-state, then let the scene settle.
+        False (and the episode starts from an L⁻¹ sample) where no start's after-state can be realised or this
+        one could not be within the sampler's budget."""
+        choice, seed, noise = rng.randint(len(self.starts)), rng.randint(2**31), rng.randint(2**31)
+        ok = [i for i in range(len(self.starts)) if self._after_state_realisable(i)]
+        if not ok:
+            return False
+        st = self.starts[ok[choice % len(ok)]]
+        rt = self.runtimes[st.task]
+        try:
+            pl = rt.sampler.realise(rt.physics, self.after_literals(st), rng=np.random.default_rng(seed),
+                                    what=f"the state after {self.op.name} at step {st.step + 1} of {st.task}'s plan")
+        except SamplerError:
+            return False
+        self.start, self.rt = st, rt
+        self.encoding = self._encoding(st)
+        rt.set_goals(pl)
+        actions = np.random.default_rng(noise).uniform(-1.0, 1.0, size=(drawn.steps, ACTION_SPEC.shape[0]))
+        for a in actions:
+            rt.apply_action(a)
+            rt.step_physics()
+        rt.sampler.settle(rt.physics)
+        self.state_changed()
+        self.desired = self.encoding.sample_desired(rt.snap(), np.random.default_rng(rng.randint(2**31)))
+        self.curriculum_start = drawn
+        return True
+
     def initialize_from_handoff(self, index: int) -> None:
         """Start this episode from hand-off state `index` of the pool (instead of a random draw): measuring a
         skill on held-back hand-off states runs each one once."""
         if not 0 <= index < len(self.handoff):
             raise IndexError(f"hand-off state {index} of {len(self.handoff)} for `{self.op.name}`")
         self.state_changed()
+        self.curriculum_start = None
         self._start_from_handoff(self.handoff[index])
 
     def _start_from_handoff(self, h: HandoffState) -> None:

@@ -148,6 +148,27 @@ class DDPGHERConfig:
     checkpoint (0: not by time), so that a kill or a crash loses at most about this much training."""
     train_success_window: int = 100
     """Number of recent training episodes averaged for the reported training success."""
+    start_curriculum: Literal["none", "reverse"] = "none"
+    """Where part of a skill's training starts come from besides its L⁻¹ samples: 'none', or 'reverse', a
+    reverse start curriculum (compilers/dmc/curriculum.py): starts a few random control steps from a state
+    where the operator has just succeeded, moved further as the skill succeeds from them. For a skill that
+    learns nothing from its own starts (they lie too far from its goal to ever succeed while exploring).
+    Evaluation still starts from L⁻¹ samples only."""
+    curriculum_fraction: float = 0.5
+    """Fraction of training episodes that start from the curriculum (the rest from L⁻¹ samples)."""
+    curriculum_first_steps: int = 2
+    """Most random control steps between the after-state and a start at the curriculum's first level."""
+    curriculum_growth: float = 1.5
+    """Factor by which that horizon grows per level (by at least one step): 2, 3, 4, 6, 9, 14, 21, 32, 48, 50."""
+    curriculum_max_steps: int = 50
+    """Largest horizon, where the level stops rising (50: one episode of random actions)."""
+    curriculum_check_every: int = 2_000
+    """Env steps between two checks of the curriculum's level (episodes of the deterministic policy from
+    starts of that level, not counted as env steps, like evaluation)."""
+    curriculum_window: int = 10
+    """Episodes per check."""
+    curriculum_advance: float = 0.8
+    """Success of a check at which the level rises."""
 
 
 
@@ -472,8 +493,20 @@ class Trainer:
     """
 
     def __init__(self, env_fn: Callable[[], Any], config: DDPGHERConfig, out_dir: pathlib.Path, metadata: dict,
-                 resume: bool = False, progress: bool = True, name: str = "skill", overwrite: bool = False):
+                 resume: bool = False, progress: bool = True, name: str = "skill", overwrite: bool = False,
+                 eval_env_fn: Callable[[], Any] | None = None, curriculum: Any = None,
+                 curriculum_env_fn: Callable[[], Any] | None = None):
         self.env_fn, self.cfg, self.name, self.progress = env_fn, config, name, progress
+        # Evaluation envs (default: env_fn's); training envs with a start curriculum do not measure the skill.
+        self.eval_env_fn = eval_env_fn or env_fn
+        # A start curriculum the training envs share (compilers/dmc/curriculum.py: check_every, window, judge,
+        # describe, state_dict, load_state_dict), checked with the deterministic policy in curriculum_env_fn's
+        # envs, which start every episode from it. Its level is part of the checkpoint, so that a resumed run
+        # draws the starts an uninterrupted one would.
+        if (curriculum is None) != (curriculum_env_fn is None):
+            raise ValueError("a start curriculum needs the envs of its checks (curriculum_env_fn), and they need it")
+        self.curriculum, self.curriculum_env_fn = curriculum, curriculum_env_fn
+        self._curriculum_envs: list | None = None
         self.out_dir = pathlib.Path(out_dir)
         self.out_dir.mkdir(parents=True, exist_ok=True)
         self.metadata = dict(metadata or {})
@@ -584,9 +617,14 @@ class Trainer:
         """The progress rows so far (progress.csv without the header)."""
         return self.runlog.rows
 
+    def _curriculum_env_list(self) -> list:
+        if self._curriculum_envs is None:
+            self._curriculum_envs = [self.curriculum_env_fn() for _ in range(min(self.cfg.n_envs, self.curriculum.window))]
+        return self._curriculum_envs
+
     def _eval_env_list(self) -> list:
         if self._eval_envs is None:
-            self._eval_envs = [self.env_fn() for _ in range(min(self.cfg.n_envs, max(1, self.cfg.eval_episodes)))]
+            self._eval_envs = [self.eval_env_fn() for _ in range(min(self.cfg.n_envs, max(1, self.cfg.eval_episodes)))]
         return self._eval_envs
 
     # ---------------------------------------------------------------- acting
@@ -762,6 +800,7 @@ class Trainer:
         self.runlog.begin(self.env_steps)
         start_steps, t0 = self.env_steps, time.perf_counter()
         next_eval = self._next_multiple(cfg.eval_every)
+        next_check = self._next_multiple(self.curriculum.check_every) if self.curriculum is not None else 0
         schedule = CheckpointSchedule(cfg.checkpoint_every, cfg.checkpoint_seconds, self.env_steps)
         bar = self.runlog.progress_bar(total_env_steps, self.env_steps)
         with StopSignals() as stop:
@@ -769,6 +808,9 @@ class Trainer:
                 while self.env_steps < total_env_steps:
                     t_batch = time.perf_counter()
                     self._rollout_batch()
+                    if next_check and self.env_steps >= next_check:
+                        self._check_curriculum()
+                        next_check = self._next_multiple(self.curriculum.check_every)
                     if cfg.eval_every and self.env_steps >= next_eval:
                         self._evaluate_and_log()
                         next_eval = self._next_multiple(cfg.eval_every)
@@ -812,10 +854,29 @@ class Trainer:
     def _next_multiple(self, every: int) -> int:
         return (self.env_steps // every + 1) * every if every else 0
 
+    def _check_curriculum(self) -> None:
+        """The deterministic policy's success from `window` starts of the curriculum's current level (seeds fixed
+        by the env steps, stream 3), which decides whether the level rises; not counted as env steps."""
+        cur = self.curriculum
+        envs, first = self._curriculum_env_list(), (self.env_steps // cur.check_every) * cur.window
+        successes: list[float] = []
+        while len(successes) < cur.window:
+            k = min(len(envs), cur.window - len(successes))
+            seeds = [_seed(self.cfg.seed, 3, first + len(successes) + i) for i in range(k)]
+            successes.extend(self._run_episodes(envs[:k], seeds, explore=False)[4].tolist())
+        level = cur.level
+        rose = cur.judge(successes, self.env_steps)
+        if rose:
+            self.runlog.log(f"{self.name}: {self.env_steps} env steps: {np.mean(successes):.2f} success at start "
+                            f"curriculum level {level}: {cur.describe()}")
+        self._saved_at = None  # the curriculum changed since any checkpoint of this step
+
     def _evaluate_and_log(self) -> None:
         success = self.evaluate(self.cfg.eval_episodes)
         self.eval_history.append({"env_steps": self.env_steps, "success": success, "wall_s": self.wall_s})
         self.runlog.add_row(self.env_steps, self.episodes, self.updates, success, self.train_success, self.wall_s)
+        if self.curriculum is not None:
+            self.runlog.log(f"{self.name}: {self.env_steps} env steps: {self.curriculum.describe()}")
         self._saved_at = None  # the rows changed since any checkpoint of this step
 
     @property
@@ -827,10 +888,13 @@ class Trainer:
         return first_success_at(self.eval_history)
 
     def summary(self) -> dict:
-        return self.runlog.summary(
+        out = self.runlog.summary(
             {"env_steps": self.env_steps, "episodes": self.episodes, "updates": self.updates}, self.eval_history,
             self.train_success, {"out_dir": self.out_dir, "policy_path": self.policy_path,
                                  "checkpoint_path": self.ckpt_path})
+        if self.curriculum is not None:
+            out["curriculum"] = self.curriculum.state_dict()
+        return out
 
     def _session_summary(self, start_steps: int, dt: float) -> dict:
         summary = self.summary()
@@ -871,6 +935,7 @@ class Trainer:
             "eval_history": [dict(r) for r in self.eval_history],
             "recent_success": [float(s) for s in self._recent_success],
             **self.runlog.state_dict(),
+            **({"curriculum": self.curriculum.state_dict()} if self.curriculum is not None else {}),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -889,6 +954,11 @@ class Trainer:
         self.eval_history = [dict(r) for r in state["eval_history"]]
         self._recent_success.extend(state["recent_success"])
         self.runlog.restore(state["csv_rows"], state["since_row"], float(c["wall_s"]))
+        if self.curriculum is not None:
+            if "curriculum" in state:
+                self.curriculum.load_state_dict(state["curriculum"])
+            else:  # e.g. a skill that stalled without one and goes on with it
+                self._notice(f"{self.name}: the checkpoint holds no start curriculum; it begins at its first level")
 
     def save_policy(self, path: str | os.PathLike | None = None) -> pathlib.Path:
         return self.policy.save(path or self.policy_path)
@@ -917,12 +987,12 @@ class Trainer:
 
     # ---------------------------------------------------------------- cleanup
     def close(self) -> None:
-        for env in self.envs + (self._eval_envs or []):
+        for env in self.envs + (self._eval_envs or []) + (self._curriculum_envs or []):
             try:
                 env.close()
             except Exception:  # noqa: BLE001 - closing is best effort
                 pass
-        self.envs, self._eval_envs = [], None
+        self.envs, self._eval_envs, self._curriculum_envs = [], None, None
         self.runlog.close()
         self._lock.release()
 

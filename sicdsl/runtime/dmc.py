@@ -19,6 +19,7 @@ from pathlib import Path
 import numpy as np
 from dm_control.rl import control
 
+from compilers.dmc.curriculum import CurriculumChecks, ReverseCurriculum
 from compilers.dmc.handoff import HandoffState
 from compilers.dmc.tasks import EvalTask, SceneRuntime, SkillTask, environment
 from sicdsl.checked import CheckedSpec
@@ -29,11 +30,13 @@ from sicdsl.planning.starts import skill_starts
 
 def skill_task(checked: CheckedSpec, op_name: str, random: np.random.RandomState | int | None = None,
                handoff: list[HandoffState] | None = None, handoff_fraction: float = 0.5,
-               tasks: list[str] | None = None, runtimes: dict[str, SceneRuntime] | None = None) -> SkillTask:
+               tasks: list[str] | None = None, runtimes: dict[str, SceneRuntime] | None = None,
+               curriculum: ReverseCurriculum | CurriculumChecks | None = None) -> SkillTask:
     """The skill task of operator `op_name`, its starts read off its training tasks' plans (or those of `tasks`,
-    to measure how it generalises to them)."""
+    to measure how it generalises to them); with `curriculum`, part of its starts come from that reverse start
+    curriculum (compilers/dmc/curriculum.py)."""
     return SkillTask(checked, op_name, skill_starts(checked, op_name, tasks), random=random, runtimes=runtimes,
-                     handoff=handoff, handoff_fraction=handoff_fraction)
+                     handoff=handoff, handoff_fraction=handoff_fraction, curriculum=curriculum)
 
 
 def task_classes(checked: CheckedSpec) -> dict[str, type]:

@@ -13,8 +13,8 @@ import time
 from pathlib import Path
 
 import pytest
-
 from cli_runner import absolute_paths, command, one_error_line, sicdsl
+
 from sicdsl.learning.measure import Measurement, episodes_needed, measure, wilson
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -110,6 +110,11 @@ def test_a_staged_run_is_refused_without_resume_and_finishes_with_it(tmp_path):
     r = sicdsl(*args, "--resume", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     assert (run / "recipe.json").read_bytes() == before  # decided already: nothing measured or trained again
+    # the library finds what `sicdsl train SPEC` wrote into runs/<spec name>/ before the shipped skills
+    r = sicdsl("eval", str(spec), "--task", "InTowerOfTwo", "--episodes", "1", "--no-progress", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    note = next(ln for ln in r.stderr.splitlines() if ln.startswith("note: skills found by their skill hash"))
+    assert "Reach from runs/blocks" in note and "LiftUp from shipped blocks" in note
 
 
 def test_recipe_flags_and_bad_targets_are_one_line(tmp_path):
@@ -160,7 +165,9 @@ def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(tm
                              timeout=600)
     assert resumed.returncode == 1, resumed.stderr
     sa, sb = _state(run_a), _state(run_b)
-    assert sa["skills"] == sb["skills"] and sa["measurements"] == sb["measurements"] and sa["chains"] == sb["chains"]
+    assert sa["skills"] == sb["skills"] and sa["chains"] == sb["chains"]
+    for op in ("Reach", "LiftUp", "StackOn"):  # the measurements too, cached per skill
+        assert json.loads((run_a / "recipe" / f"{op}.json").read_text()) == json.loads((run_b / "recipe" / f"{op}.json").read_text())
     wa, wb = _weights(run_a), _weights(run_b)
     assert wa.keys() == wb.keys()
     for op in wa:
@@ -172,3 +179,20 @@ def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(tm
         for name in (f"round{k}.npz", f"round{k}_heldback.npz"):
             (ha, pa), (hb, pb) = (load_pool(r / "pools" / name) for r in (run_a, run_b))
             assert ha == hb and len(pa) == len(pb) and all((x.state == y.state).all() for x, y in zip(pa, pb))
+
+
+def test_a_skill_with_no_success_from_its_samples_switches_on_the_start_curriculum(tmp_path):
+    spec = _spec(tmp_path)
+    args = list(TINY)
+    args.insert(args.index("--recipe") + 1, "curriculum_after=200")
+    args[args.index("--config") + 1:args.index("--config") + 1] = ["curriculum_check_every=100", "curriculum_window=1"]
+    r = sicdsl("train", str(spec), "--retrain", "--skills", "LiftUp", *args, cwd=tmp_path)
+    assert "missed the target" in one_error_line(r)
+    run = tmp_path / "runs" / "blocks" / "seed0"
+    lift = json.loads((run / "recipe" / "LiftUp.json").read_text())
+    assert lift["curriculum"] == {"at": 200, "why": "no success from its samples"}
+    assert "reverse start curriculum from now on" in r.stdout
+    manifest = json.loads((run / "LiftUp" / "manifest.json").read_text())
+    assert manifest["config"]["start_curriculum"] == "reverse" and "curriculum" in manifest
+    first = json.loads((run / "LiftUp" / "manifest.json").read_text())["history"][0]
+    assert first["leg"] == "round 0"

@@ -77,7 +77,7 @@ def test_a_refusal_comes_before_any_skill_trains(tmp_path):
 def test_operators_a_skill_of_this_seed_already_serves_are_not_trained_again(tmp_path):
     r = sicdsl("train", SPEC, "--steps", "50", "--out", "run", "--no-progress", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
-    skipped = [ln for ln in r.stdout.splitlines() if "skipped: the shipped skill blocks/seed0/" in ln]
+    skipped = [ln for ln in r.stdout.splitlines() if "skipped: the skill seed0/" in ln and "of shipped blocks serves it" in ln]
     assert len(skipped) == 3 and all("--retrain" in ln for ln in skipped)
     assert "nothing to train" in r.stdout and not (tmp_path / "run").exists()
     best = str(ROOT / "specs" / "blocks_goalframe_no_reach_retreat.sic")  # its LiftUp is shipped for it, not trained for it

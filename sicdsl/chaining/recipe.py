@@ -14,10 +14,15 @@ Within a round a skill trains in chunks of `check_every` env steps; after each c
 gives up after 20 episodes when the interval lies under the target) decides whether it stops: at the target,
 at its round's steps, at its budget, or when its success has stalled for `stall_steps`.
 
-Everything a run decides is kept in SEED_DIR/recipe.json and every stage is idempotent: a training chunk
-resumes from its checkpoint, a pool that exists on disk is complete (written atomically), a measurement is
-cached by the skill's env steps and its starts. A run killed anywhere (kill -9 too) and started again with
-`--resume` takes the same decisions and ends with the same skills as one that was never interrupted.
+The work of one seed is a sequence of stages, each a set of independent jobs (`Job`): round k's training of
+each skill that trains on, the recording of the next hand-offs, the measurement of each skill. `SeedRun`
+decides the stages; `run_job` does one job, in this process or in a worker (`sicdsl/chaining/jobs.py` runs
+them on a local pool or on Ray). A job of one skill writes only that skill's files (its run folder and
+`recipe/<operator>.json`, which keeps its rounds and caches its measurements), so jobs of several skills and
+seeds run side by side. Every job is idempotent: a training chunk resumes from its checkpoint, a pool that
+exists on disk is complete (written atomically), a measurement is cached by the skill's env steps and its
+starts. A run killed anywhere (kill -9 too) and started again with `--resume` takes the same decisions and
+ends with the same skills as one that was never interrupted, whatever the number of workers.
 """
 
 from __future__ import annotations
@@ -25,9 +30,10 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import json
+import shutil
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Callable
+from typing import Callable, Literal
 
 from compilers.dmc.handoff import HandoffState, load_pool, save_pool
 from sicdsl.chaining.handoff import DEFAULT_FIRST_SEED, collect_handoffs
@@ -39,13 +45,14 @@ from sicdsl.learning.schedule import RecipeConfig
 
 STATE_NAME = "recipe.json"
 STATE_FORMAT = "sicdsl-recipe-1"
+SKILL_STATES = "recipe"
 POOLS = "pools"
 HELDBACK_BATCH = 25
 """Held-back episodes recorded at a time when an operator has too few held-back states to measure."""
 
 
 class RecipeError(SicError):
-    """A staged run that cannot go on (its state file is of another spec, a skill to chain is missing)."""
+    """A staged run that cannot go on (its state file is of another run, a skill to chain is missing)."""
 
 
 @dataclass
@@ -60,11 +67,55 @@ class SkillResult:
     """'pending' (trains in the next round), 'met' (at the target on both starts), 'missed' (out of budget or
     rounds below the target)."""
     rounds: list[dict] = field(default_factory=list)
-    """One entry per round it trained in: round, start and end steps, why it stopped."""
+    """One entry per round it trained in: round, start and end steps, why it stopped, its checks."""
     samples: dict | None = None
     """The last full measurement from fresh L⁻¹ samples (Measurement.to_json)."""
     handoffs: dict | None = None
     """The last full measurement from held-back hand-off states, None where the chains never invoked it."""
+    measurements: dict = field(default_factory=dict)
+    """Measurements by (env steps, starts, precision): a repeated one is read, not run again."""
+    curriculum: dict | None = None
+    """When and why the reverse start curriculum went on ({"at": env steps, "why": ...}), None while off."""
+
+
+@dataclass(frozen=True)
+class Job:
+    """One unit of a seed's work: train a skill within a round, record a round's hand-offs, measure a skill."""
+
+    kind: Literal["train", "record", "measure"]
+    seed: int
+    round: int
+    operator: str | None = None
+
+    def __str__(self) -> str:
+        what = {"train": f"training {self.operator} in round {self.round}",
+                "record": f"recording the hand-offs of round {self.round}",
+                "measure": f"measuring {self.operator} after round {self.round - 1}"}[self.kind]
+        return f"seed {self.seed}: {what}"
+
+
+@dataclass(frozen=True)
+class RunSpec:
+    """What a job needs to know of its run (plain data: it travels to worker processes and Ray nodes)."""
+
+    spec_path: str
+    seed: int
+    out: str
+    """The seed's folder: OUT/seed<N>."""
+    operators: tuple[str, ...]
+    """The operators this run trains."""
+    library: tuple[tuple[str, str], ...]
+    """(operator, skill folder) of the other operators' skills, which the chains use."""
+    config: tuple[tuple[str, object], ...]
+    """The RecipeConfig fields."""
+    overrides: tuple[str, ...] = ()
+    """Trainer config overrides (KEY=VALUE)."""
+    progress: bool = False
+    overwrite: bool = False
+
+    @property
+    def recipe_config(self) -> RecipeConfig:
+        return RecipeConfig(**dict(self.config))
 
 
 def _round_seed(k: int) -> int:
@@ -72,106 +123,87 @@ def _round_seed(k: int) -> int:
     return DEFAULT_FIRST_SEED + 10_000 * k
 
 
-class Recipe:
-    """The staged training of one seed's skill set into `out` (OUT/<operator>/, pools/, recipe.json)."""
+def pool_paths(seed_dir: Path, k: int) -> tuple[Path, Path]:
+    """(training, held-back) pools of round k: recorded with the skills at the end of round k − 1."""
+    return seed_dir / POOLS / f"round{k}.npz", seed_dir / POOLS / f"round{k}_heldback.npz"
 
-    def __init__(self, checked: CheckedSpec, spec_path: str, seed: int, out: Path, operators: list[str],
-                 library: dict[str, Path], config: RecipeConfig, overrides: list[str] | None = None,
-                 progress: bool = True, overwrite: bool = False, log: Callable[[str], None] | None = None):
+
+def _save_json(path: Path, data: dict) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    text = json.dumps(data, indent=1, sort_keys=True, default=str).encode()
+    atomic_write(path, lambda f: f.write(text))
+
+
+def _read_json(path: Path, what: str) -> dict | None:
+    if not path.exists():
+        return None
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        raise RecipeError(f"{path} is not a readable {what}; pass --overwrite to start the set again (the skills' "
+                          "runs are replaced)") from None
+    if not isinstance(data, dict):
+        raise RecipeError(f"{path} is not a {what}; pass --overwrite to start the set again")
+    return data
+
+
+# ---- the jobs ---------------------------------------------------------------------------------------------------
+class SkillWork:
+    """The jobs of one seed's run, done in this process: each reads and writes only its own files."""
+
+    def __init__(self, checked: CheckedSpec, run: RunSpec, log: Callable[[str], None] | None = None):
         from sicdsl.learning.skillset import spec_recipe_config
 
-        self.checked, self.spec_path, self.seed, self.out = checked, spec_path, seed, Path(out)
-        self.operators, self.library, self.cfg = list(operators), dict(library), config
-        self.per_skill = {op: spec_recipe_config(checked, op, config) for op in self.operators}
-        self.overrides, self.progress, self.overwrite = list(overrides or []), progress, overwrite
+        self.checked, self.run = checked, run
+        self.out = Path(run.out)
+        self.cfg = run.recipe_config
+        self.per_skill = {op: spec_recipe_config(checked, op, self.cfg) for op in run.operators}
         self.log = log or print
-        self.state = self._load_state()
         self._envs: dict = {}
         self._pool_cache: dict[Path, list[HandoffState]] = {}
 
-    # ---- state ----------------------------------------------------------------------------------------
-    @property
-    def state_path(self) -> Path:
-        return self.out / STATE_NAME
-
-    def _load_state(self) -> dict:
-        fresh = {"format": STATE_FORMAT, "spec_hash": self.checked.spec_hash(), "seed": self.seed,
-                 "operators": self.operators, "config": dataclasses.asdict(self.cfg), "round": 0,
-                 "skills": {op: dataclasses.asdict(SkillResult(op)) for op in self.operators},
-                 "chains": {}, "measurements": {}}
-        if self.overwrite or not self.state_path.exists():
-            return fresh
-        try:
-            state = json.loads(self.state_path.read_text())
-        except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-            raise RecipeError(f"{self.state_path} is not a readable recipe state; pass --overwrite to start the "
-                              "set again (the skills' checkpoints are replaced)") from None
-        if not isinstance(state, dict) or state.get("format") != STATE_FORMAT:
-            raise RecipeError(f"{self.state_path} is not a sicdsl recipe state; pass --overwrite to start again")
-        if state.get("seed") != self.seed or sorted(state.get("operators", [])) != sorted(self.operators):
-            raise RecipeError(f"{self.out} holds the staged run of seed {state.get('seed')} for "
-                              f"{', '.join(state.get('operators', []))}, not of seed {self.seed} for "
-                              f"{', '.join(self.operators)}; resume it with the same --skills, or use another --out")
-        if state.get("spec_hash") != self.checked.spec_hash():
-            self.log(f"note: {self.spec_path} changed since {self.out} was started; the skills' own checks decide "
-                     "whether their runs continue")
-            state["spec_hash"] = self.checked.spec_hash()
-        return state
-
-    def _save(self) -> None:
-        text = json.dumps(self.state, indent=1, sort_keys=True).encode()
-        atomic_write(self.state_path, lambda f: f.write(text))
+    # ---- per-skill state
+    def state_path(self, op: str) -> Path:
+        return self.out / SKILL_STATES / f"{op}.json"
 
     def skill(self, op: str) -> dict:
-        return self.state["skills"][op]
+        data = _read_json(self.state_path(op), "skill state of the staged recipe")
+        if data is None:
+            return dataclasses.asdict(SkillResult(op))
+        return data
 
-    # ---- the rounds -----------------------------------------------------------------------------------
-    def run(self) -> dict[str, SkillResult]:
-        """Train until every skill meets its target or is out of budget or rounds; the results per skill."""
-        self.out.mkdir(parents=True, exist_ok=True)
-        cfg = self.cfg
-        while True:
-            k = self.state["round"]
-            pool = self.pool_paths(k) if k else None
-            for op in self.operators:
-                if self.skill(op)["status"] == "pending":
-                    self._train_round(op, k, pool)
-            self._record_pools(k + 1)
-            self._measure_all(k + 1)
-            pending = [op for op in self.operators if self.skill(op)["status"] == "pending"]
-            if not pending or k + 1 >= cfg.max_rounds:
-                for op in pending:
-                    self.skill(op)["status"] = "missed"
-                self.state["finished"] = True
-                self._save()
-                self._stamp_manifests()
-                return {op: SkillResult(**self.skill(op)) for op in self.operators}
-            self.state["round"] = k + 1
-            self._save()
-            self.log(f"[seed {self.seed}] round {k + 1}: {', '.join(pending)} train on from the hand-off states "
-                     f"of the round {k} skills")
+    def _save_skill(self, rec: dict) -> None:
+        _save_json(self.state_path(rec["operator"]), rec)
 
-    def _steps(self, op: str) -> int:
+    def _steps(self, op: str, rec: dict) -> int:
         from sicdsl.learning.skillset import read_manifest
 
-        if not self.skill(op).get("started"):  # a run this recipe has not started (or replaces) has no steps yet
+        if not rec.get("started"):  # a run this recipe has not started (or replaces) has no steps yet
             return 0
         return int((read_manifest(self.out / op / "manifest.json") or {}).get("steps") or 0)
 
-    def _train_round(self, op: str, k: int, pool: tuple[Path, Path] | None) -> None:
+    def do(self, job: Job) -> dict:
+        """Do `job`; returns the skill's state (train, measure) or the chains' success (record)."""
+        if job.kind == "train":
+            return self.train_round(job.operator, job.round)
+        if job.kind == "record":
+            return self.record_pools(job.round)
+        return self.measure_after(job.operator, job.round)
+
+    # ---- training within a round
+    def train_round(self, op: str, k: int) -> dict:
         """Train `op` within round `k` until its target, its round's steps, its budget, or a stall."""
         from sicdsl.learning.skillset import train_skill
 
-        c = self.per_skill[op]
-        rec = self.skill(op)
+        c, rec = self.per_skill[op], self.skill(op)
         rounds = rec["rounds"]
         if not rounds or rounds[-1]["round"] != k:
-            rounds.append({"round": k, "start": self._steps(op), "end": None, "stopped": None, "checks": []})
-            self._save()
+            rounds.append({"round": k, "start": self._steps(op, rec), "end": None, "stopped": None, "checks": []})
+            self._save_skill(rec)
         entry = rounds[-1]
         if entry["stopped"]:
-            return
-        train_pool, held_pool = pool or (None, None)
+            return rec
+        train_pool, held_pool = pool_paths(self.out, k) if k else (None, None)
         train_states = self._states(train_pool, op) if train_pool else []
         held_states = self._states(held_pool, op) if held_pool else []
         cap = min(c.budget, entry["start"] + c.round_steps)
@@ -179,26 +211,28 @@ class Recipe:
         for chk in entry["checks"]:  # a resumed round remembers its progress
             if chk["samples"] > best + c.stall_gain:
                 best, best_at = chk["samples"], chk["steps"]
-        steps = self._steps(op)
+        steps = self._steps(op, rec)
         stopped = None
         while stopped is None:
             checked_at = entry["checks"][-1]["steps"] if entry["checks"] else entry["start"]
             if steps > checked_at:  # the chunk just trained (also one trained before a kill) is checked first
-                quick = self._measure(op, None, c, give_up=True)
-                quick_h = (self._measure(op, held_pool, c, give_up=True)
+                quick = self._measure(op, rec, None, give_up=True)
+                quick_h = (self._measure(op, rec, held_pool, give_up=True)
                            if held_states and quick.meets(c.target) else None)
                 entry["checks"].append({"steps": steps, "samples": round(quick.rate, 4),
                                         "handoffs": None if quick_h is None else round(quick_h.rate, 4)})
                 rec["steps"] = steps
-                self.log(f"[seed {self.seed}] round {k} {op}: {steps} steps, from samples {quick}"
+                self.log(f"[seed {self.run.seed}] round {k} {op}: {steps} steps, from samples {quick}"
                          + (f", from hand-offs {quick_h}" if quick_h is not None else ""))
                 if quick.meets(c.target) and (not held_states or (quick_h is not None and quick_h.meets(c.target))):
                     stopped = "target"
+                elif self._switch_on_curriculum(rec, entry, k, quick, steps, c):
+                    best, best_at = quick.rate, steps  # the stall is measured afresh with the new starts
                 elif quick.rate > best + c.stall_gain:
                     best, best_at = quick.rate, steps
                 elif steps - best_at >= c.stall_steps:
                     stopped = "stalled"
-                self._save()
+                self._save_skill(rec)
                 continue
             if steps >= cap:
                 stopped = "budget" if steps >= c.budget else "round steps"
@@ -206,21 +240,32 @@ class Recipe:
             started = rec.get("started", False)
             if not started:  # saved before it trains: a run killed in its first chunk resumes it
                 rec["started"] = True
-                self._save()
-            train_skill(self.checked, self.spec_path, op, min(cap, (steps // c.check_every + 1) * c.check_every),
-                        self.seed, self.out, self.overrides, resume=started, progress=self.progress,
+                self._save_skill(rec)
+            train_skill(self.checked, self.run.spec_path, op, min(cap, (steps // c.check_every + 1) * c.check_every),
+                        self.run.seed, self.out, list(self.run.overrides), resume=started, progress=self.run.progress,
                         handoff=train_pool if train_states else None, handoff_fraction=c.handoff_fraction,
-                        overwrite=self.overwrite and not started, leg=f"round {k}")
-            steps = self._steps(op)
+                        overwrite=self.run.overwrite and not started, leg=f"round {k}",
+                        curriculum="reverse" if rec.get("curriculum") else None)
+            steps = self._steps(op, rec)
         entry.update(end=steps, stopped=stopped)
         rec["steps"] = steps
-        self._save()
+        self._save_skill(rec)
+        return rec
 
-    # ---- hand-off pools ---------------------------------------------------------------------------------
-    def pool_paths(self, k: int) -> tuple[Path, Path]:
-        """(training, held-back) pools of round k: recorded with the skills at the end of round k − 1."""
-        return self.out / POOLS / f"round{k}.npz", self.out / POOLS / f"round{k}_heldback.npz"
+    def _switch_on_curriculum(self, rec: dict, entry: dict, k: int, quick: Measurement, steps: int,
+                              c: RecipeConfig) -> bool:
+        """Whether the reverse start curriculum goes on now: in round 0, for a skill still at 0 % from its
+        samples after `curriculum_after` steps, unless it is on already."""
+        if rec.get("curriculum") or k != 0 or not c.curriculum_after:
+            return False
+        if quick.successes or steps - entry["start"] < c.curriculum_after:
+            return False
+        rec["curriculum"] = {"at": steps, "why": "no success from its samples"}
+        self.log(f"[seed {self.run.seed}] round {k} {rec['operator']}: no success from its samples after {steps} "
+                 "steps; part of its episodes start from the reverse start curriculum from now on")
+        return True
 
+    # ---- hand-off pools
     def _states(self, path: Path, op: str | None = None) -> list[HandoffState]:
         if path not in self._pool_cache:
             self._pool_cache[path] = load_pool(path)[1]
@@ -230,7 +275,9 @@ class Recipe:
     def _chained_skills(self) -> dict:
         from sicdsl.learning.skillset import load_skills
 
-        paths = {op: (self.out / op if op in self.operators else self.library[op]) for op in self.checked.domain.operators}
+        library = dict(self.run.library)
+        paths = {op: (self.out / op if op in self.run.operators else Path(library[op]))
+                 for op in self.checked.domain.operators}
         missing = [op for op, p in paths.items() if not (p / "policy.pt").exists()]
         if missing:
             raise RecipeError(f"chaining the skills needs a skill for {', '.join(missing)}: no trained skill serves it; "
@@ -241,85 +288,225 @@ class Recipe:
         d = self.checked.domain
         return sorted({t for op in d.operators for t in d.training_tasks_of(op)})
 
-    def _record_pools(self, k: int) -> None:
-        """Record round k's hand-off states with the skills as they stand (skipped when both pools exist)."""
-        train_path, held_path = self.pool_paths(k)
+    def record_pools(self, k: int) -> dict:
+        """Record round k's hand-off states with the skills as they stand (skipped when both pools exist);
+        returns the chains' success per task."""
+        train_path, held_path = pool_paths(self.out, k)
         if train_path.exists() and held_path.exists():
-            return
+            return (load_pool(train_path)[0].get("info") or {}).get("success", {})
         cfg, tasks = self.cfg, self._tasks()
         if not tasks:
             raise RecipeError("the spec marks no task `training`: the skills cannot be chained to record hand-offs")
         skills = self._chained_skills()
-        self.log(f"[seed {self.seed}] recording the hand-offs of round {k}: {cfg.handoff_episodes} + "
+        self.log(f"[seed {self.run.seed}] recording the hand-offs of round {k}: {cfg.handoff_episodes} + "
                  f"{cfg.heldback_episodes} held-back closed-loop episodes per task ({', '.join(tasks)})")
         if not train_path.exists():
             states, stats = collect_handoffs(self.checked, skills, tasks, cfg.handoff_episodes, "closed",
-                                             first_seed=_round_seed(k), log=self.log)
+                                             first_seed=_round_seed(k),
+                                             log=lambda line: self.log(f"[seed {self.run.seed}] {line}"))
             save_pool(train_path, states, self.checked.spec_hash(), {"round": k, **stats})
-            self.state["chains"][str(k)] = stats["success"]
-            self._save()
         held: list[HandoffState] = []
         done = 0
-        need = episodes_needed(max(0.5, min(self.cfg.target, 0.99)), cfg.half_width)
+        need = episodes_needed(max(0.5, min(cfg.target, 0.99)), cfg.half_width)
         while True:
             batch = cfg.heldback_episodes if done == 0 else min(HELDBACK_BATCH, cfg.max_heldback_episodes - done)
             states, _ = collect_handoffs(self.checked, skills, tasks, batch, "closed",
                                          first_seed=_round_seed(k) + 5_000 + done)
             held += states
             done += batch
-            counts = {op: sum(h.operator == op for h in held) for op in self.operators}
-            short = [op for op, n in counts.items() if 0 < n < need]
+            counts = {op: sum(h.operator == op for h in held) for op in self.checked.domain.operators}
+            short = [op for op in self.run.operators if 0 < counts[op] < need]
             if not short or done >= cfg.max_heldback_episodes:
                 break
         save_pool(held_path, held, self.checked.spec_hash(), {"round": k, "held_back": True, "episodes": done})
-        self.log(f"[seed {self.seed}] round {k} hand-offs: " + ", ".join(
-            f"{op} {len(self._states(train_path, op))} to train, {counts[op]} held back" for op in self.operators))
+        self.log(f"[seed {self.run.seed}] round {k} hand-offs: " + ", ".join(
+            f"{op} {len(self._states(train_path, op))} to train, {counts[op]} held back" for op in self.run.operators))
+        return (load_pool(train_path)[0].get("info") or {}).get("success", {})
 
-    # ---- measurements -------------------------------------------------------------------------------------
-    def _measure(self, op: str, pool: Path | None, c: RecipeConfig, give_up: bool) -> Measurement:
+    # ---- measurements
+    def _measure(self, op: str, rec: dict, pool: Path | None, give_up: bool) -> Measurement:
         """A cached measurement of `op`'s skill as it stands, from samples (no pool) or held-back states."""
         from sicdsl.learning.skillset import load_skills
 
-        steps = self._steps(op)
+        c = self.per_skill[op]
+        steps = self._steps(op, rec)
         pool_id = "" if pool is None else hashlib.sha256(pool.read_bytes()).hexdigest()[:16]
-        key = f"{op}|{steps}|{pool_id}|{self.cfg.half_width}|{c.target if give_up else 'full'}"
-        cached = self.state["measurements"].get(key)
+        key = f"{steps}|{pool_id}|{self.cfg.half_width}|{c.target if give_up else 'full'}"
+        cached = rec["measurements"].get(key)
         if cached is not None:
             return Measurement.from_json(cached)
         policy = load_skills({op: self.out / op}, self.checked)[op]
         states = self._states(pool, op) if pool is not None else None
         m = measure_skill(self.checked, op, policy, handoff=states, half_width=self.cfg.half_width, target=c.target,
                           give_up=give_up, max_episodes=self.cfg.max_measure_episodes, env_cache=self._envs)
-        self.state["measurements"][key] = m.to_json()
-        self._save()
+        rec["measurements"][key] = m.to_json()
+        self._save_skill(rec)
         return m
 
-    def _measure_all(self, k: int) -> None:
-        """Measure every skill after round k − 1 from samples and from round k's held-back hand-offs."""
-        _, held_path = self.pool_paths(k)
-        for op in self.operators:
-            c, rec = self.per_skill[op], self.skill(op)
-            samples = self._measure(op, None, c, give_up=False)
-            held = self._measure(op, held_path, c, give_up=False) if self._states(held_path, op) else None
-            rec["samples"], rec["handoffs"] = samples.to_json(), held.to_json() if held else None
-            met = samples.meets(c.target) and (held is None or held.meets(c.target))
-            out_of_budget = self._steps(op) >= c.budget
-            rec["status"] = "met" if met else ("missed" if out_of_budget else "pending")
-            self.log(f"[seed {self.seed}] after round {k - 1} {op}: from samples {samples}, from hand-offs "
-                     f"{held if held is not None else 'none recorded'}: {rec['status']}")
+    def measure_after(self, op: str, k: int) -> dict:
+        """Measure `op` after round k − 1 from samples and from round k's held-back hand-offs; set its status."""
+        _, held_path = pool_paths(self.out, k)
+        c, rec = self.per_skill[op], self.skill(op)
+        samples = self._measure(op, rec, None, give_up=False)
+        held = self._measure(op, rec, held_path, give_up=False) if self._states(held_path, op) else None
+        rec["samples"], rec["handoffs"] = samples.to_json(), held.to_json() if held else None
+        met = samples.meets(c.target) and (held is None or held.meets(c.target))
+        rec["status"] = "met" if met else ("missed" if self._steps(op, rec) >= c.budget else "pending")
+        self._save_skill(rec)
+        self.log(f"[seed {self.run.seed}] after round {k - 1} {op}: from samples {samples}, from hand-offs "
+                 f"{held if held is not None else 'none recorded'}: {rec['status']}")
+        return rec
+
+
+_CHECKED: dict[str, CheckedSpec] = {}
+
+
+def run_job(run: RunSpec, job: Job) -> dict:
+    """Do one job of a staged run (in a worker: the spec is checked once per process)."""
+    if run.spec_path not in _CHECKED:
+        from sicdsl.language.checker import check_spec
+
+        _CHECKED[run.spec_path] = check_spec(run.spec_path)
+    return SkillWork(_CHECKED[run.spec_path], run).do(job)
+
+
+# ---- the stages of one seed ---------------------------------------------------------------------------------------
+class SeedRun:
+    """The stages of one seed's staged run: which jobs come next, and what their results decide.
+
+    Stages of round k: train each pending skill; record round k+1's hand-offs; measure every skill; decide
+    (the pending skills train on in round k+1, or the run ends). A resumed run starts at its round's training
+    stage: the jobs already done return at once.
+    """
+
+    def __init__(self, checked: CheckedSpec, run: RunSpec, log: Callable[[str], None] | None = None):
+        self.checked, self.run, self.log = checked, run, log or print
+        self.out = Path(run.out)
+        self.cfg = run.recipe_config
+        self.work = SkillWork(checked, run, self.log)
+        self.failed: tuple[Job, str] | None = None
+        if run.overwrite:  # the previous run's decisions go; its trained runs are replaced at their first chunk
+            for p in (self.out / STATE_NAME, self.out / SKILL_STATES, self.out / POOLS):
+                if p.is_dir():
+                    shutil.rmtree(p)
+                elif p.exists():
+                    p.unlink()
+        self.state = self._load_state()
+        self.skills = {op: self.work.skill(op) for op in run.operators}
+        self.stage, self._waiting = "train", set()
+        self._pending_jobs = self._stage_jobs()
+
+    def _load_state(self) -> dict:
+        fresh = {"format": STATE_FORMAT, "spec_hash": self.checked.spec_hash(), "seed": self.run.seed,
+                 "operators": list(self.run.operators), "config": dict(self.run.config), "round": 0, "chains": {}}
+        state = _read_json(self.out / STATE_NAME, "recipe state")
+        if state is None:
+            return fresh
+        if state.get("format") != STATE_FORMAT:
+            raise RecipeError(f"{self.out / STATE_NAME} is not a sicdsl recipe state; pass --overwrite to start again")
+        if state.get("seed") != self.run.seed or sorted(state.get("operators", [])) != sorted(self.run.operators):
+            raise RecipeError(f"{self.out} holds the staged run of seed {state.get('seed')} for "
+                              f"{', '.join(state.get('operators', []))}, not of seed {self.run.seed} for "
+                              f"{', '.join(self.run.operators)}; resume it with the same --skills, or use another --out")
+        if state.get("spec_hash") != self.checked.spec_hash():
+            self.log(f"note: {self.run.spec_path} changed since {self.out} was started; the skills' own checks "
+                     "decide whether their runs continue")
+            state["spec_hash"] = self.checked.spec_hash()
+        return state
+
+    def _save(self) -> None:
+        self.state["skills"] = {op: {k: v for k, v in rec.items() if k != "measurements"}
+                                for op, rec in self.skills.items()}
+        _save_json(self.out / STATE_NAME, self.state)
+
+    @property
+    def round(self) -> int:
+        return self.state["round"]
+
+    @property
+    def finished(self) -> bool:
+        return self.stage == "done" or self.failed is not None
+
+    def _stage_jobs(self) -> list[Job]:
+        k, seed = self.round, self.run.seed
+        if self.stage == "train":
+            return [Job("train", seed, k, op) for op in self.run.operators if self.skills[op]["status"] == "pending"]
+        if self.stage == "record":
+            return [Job("record", seed, k + 1)]
+        if self.stage == "measure":
+            return [Job("measure", seed, k + 1, op) for op in self.run.operators]
+        return []
+
+    def ready(self) -> list[Job]:
+        """The jobs that can start now (each returned once)."""
+        if self.finished:
+            return []
+        jobs, self._pending_jobs = self._pending_jobs, []
+        self._waiting |= set(jobs)
+        return jobs
+
+    def done(self, job: Job, result: dict) -> None:
+        """Take a finished job's result; when its stage is complete, move to the next."""
+        self._waiting.discard(job)
+        if job.kind == "record":
+            self.state["chains"][str(job.round)] = result
+        else:
+            self.skills[job.operator] = result
         self._save()
+        while not self._waiting and not self.finished:
+            self._advance()
+            if self._pending_jobs or self.finished:
+                break
+
+    def fail(self, job: Job, error: str) -> None:
+        """A job failed (after its retries): this seed's later jobs are skipped."""
+        self._waiting.discard(job)
+        self.failed = (job, error)
+
+    def _advance(self) -> None:
+        if self.stage == "train":
+            self.stage = "record"
+        elif self.stage == "record":
+            self.stage = "measure"
+        elif self.stage == "measure":
+            k = self.round
+            pending = [op for op in self.run.operators if self.skills[op]["status"] == "pending"]
+            if not pending or k + 1 >= self.cfg.max_rounds:
+                for op in pending:
+                    self.skills[op]["status"] = "missed"
+                    self.work._save_skill(self.skills[op])
+                self.stage = "done"
+                self.state["finished"] = True
+                self._save()
+                self._stamp_manifests()
+                return
+            self.state["round"] = k + 1
+            self._save()
+            self.stage = "train"
+            self.log(f"[seed {self.run.seed}] round {k + 1}: {', '.join(pending)} train on from the hand-off states "
+                     f"of the round {k} skills")
+        self._pending_jobs = self._stage_jobs()
+
+    def start(self) -> None:
+        """Skip the stages with no jobs (a train stage with every skill done) before the first `ready`."""
+        if not self._pending_jobs:
+            while not self._pending_jobs and not self.finished:
+                self._advance()
+
+    def results(self) -> dict[str, SkillResult]:
+        return {op: SkillResult(**self.skills[op]) for op in self.run.operators}
 
     def _stamp_manifests(self) -> None:
         """Write each skill's measured success and the recipe's verdict into its manifest."""
         from sicdsl.learning.skillset import read_manifest
 
-        for op in self.operators:
+        for op in self.run.operators:
             path = self.out / op / "manifest.json"
             manifest = read_manifest(path)
             if manifest is None:
                 continue
-            rec = self.skill(op)
-            manifest["measured"] = {"target": self.per_skill[op].target, "status": rec["status"],
+            rec = self.skills[op]
+            manifest["measured"] = {"target": self.work.per_skill[op].target, "status": rec["status"],
                                     "samples": rec["samples"], "handoffs": rec["handoffs"],
                                     "rounds": [{k: r[k] for k in ("round", "start", "end", "stopped")} for r in rec["rounds"]]}
             text = json.dumps(manifest, indent=1, default=str).encode()
@@ -340,5 +527,5 @@ def summary_table(results: dict[int, dict[str, SkillResult]], targets: dict[str,
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows)
 
 
-__all__ = ["Recipe", "RecipeError", "SkillResult", "summary_table", "STATE_NAME"]
-
+__all__ = ["Job", "RunSpec", "SkillWork", "SeedRun", "SkillResult", "RecipeError", "run_job", "summary_table",
+           "pool_paths", "STATE_NAME"]

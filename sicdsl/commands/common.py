@@ -101,13 +101,17 @@ def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every
 
     With --skills (or the shipped set named after the spec): its seed<N>/ sets (`every_seed`) or its default
     seed's; a skill trained for another MDP than the spec's operator is refused with the difference named (used
-    with a warning with `allow_mismatch`). Without: the shipped set named after the spec if there is one, else
-    the shipped skills found by their skill hash (any spec whose operators define the same skills: a spec
-    that imports another and adds a task uses the other's skills), assembled per seed.
+    with a warning with `allow_mismatch`). Without: the skills found by their skill hash in the library
+    (`library_roots`: what `sicdsl train SPEC` wrote into runs/<spec name>/ first, then the shipped sets) when
+    that run folder exists or no shipped set is named after the spec (any spec whose operators define the same
+    skills: a spec that imports another and adds a task uses the other's skills), assembled per seed; else the
+    shipped set named after the spec.
     """
     from sicdsl.learning.skillset import (
+        DEFAULT_RUNS,
         PACKAGE_SKILLS,
         default_seed_dir,
+        describe_root,
         find_skill_sets,
         load_skill_set,
         load_skills,
@@ -117,12 +121,13 @@ def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every
     )
 
     ops = list(checked.domain.operators)
-    if skills is None and not (PACKAGE_SKILLS / Path(spec).stem).is_dir():
+    own_runs = (DEFAULT_RUNS / Path(spec).stem).is_dir()  # what `sicdsl train SPEC` trained comes first
+    if skills is None and (own_runs or not (PACKAGE_SKILLS / Path(spec).stem).is_dir()):
         found = find_skill_sets(checked)
         first = next(iter(found.values()))[ops[0]].parent.parent  # the best-ranked set: its default seed, if complete
         default = (read_manifest(first / "manifest.json") or {}).get("default_seed")
         names = list(found) if every_seed else [default if default in found else next(iter(found))]
-        origin = {op: sorted({found[n][op].parent.parent.name for n in names}) for op in ops}
+        origin = {op: sorted({describe_root(found[n][op].parent.parent) for n in names}) for op in ops}
         print(f"note: skills found by their skill hash ({', '.join(names)}): " +
               ", ".join(f"{op} from {' and '.join(where)}" for op, where in origin.items()), file=sys.stderr)
         for op in ops:
@@ -131,7 +136,9 @@ def load_skill_sets(spec: Path, checked: CheckedSpec, skills: Path | None, every
             if shipped and shipped.get("skill_hash") != record.get("skill_hash"):
                 print(f"note: {op} was trained for a variant of its operator ({shipped.get('differs')}); it is "
                       f"shipped for {shipped.get('spec')}, with the success BENCHMARKS.md measured there", file=sys.stderr)
-        sets = {Path("shipped") / name: (found[name], load_skills(found[name], checked)) for name in names}
+        shipped = all(describe_root(p.parent.parent).startswith("shipped ") for n in names for p in found[n].values())
+        sets = {Path("shipped" if shipped else "found") / name: (found[name], load_skills(found[name], checked))
+                for name in names}
         return sets if with_paths else {k: v[1] for k, v in sets.items()}
     root = resolve_skills(spec, skills)
     dirs = seed_dirs(root) if every_seed else [default_seed_dir(root)]

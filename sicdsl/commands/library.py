@@ -33,7 +33,14 @@ def skills(directory: Path | None = None, /, spec: Path | None = None) -> int:
         record = skill_record(folder)
         op = record.get("operator") or folder.name
         success = record.get("final_success")
+        measured = (record.get("measured") or {}).get("samples")
+        if measured and measured.get("episodes"):  # the staged recipe's measurement, to ±5 points, over the last eval
+            success = measured["successes"] / measured["episodes"]
         provenance = []
+        if record.get("measured"):
+            m = record["measured"]
+            provenance.append(f"recipe: {'at' if m.get('status') == 'met' else 'below'} target "
+                              f"{100 * float(m.get('target', 0)):.0f}%")
         if record.get("trained_for"):
             provenance.append(f"trained in {record['trained_for']}")
         if record.get("shipped_for"):

@@ -6,6 +6,7 @@ import dataclasses
 import json
 import sys
 from pathlib import Path
+from typing import Literal
 
 from sicdsl.commands.common import (
     at_least,
@@ -23,7 +24,10 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
           seeds: list[int] | None = None, out: Path | None = None, target: str | None = None,
           budget: int | None = None, rounds: int | None = None, resume: bool = False, overwrite: bool = False,
           retrain: bool = False, config: list[str] | None = None, recipe: list[str] | None = None,
-          progress: bool = True, handoff: Path | None = None, handoff_fraction: float | None = None) -> int:
+          progress: bool = True, handoff: Path | None = None, handoff_fraction: float | None = None,
+          jobs: int = 1, threads_per_job: int | None = None, retries: int = 0,
+          backend: Literal["local", "ray"] = "local", ray_address: str | None = None,
+          method: Literal["sic", "lr", "cb", "bp"] = "sic", task: str | None = None) -> int:
     """Train the spec's skill set: every operator's skill until it meets the target (the staged recipe).
 
     Without --steps or --handoff this runs the staged recipe: round 0 trains each skill from L⁻¹ samples; each
@@ -52,6 +56,15 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         progress: Show a progress bar per training chunk.
         handoff: Manual mode: a hand-off pool (`sicdsl handoff`) part of the episodes start from.
         handoff_fraction: Fraction of episodes that start from hand-off states (default 0.5).
+        jobs: Jobs run at a time (skills of a round, seeds), each in its own worker process (1: in this process).
+        threads_per_job: Torch threads of each job (default: the cores shared out among --jobs; 1 with --jobs 1).
+        retries: Times a failed job is tried again before its seed's later jobs are skipped.
+        backend: Where jobs run: `local` worker processes, or `ray` tasks (pip install 'sicdsl[ray]').
+        ray_address: An existing Ray cluster (`ray://host:10001` or `auto`); default: a local instance.
+        method: `sic` (one skill per operator, the default) or a monolithic baseline of the paper: `lr`
+            (Landmark-Rewarding), `cb` (Curriculum-Based), `bp` (Binary-Policy), one policy for the training task
+            trained for --steps (default 600000) into OUT/seed<N>/ (default runs/<spec name>-<method>).
+        task: The training task of a baseline (default: the spec's task marked `training`).
     """
     from sicdsl.learning.checkpoint import CHECKPOINT_NAME
     from sicdsl.learning.runlog import RunLock, claim_run_dir
@@ -67,10 +80,25 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         in_range("--handoff-fraction", handoff_fraction, 0.0, 1.0)
     if resume and overwrite:
         raise UserError("--resume and --overwrite exclude each other: --resume continues a run, --overwrite replaces it")
+    if method != "sic":
+        return _train_baselines(spec, method, task, steps, seeds or [seed or 0], out, resume, overwrite,
+                                config or [], progress,
+                                [f for f, v in (("--target", target), ("--budget", budget), ("--rounds", rounds),
+                                                ("--recipe", recipe), ("--handoff", handoff), ("--skills", skills),
+                                                ("--jobs", jobs > 1), ("--backend", backend != "local")) if v])
+    if task is not None:
+        raise UserError("--task names a baseline's training task (with --method lr|cb|bp); skills train on the tasks "
+                        "the spec marks `training`")
     manual = steps is not None or handoff is not None
+    at_least("--jobs", jobs, 1)
+    at_least("--threads-per-job", threads_per_job, 1)
+    at_least("--retries", retries, 0)
+    if ray_address and backend != "ray":
+        raise UserError("--ray-address is for --backend ray")
     if manual:
         recipe_flags = [f for f, v in (("--target", target), ("--budget", budget), ("--rounds", rounds),
-                                       ("--seeds", seeds), ("--recipe", recipe)) if v]
+                                       ("--seeds", seeds), ("--recipe", recipe), ("--jobs", jobs > 1),
+                                       ("--backend", backend != "local"), ("--retries", retries)) if v]
         if recipe_flags:
             raise UserError(f"{recipe_flags[0]} is a setting of the staged recipe, which --steps/--handoff turn off; "
                             "leave out --steps (and --handoff) to train in rounds until the target")
@@ -82,7 +110,8 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
     checked = load_checked(spec)
     if not manual:
         return _train_recipe(spec, checked, skills, seeds or [seed or 0], out, target, budget, rounds, resume,
-                             overwrite, retrain, config or [], recipe or [], progress, handoff_fraction)
+                             overwrite, retrain, config or [], recipe or [], progress, handoff_fraction,
+                             jobs, threads_per_job, retries, backend, ray_address)
     seed = seed or 0
     names = require_operators(checked, skills or list(checked.domain.operators))
     if not skills and not resume and not retrain:  # a skill that exists for this MDP and seed is not trained again
@@ -114,14 +143,15 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
 
 def _unserved(checked, names: list[str], seed: int) -> list[str]:
     """The operators of `names` that no shipped skill of this seed serves (those it does are named)."""
-    from sicdsl.learning.skillset import PACKAGE_SKILLS, matching_skills
+    from sicdsl.learning.skillset import describe_root, matching_skills
 
     left = []
     for n in names:
         found = matching_skills(checked, n, f"seed{seed}")
         if found:
-            print(f"{n}: skipped: the shipped skill {found[0].relative_to(PACKAGE_SKILLS)} serves it (same skill "
-                  "hash); pass --retrain to train it anyway")
+            where = describe_root(found[0].parent.parent)
+            print(f"{n}: skipped: the skill {found[0].parent.name}/{n} of {where} serves it (same skill hash); pass "
+                  "--retrain to train it anyway")
         else:
             left.append(n)
     return left
@@ -143,22 +173,50 @@ def parse_target(text: str | None) -> float | None:
 
 def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int], out: Path, target: str | None,
                   budget: int | None, rounds: int | None, resume: bool, overwrite: bool, retrain: bool,
-                  config: list[str], recipe: list[str], progress: bool, handoff_fraction: float | None) -> int:
-    """The staged recipe for each seed into OUT/seed<N>/, then one summary table."""
-    from sicdsl.chaining.recipe import STATE_NAME, Recipe, summary_table
+                  config: list[str], recipe: list[str], progress: bool, handoff_fraction: float | None,
+                  jobs: int = 1, threads_per_job: int | None = None, retries: int = 0, backend: str = "local",
+                  ray_address: str | None = None) -> int:
+    """The staged recipe for each seed into OUT/seed<N>/, its jobs run by the chosen scheduler, then one summary
+    table."""
+    from compilers.dmc.tasks import episode_steps
+    from sicdsl.chaining.jobs import (
+        JOB_MEMORY_BASE,
+        InProcess,
+        LocalPool,
+        RayScheduler,
+        check_memory,
+        default_threads,
+        replay_bytes,
+    )
+    from sicdsl.chaining.recipe import STATE_NAME, RunSpec, SeedRun, summary_table
     from sicdsl.learning.checkpoint import CHECKPOINT_NAME
     from sicdsl.learning.ddpg_her import DDPGHERConfig
     from sicdsl.learning.runlog import RunLock, trained_run_files
     from sicdsl.learning.schedule import RecipeConfig
-    from sicdsl.learning.skillset import matching_skills, parse_overrides, spec_config, spec_recipe_config
+    from sicdsl.learning.skillset import (
+        matching_skills,
+        parse_overrides,
+        skill_dims,
+        spec_config,
+        spec_recipe_config,
+    )
 
     cfg = parse_overrides(recipe, RecipeConfig())
     changes = {k: v for k, v in (("target", parse_target(target)), ("budget", budget), ("max_rounds", rounds),
                                  ("handoff_fraction", handoff_fraction)) if v is not None}
     cfg = dataclasses.replace(cfg, **changes)
+    per_job = 0
     for name in checked.domain.operators:  # bad config blocks and overrides are found before anything trains
-        parse_overrides(config, spec_config(checked, name, DDPGHERConfig()))
+        trainer = parse_overrides(config, spec_config(checked, name, DDPGHERConfig()))
         spec_recipe_config(checked, name, cfg)
+        dims = skill_dims(checked, name)
+        T = episode_steps(checked, checked.domain.operators[name])
+        per_job = max(per_job, JOB_MEMORY_BASE + replay_bytes(dims["obs_dim"], dims["goal_dim"], 4, T, trainer.buffer_size))
+    workers = jobs if backend == "local" else None
+    if workers and workers > 1:
+        check_memory(workers, per_job, "a full replay buffer and the process")
+    threads = threads_per_job or (default_threads(jobs) if jobs > 1 or backend == "ray" else None)
+    overrides = list(config) + ([f"torch_threads={threads}"] if threads else [])
     asked = require_operators(checked, skills or list(checked.domain.operators))
     plans = {}
     for seed in seeds:
@@ -167,8 +225,6 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
         if state.exists() and not (resume or overwrite):
             raise UserError(f"{seed_dir} holds a staged run; pass --resume to continue it or --overwrite to start it again")
         if resume and state.exists():
-            import json
-
             names = json.loads(state.read_text()).get("operators") or asked
         elif skills or retrain:
             names = asked
@@ -190,30 +246,90 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
                                     "the chains that record hand-offs need one: leave out --skills, or add it")
                 library[op] = found[0]
         plans[seed] = (seed_dir, names, library)
-    results, targets = {}, {}
-    for seed, (seed_dir, names, library) in plans.items():
-        if not names:
-            print(f"seed {seed}: nothing to train: every operator has a trained skill of this seed")
-            continue
-        seed_dir.mkdir(parents=True, exist_ok=True)
-        lock = RunLock(seed_dir)
-        try:
+    runs, locks = [], []
+    try:
+        for seed, (seed_dir, names, library) in plans.items():
+            if not names:
+                print(f"seed {seed}: nothing to train: every operator has a trained skill of this seed")
+                continue
+            seed_dir.mkdir(parents=True, exist_ok=True)
+            locks.append(RunLock(seed_dir))
             print(f"seed {seed}: training {', '.join(names)} into {seed_dir}"
                   + (f" (chained with {', '.join(f'{op} from {p}' for op, p in library.items())})" if library else ""))
-            run = Recipe(checked, str(spec), seed, seed_dir, names, library, cfg, config, progress, overwrite)
-            results[seed] = run.run()
-            targets.update({op: c.target for op, c in run.per_skill.items()})
-            for op in names:
-                _record_in_set_manifest(seed_dir, spec, seed, op, _read(seed_dir / op / "manifest.json"))
-        finally:
+            run = RunSpec(str(spec), seed, str(seed_dir), tuple(names), tuple((op, str(p)) for op, p in library.items()),
+                          tuple(dataclasses.asdict(cfg).items()), tuple(overrides), progress and jobs == 1 and
+                          backend == "local", overwrite)
+            runs.append(SeedRun(checked, run))
+        if not runs:
+            return 0
+        journal = out / "jobs.log"
+        if backend == "ray":
+            scheduler = RayScheduler(runs, threads or 1, ray_address, retries, jobs=jobs if jobs > 1 else None,
+                                     journal=journal)
+        elif jobs > 1:
+            scheduler = LocalPool(runs, jobs, threads or 1, retries, journal=journal)
+        else:
+            scheduler = InProcess(runs, retries, journal=journal)
+        failures = scheduler.run()
+        for sr in runs:
+            for op in sr.run.operators:
+                _record_in_set_manifest(Path(sr.run.out), spec, sr.run.seed, op, _read(Path(sr.run.out) / op / "manifest.json"))
+    finally:
+        for lock in locks:
             lock.release()
-    if not results:
-        return 0
-    print(summary_table(results, targets))
+    results = {sr.run.seed: sr.results() for sr in runs if sr.failed is None}
+    targets = {op: c.target for sr in runs for op, c in sr.work.per_skill.items()}
+    if results:
+        print(summary_table(results, targets))
+    if failures:
+        lines = "; ".join(f"{f.job}: {f.error.splitlines()[0]}" + (f" (log: {f.log})" if f.log else "") for f in failures)
+        if any(f.bug for f in failures):
+            raise RuntimeError(f"{len(failures)} job(s) failed: {lines}")
+        raise UserError(f"{len(failures)} job(s) failed: {lines}; the other seeds' skills are kept; fix the cause and "
+                        "run again with --resume")
     missed = [f"{op} (seed {seed})" for seed, per_op in results.items() for op, r in per_op.items() if r.status != "met"]
     if missed:
         raise UserError(f"{len(missed)} skill(s) missed the target: {', '.join(missed)}; they are kept with their measured "
                         "success in their manifests; continue with a larger --budget or --rounds and --resume")
+    return 0
+
+
+BASELINE_STEPS = 600_000
+"""Default env steps of a baseline: about what one seed of the compared SIC sets used (blocks.sic 585k)."""
+
+
+def _train_baselines(spec: Path, method: str, task: str | None, steps: int | None, seeds: list[int], out: Path | None,
+                     resume: bool, overwrite: bool, config: list[str], progress: bool, refused: list[str]) -> int:
+    """`sicdsl train SPEC --method lr|cb|bp`: one monolithic policy per seed into OUT/seed<N>/."""
+    from sicdsl.learning.baselines import NAMES, baseline_plan, train_baseline
+    from sicdsl.learning.runlog import claim_run_dir
+
+    if refused:
+        raise UserError(f"{refused[0]} is not a setting of a monolithic baseline (--method {method}); it trains one "
+                        "policy for --steps on the training task")
+    if resume and overwrite:
+        raise UserError("--resume and --overwrite exclude each other: --resume continues a run, --overwrite replaces it")
+    for s in seeds:
+        valid_seed("--seeds", s)
+    checked = load_checked(spec)
+    if task is not None:
+        require_task(checked, task)
+    plan = baseline_plan(checked, method, task)  # a spec the baseline cannot be built for is refused here
+    steps = steps or BASELINE_STEPS
+    out = out if out is not None else Path("runs") / f"{Path(spec).stem}-{method}"
+    if out.exists() and not out.is_dir():
+        raise UserError(f"--out {out} is a file; give a directory for the run")
+    for seed in seeds:  # refuse before anything trains
+        run = out / f"seed{seed}"
+        claim_run_dir(run, resume, overwrite, has_checkpoint=(run / "checkpoint.pt").exists())
+    print(f"{NAMES[method]} on {plan.task}: episodes of {plan.episode_length} steps, {steps} env steps per seed")
+    for seed in seeds:
+        run = out / f"seed{seed}"
+        run.mkdir(parents=True, exist_ok=True)
+        m = train_baseline(checked, str(spec), method, steps, seed, run, config, resume, progress, overwrite, task)
+        t80 = "not reached" if m.get("t80") is None else f"{m['t80']} steps"
+        print(f"seed {seed}: final success {m.get('final_success')}, t80 {t80}, {m.get('steps')} steps, "
+              f"{m.get('wall_s', 0):.0f} s -> {run}")
     return 0
 
 

@@ -30,6 +30,12 @@ class RecipeConfig:
     the round early: its starts teach it nothing yet, and the next round's hand-off states may."""
     stall_gain: float = 0.05
     """The rise in checked success that counts as progress for `stall_steps`."""
+    curriculum_after: int = 20_000
+    """A skill still at 0 % from its samples (a quick check of 20 episodes) after this many env steps of round 0
+    switches on the reverse start curriculum (`DDPGHERConfig.start_curriculum`: part of its episodes start a few
+    random steps from a state where its operator has just succeeded, moved further as it succeeds from them) and
+    trains on in the same round; 0 never switches it on. A skill that learns at all from its samples keeps them:
+    for one whose goal survives random steps (a cube placed and released) such starts would teach little."""
     handoff_fraction: float = 0.5
     """Fraction of a skill's episodes that start from the round's hand-off states (the rest from L⁻¹)."""
     handoff_episodes: int = 100
@@ -47,7 +53,8 @@ class RecipeConfig:
     """Most episodes of one measurement (enough for ±5 points at any success rate)."""
 
 
-PER_SKILL = ("target", "budget", "round_steps", "check_every", "stall_steps", "stall_gain", "handoff_fraction")
+PER_SKILL = ("target", "budget", "round_steps", "check_every", "stall_steps", "stall_gain", "curriculum_after",
+             "handoff_fraction")
 """The fields an operator's `config { }` block may set for its own skill."""
 
 RECIPE_FIELDS = frozenset(f.name for f in fields(RecipeConfig))

@@ -17,6 +17,7 @@ import shlex
 import sys
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from compilers.dmc.layout import goal_layout, observation_size
 from compilers.dmc.skillspec import SkillStart, effect_literals
@@ -26,6 +27,10 @@ from sicdsl.errors import SicError
 from sicdsl.fileio import atomic_write
 from sicdsl.learning.identity import CONTENT_FORMAT, content_hash, skill_content, skill_hash
 from sicdsl.planning.starts import NoStartsError, skill_starts, unfilled_context_slots
+
+if TYPE_CHECKING:
+    from compilers.dmc.curriculum import ReverseCurriculum
+    from sicdsl.learning.ddpg_her import DDPGHERConfig
 
 PACKAGE_SKILLS = Path(__file__).resolve().parents[1] / "skills"
 
@@ -152,19 +157,25 @@ def spec_recipe_config(checked: CheckedSpec, op_name: str, base):
 
 def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, seed: int, out: Path, overrides: list[str],
                 resume: bool, progress: bool = True, handoff: Path | None = None, handoff_fraction: float = 0.5,
-                overwrite: bool = False, leg: str | None = None) -> dict:
+                overwrite: bool = False, leg: str | None = None, curriculum: str | None = None) -> dict:
     """Train (or resume) one operator's skill into OUT/<operator>/ and write its manifest.
 
     With `handoff` (a pool from `sicdsl handoff`), `handoff_fraction` of the episodes start from the states
     where chained skills invoked this operator; the pool's hash and size go into the manifest. `leg` names a
     stage of the staged recipe (`round 1`): successive calls of one leg, with the same command and pool, are
-    one entry of the manifest's history.
+    one entry of the manifest's history. `curriculum` ('reverse' or 'none') sets the trainer config's
+    `start_curriculum` (otherwise the spec's `config { }` or `--config start_curriculum=reverse` decide):
+    with 'reverse', part of the episodes start from a reverse start curriculum (compilers/dmc/curriculum.py),
+    whose level is kept in the checkpoint and recorded in the manifest; evaluation starts from L⁻¹ samples.
     """
     from sicdsl.learning.ddpg_her import DDPGHERConfig, Trainer
     from sicdsl.runtime.env import make_env
 
     cfg = spec_config(checked, op_name, DDPGHERConfig(seed=seed))
     cfg = parse_overrides(overrides, cfg)
+    if curriculum is not None:
+        cfg = dataclasses.replace(cfg, start_curriculum=curriculum)
+    reverse = start_curriculum(cfg)
     starts = skill_starts(checked, op_name)
     meta = skill_metadata(checked, op_name, starts)
     env_seeds = iter(range(seed * 1000, seed * 1000 + 10_000))
@@ -187,11 +198,21 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
 
     def env_fn():
         return make_env(spec_path, skill=op_name, seed=next(env_seeds), fluents_in_info=False, checked=checked,
+                        handoff=pool, handoff_fraction=handoff_fraction, curriculum=reverse)
+
+    def eval_env_fn():  # evaluation measures from the skill's own starts, never from the curriculum's
+        return make_env(spec_path, skill=op_name, seed=next(env_seeds), fluents_in_info=False, checked=checked,
                         handoff=pool, handoff_fraction=handoff_fraction)
+
+    def check_env_fn():  # the curriculum's checks: every episode from its current level
+        return make_env(spec_path, skill=op_name, seed=next(env_seeds), fluents_in_info=False, checked=checked,
+                        curriculum=reverse.for_checks())
 
     t0 = time.time()
     run_dir = out / op_name
-    with Trainer(env_fn, cfg, run_dir, meta, resume=resume, progress=progress, name=op_name, overwrite=overwrite) as trainer:
+    with Trainer(env_fn, cfg, run_dir, meta, resume=resume, progress=progress, name=op_name, overwrite=overwrite,
+                 eval_env_fn=eval_env_fn if reverse is not None else None, curriculum=reverse,
+                 curriculum_env_fn=check_env_fn if reverse is not None else None) as trainer:
         for notice in trainer.notices:  # e.g. a resume that found no checkpoint: the user must see it, not only train.log
             print(f"warning: {notice}", file=sys.stderr)
         seen = len(trainer.notices)
@@ -205,7 +226,8 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
         handoff_info["pool"] = portable_path(handoff, run_dir)
     manifest = {
         "operator": op_name, "signature": meta["signature"], "spec": portable_path(spec_path, run_dir),
-        "spec_hash": meta["spec_hash"], "skill_hash": meta["skill_hash"], "skill_content": meta["skill_content"],
+        "spec_hash": meta["spec_hash"], "skill_hash": meta["skill_hash"], "skill_format": meta["skill_format"],
+        "skill_content": meta["skill_content"],
         "command": portable_command(sys.argv, run_dir), "versions": versions(),
         "seed": seed, "steps": summary.get("env_steps"), "t80": summary.get("t80"),
         "final_success": summary.get("final_success"), "wall_s": summary.get("wall_s", time.time() - t0),
@@ -222,6 +244,8 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
         ported = old.get("ported", [])
     if handoff_info is not None:
         manifest["handoff"] = handoff_info
+    if reverse is not None:
+        manifest["curriculum"] = {"kind": cfg.start_curriculum, **reverse.state_dict()}
     if leg is not None:
         manifest["leg"] = leg
     if history:
@@ -231,6 +255,25 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
     text = json.dumps(manifest, indent=1, default=str).encode()
     atomic_write(prev, lambda f: f.write(text))  # a kill mid-write leaves the previous manifest, not half of one
     return manifest
+
+
+def start_curriculum(cfg: DDPGHERConfig) -> ReverseCurriculum | None:
+    """The start curriculum trainer config `cfg` asks for (`start_curriculum`, `curriculum_*` fields): a fresh
+    `ReverseCurriculum` for 'reverse', None for 'none'; SkillSetError for another name or a bad setting."""
+    from compilers.dmc.curriculum import ReverseCurriculum
+
+    if cfg.start_curriculum == "none":
+        return None
+    if cfg.start_curriculum != "reverse":
+        raise SkillSetError(f"unknown start curriculum `{cfg.start_curriculum}` (training config field "
+                            "`start_curriculum`): 'none' or 'reverse'")
+    try:
+        return ReverseCurriculum(fraction=cfg.curriculum_fraction, first_steps=cfg.curriculum_first_steps,
+                                 growth=cfg.curriculum_growth, max_steps=cfg.curriculum_max_steps,
+                                 advance=cfg.curriculum_advance, window=cfg.curriculum_window,
+                                 check_every=cfg.curriculum_check_every)
+    except ValueError as e:
+        raise SkillSetError(f"training config: {e}") from None
 
 
 def versions() -> dict:
@@ -384,37 +427,73 @@ def wanted_hashes(checked: CheckedSpec, op_name: str) -> tuple[str | None, str |
     return skill_hash(checked, op_name, starts), legacy_skill_hash(checked, op_name, starts)
 
 
+DEFAULT_RUNS = Path("runs")
+"""Where `sicdsl train SPEC` trains by default (runs/<spec name>/seed<N>/, relative to the working directory);
+the library searches it beside the shipped skills."""
+
+
+def run_roots() -> list[Path]:
+    """The skill-set folders under the default run folder (those holding seed<N>/ folders)."""
+    if not DEFAULT_RUNS.is_dir():
+        return []
+    return sorted(p for p in DEFAULT_RUNS.iterdir() if p.is_dir() and any(q.is_dir() and q.name.startswith("seed")
+                                                                         for q in p.iterdir()))
+
+
+def library_roots(checked: CheckedSpec | None = None) -> list[Path]:
+    """Every skill-set folder the library searches, best first: the run folder named after the spec
+    (runs/<spec name>/, what `sicdsl train SPEC` wrote), the shipped sets (the one named after the spec first,
+    then those that serve more of its operators, then by name), then the other run folders by name."""
+    runs = run_roots()
+    shipped = sorted(p for p in PACKAGE_SKILLS.iterdir() if p.is_dir())
+    if checked is None:
+        return shipped + runs
+    stem = Path(checked.path).stem
+    ops = list(checked.domain.operators)
+    wanted = {op: wanted_hashes(checked, op) for op in ops}
+
+    def served(root: Path) -> int:
+        return sum(any(serves(skill_record(d / op), wanted[op]) for d in seed_dirs(root)) for op in ops)
+
+    own = [p for p in runs if p.name == stem]
+    return own + sorted(shipped, key=lambda p: (p.name != stem, -served(p), p.name)) + [p for p in runs if p.name != stem]
+
+
+def describe_root(root: Path) -> str:
+    """A skill-set folder as a note names it: `shipped blocks` or its path."""
+    try:
+        return f"shipped {root.resolve().relative_to(PACKAGE_SKILLS)}"
+    except ValueError:
+        return str(root)
+
+
 def matching_skills(checked: CheckedSpec, op_name: str, seed_name: str, roots: list[Path] | None = None) -> list[Path]:
-    """The trained skills of seed `seed_name` (`seed<N>/<operator>/` in `roots`, default every shipped set) that
-    were trained for `op_name` of `checked` (its skill hash; a skill only shipped for it does not count)."""
+    """The trained skills of seed `seed_name` (`seed<N>/<operator>/` in `roots`, default the library's:
+    `library_roots`) that were trained for `op_name` of `checked` (its skill hash; a skill only shipped for it
+    does not count)."""
     wanted = wanted_hashes(checked, op_name)[0]
     if wanted is None:
         return []
-    roots = roots if roots is not None else sorted(p for p in PACKAGE_SKILLS.iterdir() if p.is_dir())
+    roots = roots if roots is not None else library_roots(checked)
     found = [root / seed_name / op_name for root in roots]
     return [d for d in found if (d / "policy.pt").exists() and skill_record(d).get("skill_hash") == wanted]
 
 
 def find_skill_sets(checked: CheckedSpec, roots: list[Path] | None = None) -> dict[str, dict[str, Path]]:
     """{seed name: {operator: skill folder}} of the complete sets of skills whose hashes match the spec's
-    operators, found in `roots` (default: every shipped skill set).
+    operators, found in `roots` (default: the library's, `library_roots`: the spec's own run folder, the shipped
+    sets, the other run folders).
 
     A set of seed N takes, for each operator, the first matching `seed<N>/<operator>/` in the order of
-    `roots`. Without `roots`, the shipped sets are ranked: the one named after the spec first, then those that
-    serve more of the spec's operators (skills trained and measured together in one set's chains), then by
-    name. Only seeds with a skill for every operator are returned. Raises SkillSetError naming the operators
-    with no match.
+    `roots`. The library's order puts the run folder named after the spec first, then the shipped sets (the one
+    named after the spec, then those that serve more of the spec's operators: skills trained and measured
+    together in one set's chains, then by name), then the other run folders. Only seeds with a skill for every
+    operator are returned. Raises SkillSetError naming the operators with no match.
     """
     ops = list(checked.domain.operators)
     wanted = {op: wanted_hashes(checked, op) for op in ops}
     if roots is None:
-        stem = Path(checked.path).stem
-
-        def served(root: Path) -> int:
-            return sum(any(serves(skill_record(d / op), wanted[op]) for d in seed_dirs(root)) for op in ops)
-
-        roots = sorted((p for p in PACKAGE_SKILLS.iterdir() if p.is_dir()),
-                       key=lambda p: (p.name != stem, -served(p), p.name))
+        roots = library_roots(checked)
     found: dict[str, dict[str, Path]] = {}
     for root in roots:
         for seed_dir in seed_dirs(root) if root.is_dir() else []:

@@ -18,6 +18,7 @@ import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
 
+from compilers.dmc.curriculum import CurriculumChecks, ReverseCurriculum
 from compilers.dmc.render import render_frame
 from compilers.dmc.tasks import EvalTask, SkillTask
 from sicdsl.checked import CheckedSpec
@@ -138,7 +139,8 @@ class SicEnv(gym.Env):
 def make_env(spec: str | Path, skill: str | None = None, task: str | None = None, seed: int | None = None,
              fluents_in_info: bool = True, checked: CheckedSpec | None = None, handoff: list | None = None,
              handoff_fraction: float = 0.5, skill_tasks: list[str] | None = None, render_mode: str | None = None,
-             width: int = 320, height: int = 240, camera: str = "overview") -> SicEnv:
+             width: int = 320, height: int = 240, camera: str = "overview",
+             curriculum: ReverseCurriculum | CurriculumChecks | None = None) -> SicEnv:
     """A Gymnasium env for operator `skill` (trained on its training tasks) or for `task`.
 
     With `render_mode="rgb_array"`, `env.render()` returns a `height` x `width` frame from `camera` (offscreen,
@@ -146,12 +148,17 @@ def make_env(spec: str | Path, skill: str | None = None, task: str | None = None
 
     `handoff` (HandoffState records, compilers/dmc/handoff.py) makes a `handoff_fraction` of a skill's episodes
     start where chained skills invoked it. `skill_tasks` samples a skill's starts along the plans of these tasks
-    instead of its training tasks (to measure how it generalises to them).
+    instead of its training tasks (to measure how it generalises to them). `curriculum` (a
+    `compilers.dmc.curriculum.ReverseCurriculum`, shared by the envs of one training) makes part of a skill's
+    episodes start a few random steps from a state where its operator has just succeeded (its level says how
+    many; the trainer raises it as the skill succeeds from them); its `for_checks()` makes every episode start so.
     """
     from sicdsl.language.checker import check_spec
 
     if (skill is None) == (task is None):
         raise InvalidArgumentError("give exactly one of skill= or task=")
+    if curriculum is not None and skill is None:
+        raise InvalidArgumentError("a start curriculum is for a skill's env (skill=), not a task's")
     checked = checked or check_spec(spec)
     rs = np.random.RandomState(seed)
     if skill is not None:
@@ -159,7 +166,8 @@ def make_env(spec: str | Path, skill: str | None = None, task: str | None = None
             from sicdsl.diagnostics import did_you_mean
 
             raise UnknownNameError(f"no operator `{skill}` in {checked.path}{did_you_mean(skill, checked.domain.operators)}")
-        t = skill_task(checked, skill, random=rs, handoff=handoff, handoff_fraction=handoff_fraction, tasks=skill_tasks)
+        t = skill_task(checked, skill, random=rs, handoff=handoff, handoff_fraction=handoff_fraction, tasks=skill_tasks,
+                       curriculum=curriculum)
     else:
         if task not in checked.domain.tasks:
             from sicdsl.diagnostics import did_you_mean

@@ -8,12 +8,13 @@ from pathlib import Path
 from typing import Literal
 
 from sicdsl.commands.common import at_least, load_checked, load_skill_sets, require_task, valid_seed
+from sicdsl.errors import UserError
 
 
 def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 20, open_loop: bool = False,
           json_out: Path | None = None, seed: int = 0, max_replans: int | None = None, plot: bool = True,
           stop: Literal["goal", "effects"] = "goal", hold_steps: int | None = None, progress: bool = True,
-          jobs: int = 1, allow_mismatch: bool = False) -> int:
+          jobs: int = 1, allow_mismatch: bool = False, policy: Path | None = None) -> int:
     """Evaluate chained skills on a task: success (mean ± std over training seeds), progressive completion, failures.
 
     Args:
@@ -31,6 +32,8 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
         progress: Show a progress bar over the episodes (only on a terminal).
         jobs: Worker processes the episodes are spread over (one core each); the results are those of the sequential run.
         allow_mismatch: Use --skills whose skill hash is not this spec's operator's (a warning names the difference).
+        policy: Evaluate a monolithic baseline (`sicdsl train --method lr|cb|bp`) instead of chained skills: its run
+            folder, or a folder of seed<N>/ runs; the same episode seeds as the skills get.
     """
     from tqdm import tqdm
 
@@ -44,6 +47,10 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
     at_least("--jobs", jobs, 1)
     checked = load_checked(spec)
     require_task(checked, task)
+    if policy is not None:
+        if skills is not None:
+            raise UserError("give --skills (chained skills) or --policy (a monolithic baseline), not both")
+        return _eval_baseline(checked, policy, task, episodes, seed, json_out)
     executor_kw = {"mode": "open" if open_loop else "closed", "max_replans": max_replans, "stop": stop,
                    "hold_steps": hold_steps}
     pool = None
@@ -90,4 +97,34 @@ def eval_(spec: Path, /, task: str, skills: Path | None = None, episodes: int = 
         print(json_out)
         if plot:
             print(plot_progressive(result, json_out.with_suffix(".png")))
+    return 0
+
+
+def _eval_baseline(checked, policy: Path, task: str, episodes: int, seed: int, json_out: Path | None) -> int:
+    """Success of a monolithic baseline (each seed<N>/ run of `policy`, or `policy` itself) on `task`."""
+    import statistics
+
+    from sicdsl.learning.baselines import NAMES, evaluate_baseline, load_baseline
+    from sicdsl.runtime.monolithic import monolithic_episode_steps
+
+    if not policy.is_dir():
+        raise UserError(f"--policy {policy} is not a directory; give a baseline's run folder (sicdsl train --method ...)")
+    runs = sorted((p for p in policy.iterdir() if p.is_dir() and (p / "policy.pt").exists() and p.name.startswith("seed")),
+                  key=lambda p: (len(p.name), p.name)) or [policy]
+    rates, per_run = [], {}
+    for run in runs:
+        base = load_baseline(run, checked)
+        wins = evaluate_baseline(checked, base, task, episodes, seed=seed)
+        rates.append(sum(wins) / len(wins))
+        per_run[run.name] = {"method": base.method, "trained_on": base.task, "success": rates[-1],
+                             "episodes": [bool(w) for w in wins]}
+        print(f"{run.name}: {NAMES[base.method]} (trained on {base.task}): {sum(wins)}/{len(wins)} = "
+              f"{100 * rates[-1]:.0f}%")
+    steps = monolithic_episode_steps(checked, task)
+    spread = f" ± {100 * statistics.pstdev(rates):.1f}" if len(rates) > 1 else ""
+    print(f"{task}: {100 * statistics.mean(rates):.1f}%{spread} over {len(rates)} run(s), {episodes} episodes each "
+          f"(seeds {seed}..{seed + episodes - 1}), episodes of {steps} steps")
+    if json_out is not None:
+        json_out.write_text(json.dumps({"task": task, "episodes": episodes, "first_seed": seed, "episode_steps": steps,
+                                        "mean": statistics.mean(rates), "runs": per_run}, indent=1))
     return 0

@@ -1,0 +1,305 @@
+"""Training, loading and evaluating the paper's monolithic baselines (Section V-C): LR, CB and BP.
+
+Each is one DDPG(+HER) policy for the spec's training task, trained by the same `Trainer` and with the same
+defaults (`DDPGHERConfig`) as the skills it is compared with, on the task environment compiled from the spec
+(sicdsl/runtime/monolithic.py, compilers/dmc/monolithic.py: rewards, landmarks, stages, object slots, episode
+lengths are described there). What differs per method, and why:
+
+| method | reward | relabelling | stages | other config |
+|---|---|---|---|---|
+| `lr` | landmarks achieved so far (0 .. #landmarks) | none: the reward is no function of a goal | - | `clip_target_q=False` (returns are positive) |
+| `cb` | 0 / -1: the stage's goal bodies within tolerance | HER 'future' | 3, from the plan's prefixes | `curriculum_check_every=10000` |
+| `bp` | -(bodies out of their goals) | HER 'future' | - | `clip_target_q=False` (returns go below -1/(1-gamma)) |
+
+CB's stage advances when `curriculum_window` episodes of the deterministic policy on the current stage succeed
+at least `curriculum_advance` of the time (the trainer checks every `curriculum_check_every` env steps, which
+CB sets to 10 000 here: a check of 10 episodes of 300 steps costs 3 000 uncounted steps). Training episodes put
+the bodies into shuffled object slots; the trainer's evaluation, and `evaluate_baseline`, run the task itself
+(the whole goal, bodies in the first slots). `--config` overrides (`parse_overrides`) apply on top.
+
+A run directory holds the trainer's files (policy.pt, checkpoint, progress.csv, train.log, summary.json) and
+`manifest.json` (method, task, spec, seed, steps, t80, success, config, layout, landmarks, stages).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import sys
+import time
+from dataclasses import dataclass
+from pathlib import Path
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from compilers.dmc.monolithic import (
+    MonolithicError,
+    SlotLayout,
+    StageCurriculum,
+    slot_layout,
+)
+from sicdsl.checked import CheckedSpec
+from sicdsl.errors import SicError
+from sicdsl.fileio import atomic_write
+from sicdsl.language.formulas import literal_str
+from sicdsl.learning.skillset import (
+    parse_overrides,
+    portable_command,
+    portable_path,
+    read_manifest,
+    versions,
+)
+
+METHODS: tuple[str, ...] = ("lr", "cb", "bp")
+REWARD_OF = {"lr": "landmarks", "cb": "binary", "bp": "incremental"}
+NAMES = {"lr": "Landmark-Rewarding", "cb": "Curriculum-Based", "bp": "Binary-Policy"}
+BASELINE_FORMAT = "sicdsl-baseline-1"
+
+if TYPE_CHECKING:
+    from sicdsl.learning.ddpg_her import DDPGHERConfig, Policy
+
+
+class BaselineError(SicError):
+    """A baseline that cannot be trained, loaded or evaluated as asked."""
+
+
+def _check_method(method: str) -> str:
+    if method not in METHODS:
+        raise BaselineError(f"unknown baseline method `{method}`: one of {', '.join(METHODS)}")
+    return method
+
+
+def training_task(checked: CheckedSpec, task: str | None = None) -> str:
+    """`task`, else the spec's one task marked `training`; BaselineError where there is none or several."""
+    if task is not None:
+        if task not in checked.domain.tasks:
+            from sicdsl.diagnostics import did_you_mean
+
+            raise BaselineError(f"no task `{task}` in {checked.path}{did_you_mean(task, checked.domain.tasks)}")
+        return task
+    marked = checked.domain.training_tasks()
+    if len(marked) != 1:
+        raise BaselineError(f"{checked.path} marks {len(marked)} tasks `training` ({', '.join(marked) or 'none'}); a "
+                            "monolithic baseline trains on one: name it")
+    return marked[0]
+
+
+def baseline_config(method: str, seed: int = 0) -> DDPGHERConfig:
+    """The trainer config of `method` before overrides: the skills' defaults with the method's changes (see the
+    module docstring)."""
+    from sicdsl.learning.ddpg_her import DDPGHERConfig
+
+    cfg = DDPGHERConfig(seed=seed)
+    if _check_method(method) == "lr":
+        return dataclasses.replace(cfg, relabel_strategy="none", clip_target_q=False)
+    if method == "bp":
+        return dataclasses.replace(cfg, clip_target_q=False)
+    return dataclasses.replace(cfg, curriculum_check_every=10_000)
+
+
+@dataclass
+class BaselinePlan:
+    """What one method's environments are built from (all read off the spec and its training plan)."""
+
+    method: str
+    task: str
+    layout: SlotLayout
+    landmarks: list
+    stages: list
+    episode_length: int
+
+    def metadata(self, checked: CheckedSpec) -> dict:
+        """What the run records, a resume compares (operator, signature, dims) and a loaded policy is checked by."""
+        return {"format": BASELINE_FORMAT, "spec_hash": checked.spec_hash(), "operator": f"baseline:{self.method}",
+                "signature": f"{NAMES[self.method]} on {self.task}", "method": self.method, "task": self.task,
+                "obs_dim": self.layout.obs_dim, "goal_dim": self.layout.goal_dim, "layout": self.layout.describe(),
+                "landmarks": [literal_str(lit) for lit in self.landmarks],
+                "stages": [st.describe() for st in self.stages], "episode_length": self.episode_length}
+
+
+def baseline_plan(checked: CheckedSpec, method: str, task: str | None = None) -> BaselinePlan:
+    """Landmarks (LR), stages (CB), the slot layout and the episode length of `method` on the training task."""
+    from sicdsl.runtime.monolithic import (
+        curriculum_stages,
+        monolithic_episode_steps,
+        plan_landmarks,
+    )
+
+    task = training_task(checked, task)
+    landmarks = plan_landmarks(checked, task) if _check_method(method) == "lr" else []
+    stages = curriculum_stages(checked, task) if method == "cb" else []
+    try:
+        layout = slot_layout(checked, len(landmarks))
+    except MonolithicError as e:
+        raise BaselineError(str(e)) from None
+    return BaselinePlan(method, task, layout, landmarks, stages, monolithic_episode_steps(checked, task))
+
+
+def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, steps: int, seed: int, out: Path,
+                   overrides: list[str], resume: bool, progress: bool = True, overwrite: bool = False,
+                   task: str | None = None) -> dict:
+    """Train (or resume) baseline `method` ('lr', 'cb' or 'bp') on the training task for `steps` env steps into
+    run directory `out`, and write its manifest; returns the manifest (`nothing_to_do` where a resume was
+    already there). `overrides` are `key=value` trainer config strings, as `sicdsl train --config` takes."""
+    from sicdsl.learning.ddpg_her import Trainer
+    from sicdsl.runtime.monolithic import make_monolithic_env
+
+    out = Path(out)
+    plan = baseline_plan(checked, method, task)
+    cfg = parse_overrides(overrides, baseline_config(method, seed))
+    meta = plan.metadata(checked)
+    reward = REWARD_OF[method]
+    curriculum = None
+    if plan.stages:
+        try:
+            curriculum = StageCurriculum(len(plan.stages), advance=cfg.curriculum_advance, window=cfg.curriculum_window,
+                                         check_every=cfg.curriculum_check_every)
+        except ValueError as e:
+            raise BaselineError(f"training config: {e}") from None
+    env_seeds = iter(range(seed * 1000, seed * 1000 + 10_000))
+
+    def env_fn():  # training: the current stage (CB), bodies in shuffled slots
+        return make_monolithic_env(checked, plan.task, plan.layout, reward, seed=next(env_seeds), landmarks=plan.landmarks,
+                                   stages=plan.stages or None, curriculum=curriculum, shuffle_slots=True,
+                                   episode_length=plan.episode_length)
+
+    def eval_env_fn():  # evaluation: the task itself, bodies in the first slots
+        return make_monolithic_env(checked, plan.task, plan.layout, reward, seed=next(env_seeds), landmarks=plan.landmarks,
+                                   episode_length=plan.episode_length)
+
+    t0 = time.time()
+    with Trainer(env_fn, cfg, out, meta, resume=resume, progress=progress, name=f"{method}:{plan.task}",
+                 overwrite=overwrite, eval_env_fn=eval_env_fn, curriculum=curriculum,
+                 curriculum_env_fn=env_fn if curriculum is not None else None) as trainer:
+        for notice in trainer.notices:
+            print(f"warning: {notice}", file=sys.stderr)
+        seen = len(trainer.notices)
+        summary = trainer.train(steps)
+        for notice in trainer.notices[seen:]:
+            print(f"note: {notice}", file=sys.stderr)
+    path = out / "manifest.json"
+    if summary.get("nothing_to_do"):
+        return {**(read_manifest(path) or {"method": method, "steps": summary.get("env_steps")}), "nothing_to_do": True}
+    manifest = {
+        "format": BASELINE_FORMAT, "method": method, "name": NAMES[method], "task": plan.task,
+        "spec": portable_path(spec_path, out),
+        "spec_hash": meta["spec_hash"], "command": portable_command(sys.argv, out), "versions": versions(),
+        "seed": seed, "steps": summary.get("env_steps"), "t80": summary.get("t80"),
+        "final_success": summary.get("final_success"), "wall_s": summary.get("wall_s", time.time() - t0),
+        "config": dataclasses.asdict(cfg), "episode_length": plan.episode_length, "layout": plan.layout.describe(),
+        "landmarks": meta["landmarks"], "stages": meta["stages"],
+    }
+    if curriculum is not None:
+        manifest["curriculum"] = curriculum.state_dict()
+    old = read_manifest(path) if resume else None
+    if old is not None:
+        manifest["history"] = old.get("history", []) + [{k: old.get(k) for k in ("command", "steps", "t80", "final_success")}]
+    text = json.dumps(manifest, indent=1, default=str).encode()
+    atomic_write(path, lambda f: f.write(text))
+    return manifest
+
+
+@dataclass
+class Baseline:
+    """A trained baseline: its policy, what it was trained as, and its run directory."""
+
+    policy: Policy
+    method: str
+    task: str
+    layout: SlotLayout
+    directory: Path
+    metadata: dict
+
+
+def load_baseline(directory: str | Path, checked: CheckedSpec | None = None) -> Baseline:
+    """The baseline in run directory `directory` (its policy.pt); with `checked`, BaselineError unless the
+    spec's slot layout is the one the policy was trained with."""
+    import torch
+
+    from sicdsl.learning.checkpoint import CheckpointError
+    from sicdsl.learning.ddpg_her import Policy
+
+    directory = Path(directory)
+    p = directory / "policy.pt"
+    if not p.exists():
+        raise BaselineError(f"no trained baseline in {directory} (missing {p})")
+    torch.set_num_threads(1)
+    try:
+        pol = Policy.load(p)
+    except CheckpointError as e:
+        raise BaselineError(str(e)) from None
+    meta = pol.metadata
+    if meta.get("format") != BASELINE_FORMAT or meta.get("method") not in METHODS:
+        raise BaselineError(f"{p} is not a monolithic baseline's policy (a skill's? skills load with --skills)")
+    lay = meta["layout"]
+    layout = SlotLayout(int(lay["n_slots"]), tuple((str(k), int(d), float(t)) for k, d, t in lay["goal_slices"]),
+                        int(lay["n_landmarks"]))
+    if checked is not None:
+        try:
+            want = slot_layout(checked, layout.n_landmarks)
+        except MonolithicError as e:
+            raise BaselineError(str(e)) from None
+        if want != layout:
+            raise BaselineError(f"baseline {directory} was trained with slot layout {layout.describe()}, but "
+                                f"{checked.path} gives {want.describe()}")
+    return Baseline(pol, meta["method"], meta["task"], layout, directory, meta)
+
+
+def _holds_after_settle(task, settle_window: int) -> bool:
+    """The chain's end test (sicdsl/chaining/executor.py): open the gripper and hold still until the scene
+    settles (at most 3 settle windows), then the goal must hold at every step of one settle window."""
+    hold = np.array([0.0, 0.0, 0.0, 1.0])
+    for _ in range(3 * settle_window):
+        task.step(hold)
+        if np.abs(task.physics.data.ptr.qvel).max() < 0.05:
+            break
+    for _ in range(settle_window):
+        task.step(hold)
+        if not task.rt.goal_holds(task.rt.state(task.snapshot())):
+            return False
+    return True
+
+
+def evaluate_baseline(checked: CheckedSpec, baseline: Baseline | str | Path, task: str, episodes: int,
+                      seed: int = 0, seeds: list[int] | None = None, episode_length: int | None = None) -> list[bool]:
+    """Success of each episode of `baseline` on `task`: episode k from seed `seed + k` (or `seeds`), the scene a
+    chain of skills gets from that seed; the deterministic policy acts for the task's monolithic episode length
+    (`monolithic_episode_steps`, or `episode_length`), then the chain's end test decides: the goal under L
+    must hold once the gripper has opened and the scene settled, over the settle window."""
+    from sicdsl.runtime.monolithic import make_monolithic_env
+
+    if not isinstance(baseline, Baseline):
+        baseline = load_baseline(baseline, checked)
+    if task not in checked.domain.tasks:
+        from sicdsl.diagnostics import did_you_mean
+
+        raise BaselineError(f"no task `{task}` in {checked.path}{did_you_mean(task, checked.domain.tasks)}")
+    seeds = list(seeds) if seeds is not None else [seed + k for k in range(episodes)]
+    env = make_monolithic_env(checked, task, baseline.layout, REWARD_OF[baseline.method], episode_length=episode_length)
+    t = env.task
+    window = int(checked.setting("settle_steps", 10))
+    out = []
+    for s in seeds:
+        t.reseed(s)
+        t.initialize_episode()
+        for _ in range(t.episode_steps):
+            ob = t.get_observation()
+            t.step(baseline.policy.act(ob))
+        out.append(_holds_after_settle(t, window))
+    return out
+
+
+__all__ = [
+    "METHODS",
+    "NAMES",
+    "Baseline",
+    "BaselineError",
+    "BaselinePlan",
+    "baseline_config",
+    "baseline_plan",
+    "evaluate_baseline",
+    "load_baseline",
+    "train_baseline",
+    "training_task",
+]

@@ -1,0 +1,136 @@
+"""The monolithic baselines' environments, with what they read off the plans: landmarks, stages, episode lengths.
+
+compilers/dmc/monolithic.py compiles the MDP and takes these as arguments (the compiler plans nothing):
+
+- `plan_landmarks`: LR's landmarks, the distinct ground effect literals of the task's plan that do not hold in
+  the plan's initial state (`released(grip)` and `not grasped(grip, a)` hold before anything is done, so nothing
+  achieves them: counted, they would only add a constant).
+- `curriculum_stages`: CB's three stages from the plan's prefixes. A goal formula is *placed* at the first plan
+  state from which it holds to the end; the distinct placing steps m1 < ... < mk split the goal into groups.
+  Stage 1: from the task's initial scene, the goal formulas placed by m1 (place the first cube); stage 2: from
+  the plan's state m(k-1), where all but the last group are placed (realised with L⁻¹ from the literals a skill
+  start there is given, as skill starts are derived: the next action's preconditions and the goals achieved),
+  the whole goal (with the lower cube placed, stack the other); stage 3: the task itself. Identical consecutive
+  stages are merged (a goal placed in one step leaves one stage).
+- `monolithic_episode_steps`: a task's episode length for a monolithic policy, the time its plan gives the
+  skills chained open loop: the sum of each planned operator's episode length (blocks.sic: 6 x 50 = 300 steps
+  for InTowerOfTwo, 450 for InTowerOfThree and InPyramid, 600 for InTwoTower; without Reach 200, 300, 300, 400).
+
+`MonolithicEnv` is the Gymnasium adapter of a `MonolithicTask`: its reward is the task's, its `is_success` the
+stage goal under L at that step (the LR reward is no 0/-1 reward to read success off).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from compilers.dmc.monolithic import (
+    MonolithicTask,
+    RewardKind,
+    SlotLayout,
+    Stage,
+    StageCurriculum,
+)
+from compilers.dmc.skillspec import SkillStart, effect_literals
+from compilers.dmc.tasks import episode_steps
+from sicdsl.checked import CheckedSpec
+from sicdsl.errors import UnknownNameError
+from sicdsl.language import formulas
+from sicdsl.language.formulas import GroundLiteral
+from sicdsl.language.nominal import nominal_facts
+from sicdsl.planning.cache import cached_plan
+from sicdsl.planning.starts import skill_starts
+from sicdsl.runtime.env import Fluents, SicEnv
+
+
+def _plan_states(checked: CheckedSpec, task_name: str) -> tuple[list[tuple[str, ...]], list[set]]:
+    domain = checked.domain
+    if task_name not in domain.tasks:
+        from sicdsl.diagnostics import did_you_mean
+
+        raise UnknownNameError(f"no task `{task_name}` in {checked.path}{did_you_mean(task_name, domain.tasks)}")
+    task = domain.tasks[task_name]
+    plan = list(cached_plan(domain, task_name))
+    return plan, formulas.progress(domain, task, nominal_facts(domain, task), plan)
+
+
+def plan_landmarks(checked: CheckedSpec, task_name: str) -> list[GroundLiteral]:
+    """LR's landmarks of `task_name`: the distinct ground effect literals of its plan, in plan order, less those
+    that hold in the plan's initial state (see the module docstring)."""
+    plan, states = _plan_states(checked, task_name)
+    out: list[GroundLiteral] = []
+    for action in plan:
+        op = checked.domain.operators[action[0]]
+        for lit in effect_literals(op, formulas.binding_of(op, action)):
+            if ((lit[0], lit[1]) in states[0]) != lit[2] and lit not in out:
+                out.append(lit)
+    return out
+
+
+def monolithic_episode_steps(checked: CheckedSpec, task_name: str) -> int:
+    """A monolithic policy's episode length on `task_name`: the sum of the planned operators' episode lengths."""
+    plan, _ = _plan_states(checked, task_name)
+    return sum(episode_steps(checked, checked.domain.operators[a[0]]) for a in plan) or episode_steps(checked)
+
+
+def _start_at(checked: CheckedSpec, task_name: str, step: int, action: tuple[str, ...]) -> SkillStart:
+    """The skill start of the plan's action `step` (its literals: what L⁻¹ realises there)."""
+    for st in skill_starts(checked, action[0], [task_name]):
+        if st.step == step and tuple(st.action) == tuple(action):
+            return st
+    raise AssertionError(f"no start of {action} at step {step} of {task_name}'s plan")  # skill_starts lists every plan step
+
+
+def curriculum_stages(checked: CheckedSpec, task_name: str) -> list[Stage]:
+    """CB's stages of `task_name` from its plan's prefixes (see the module docstring)."""
+    domain = checked.domain
+    task = domain.tasks[task_name]
+    plan, states = _plan_states(checked, task_name)
+    objs = formulas.objects_by_type(task)
+    n = len(states) - 1
+    placed = []
+    for f in task.goal:
+        i = n
+        while i > 0 and formulas.holds(f, states[i - 1], {}, objs):
+            i -= 1
+        placed.append(i)
+    everything = tuple(range(len(task.goal)))
+    steps = sorted({p for p in placed if p > 0})
+    if len(steps) < 2:
+        return [Stage("whole task", None, everything)]
+    first = tuple(j for j, p in enumerate(placed) if p <= steps[0])
+    before_last = steps[-2]
+    return [Stage("first goal", None, first),
+            Stage("last goal", _start_at(checked, task_name, before_last, plan[before_last]), everything),
+            Stage("whole task", None, everything)]
+
+
+class MonolithicEnv(SicEnv):
+    """A monolithic task as a goal-conditioned Gymnasium env: reward the task's, success its stage goal under L."""
+
+    task: MonolithicTask
+
+    def _observe(self):
+        task = self.task
+        s = task.snapshot()
+        obs = task.get_observation(s=s)
+        reward = float(task.compute_reward(obs["achieved_goal"], obs["desired_goal"]))
+        info = {"is_success": task.success(s)}
+        if self.fluents_in_info:
+            info["fluents"] = Fluents(task.rt.labeller, s)
+        return obs, reward, info
+
+
+def make_monolithic_env(checked: CheckedSpec, task_name: str, layout: SlotLayout, reward: RewardKind,
+                        seed: int | None = None, landmarks: list[GroundLiteral] | None = None,
+                        stages: list[Stage] | None = None, curriculum: StageCurriculum | None = None,
+                        shuffle_slots: bool = False, episode_length: int | None = None,
+                        fluents_in_info: bool = False) -> MonolithicEnv:
+    """A monolithic policy's env on `task_name`: episode length `monolithic_episode_steps` unless given."""
+    T = episode_length or monolithic_episode_steps(checked, task_name)
+    task = MonolithicTask(checked, task_name, layout, reward, T, landmarks=landmarks or (), stages=stages,
+                          curriculum=curriculum, shuffle_slots=shuffle_slots, random=np.random.RandomState(seed))
+    return MonolithicEnv(task, fluents_in_info=fluents_in_info)
+
+
+__all__ = ["MonolithicEnv", "curriculum_stages", "make_monolithic_env", "monolithic_episode_steps", "plan_landmarks"]

@@ -1,0 +1,259 @@
+"""The monolithic baselines (LR, CB, BP): their rewards on constructed states, the landmarks and stages read off
+the training plan, CB's stage curriculum, the object slots, and training and evaluation end to end."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import mujoco
+import numpy as np
+import pytest
+
+from compilers.dmc.monolithic import (
+    MonolithicError,
+    SlotLayout,
+    StageCurriculum,
+    slot_layout,
+)
+from compilers.dmc.tasks import EvalTask
+from sicdsl.language.checker import check_spec
+from sicdsl.language.formulas import literal_str
+from sicdsl.learning.baselines import (
+    METHODS,
+    BaselineError,
+    baseline_config,
+    evaluate_baseline,
+    load_baseline,
+    train_baseline,
+)
+from sicdsl.learning.ddpg_her import Normalizer
+from sicdsl.runtime.monolithic import (
+    curriculum_stages,
+    make_monolithic_env,
+    monolithic_episode_steps,
+    plan_landmarks,
+)
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEC = ROOT / "specs" / "blocks.sic"
+TASK = "InTowerOfTwo"
+TINY = ["hidden_sizes=(16,16)", "batch_size=32", "n_envs=1", "episode_length=20", "eval_episodes=2", "eval_every=0",
+        "curriculum_check_every=40", "curriculum_window=2", "curriculum_advance=0", "checkpoint_seconds=0"]
+
+
+@pytest.fixture(scope="module")
+def checked():
+    return check_spec(SPEC)
+
+
+@pytest.fixture(scope="module")
+def landmarks(checked):
+    return plan_landmarks(checked, TASK)
+
+
+# ---- constructed states ----------------------------------------------------------------------------------
+def _set(task, grip, bodies: dict[str, list[float]]) -> None:
+    """Put the gripper's pinch point and each body (upright, at rest) where given, then let the task read it."""
+    rt, idx = task.rt, task.rt.idx
+    d = rt.physics.data
+    d.qvel[:] = 0.0
+    d.qpos[idx.grip_qpos] = grip
+    for name, xyz in bodies.items():
+        a = idx.free_qpos[idx.names.index(name) - 1]
+        d.qpos[a:a + 3] = xyz
+        d.qpos[a + 3:a + 7] = [1.0, 0.0, 0.0, 0.0]
+    mujoco.mj_forward(rt.physics.model.ptr, rt.physics.data.ptr)
+    task.after_step()  # what a control step ends with: the snapshot is read and LR's landmarks are marked
+
+
+def _goal(task, name: str) -> np.ndarray:
+    return task.rt.goals[task.rt.idx.entity[name]].copy()
+
+
+FAR = [0.3, -0.3, 0.3]  # the gripper far from every body (more than 15 cm), touching nothing
+
+
+def test_landmarks_are_the_plans_effects_less_what_holds_before_it(landmarks):
+    # blocks' plan: Reach, LiftUp, StackOn of a, then of b; released(grip) and not grasped(grip, x) hold before it
+    assert [literal_str(lit) for lit in landmarks] == [
+        "close_to(grip, a)", "not away_from(grip, a)", "in_air(a)", "grasped(grip, a)", "not released(grip)",
+        "in_goal(a)", "close_to(grip, b)", "not away_from(grip, b)", "in_air(b)", "grasped(grip, b)", "in_goal(b)"]
+
+
+def test_lr_counts_landmarks_achieved_so_far_also_once_undone(checked, landmarks):
+    env = make_monolithic_env(checked, TASK, slot_layout(checked, len(landmarks)), "landmarks", seed=0, landmarks=landmarks)
+    env.reset(seed=0)
+    t = env.task
+    far_b = [0.2, -0.25, 0.025]
+    _set(t, FAR, {"a": [-0.2, 0.2, 0.025], "b": far_b})
+    assert t.get_reward() == 0.0  # nothing achieved: every landmark fails here
+    _set(t, [-0.2, 0.2, 0.095], {"a": [-0.2, 0.2, 0.025], "b": far_b})  # 7 cm above a: close_to and not away_from
+    assert t.get_reward() == 2.0
+    _set(t, FAR, {"a": _goal(t, "a"), "b": far_b})  # gripper gone (both undone), a in its goal: +in_goal(a)
+    assert t.get_reward() == 3.0
+    assert {literal_str(lit) for lit in t.landmarks_achieved} == {"close_to(grip, a)", "not away_from(grip, a)", "in_goal(a)"}
+    _set(t, FAR, {"a": [-0.2, 0.2, 0.025], "b": far_b})  # a moved out again: still counted
+    assert t.get_reward() == 3.0
+    env.reset(seed=1)  # a new episode forgets them
+    _set(env.task, FAR, {"a": [-0.2, 0.2, 0.025], "b": far_b})
+    assert env.task.get_reward() == 0.0
+
+
+def test_bp_reward_is_bodies_in_goal_minus_all(checked):
+    env = make_monolithic_env(checked, TASK, slot_layout(checked), "incremental", seed=0, shuffle_slots=True)
+    env.reset(seed=4)
+    t = env.task
+    ga, gb = _goal(t, "a"), _goal(t, "b")
+    off = np.array([0.1, 0.0, 0.0])
+    _set(t, FAR, {"a": ga + off, "b": ga + off + [0, 0.1, 0]})
+    assert t.get_reward() == -2.0
+    _set(t, FAR, {"a": ga, "b": ga + off})
+    assert t.get_reward() == -1.0
+    _set(t, FAR, {"a": ga, "b": gb})
+    assert t.get_reward() == 0.0
+    _set(t, FAR, {"a": ga + [0.0, 0.015, 0.0], "b": gb})  # 1.5 cm off: within the goal encoding's 2 cm
+    assert t.get_reward() == 0.0
+    _set(t, FAR, {"a": ga + [0.0, 0.03, 0.0], "b": gb})  # 3 cm off: out (though in_goal's 5 cm still holds under L)
+    assert t.get_reward() == -1.0 and env._observe()[2]["is_success"]
+
+
+def test_cb_binary_reward_asks_for_its_stages_goal(checked):
+    stages = curriculum_stages(checked, TASK)
+    cur = StageCurriculum(len(stages), advance=0.8, window=2, check_every=100)
+    env = make_monolithic_env(checked, TASK, slot_layout(checked), "binary", seed=0, stages=stages, curriculum=cur,
+                              shuffle_slots=True)
+    env.reset(seed=2)
+    t = env.task
+    ga, gb = _goal(t, "a"), _goal(t, "b")
+    aside = ga + [0.1, 0.0, 0.0]
+    _set(t, FAR, {"a": ga, "b": aside})  # stage 1 wants a only
+    assert t.get_reward() == 0.0 and t.success()
+    cur.level = 2
+    env.reset(seed=2)
+    _set(env.task, FAR, {"a": ga, "b": aside})  # the whole task wants b too
+    assert env.task.get_reward() == -1.0 and not env.task.success()
+    _set(env.task, FAR, {"a": ga, "b": gb})
+    assert env.task.get_reward() == 0.0 and env.task.success()
+
+
+def test_vector_rewards_by_hand():
+    lay = SlotLayout(3, (("abs_ball", 3, 0.02),), n_landmarks=2)
+    # slots: [wanted, x, y, z] x 3, then two landmark flags
+    desired = np.array([1, 0, 0, 0, 1, 1, 1, 1, 0, 0, 0, 0, 1, 1], float)
+    achieved = np.array([1, 0.01, 0, 0, 1, 1, 1.5, 1, 0, 0, 0, 0, 1, 0], float)
+    assert lay.reward("binary", achieved, desired) == -1.0
+    assert lay.reward("incremental", achieved, desired) == -1.0
+    assert lay.reward("landmarks", achieved, desired) == 1.0
+    both = np.stack([achieved, desired])  # vectorised over a leading axis, as HER's relabelled batches need
+    np.testing.assert_array_equal(lay.reward("incremental", both, np.stack([desired, desired])), [-1.0, 0.0])
+
+
+# ---- stages and their curriculum ---------------------------------------------------------------------------
+def test_cb_stages_from_the_plans_prefixes(checked):
+    stages = curriculum_stages(checked, TASK)
+    assert [(s.name, s.goal) for s in stages] == [("first goal", (0,)), ("last goal", (0, 1)), ("whole task", (0, 1))]
+    assert stages[0].start is None and stages[2].start is None
+    second = stages[1].start  # where Reach(b) starts in the plan: a placed, b not
+    assert second.step == 3 and second.action == ("Reach", "grip", "b")
+    assert ("in_goal", ("a",), True) in second.literals and ("in_goal", ("b",), True) not in second.literals
+
+
+def test_stage_curriculum_advances_as_declared():
+    cur = StageCurriculum(3, advance=0.8, window=5, check_every=100)
+    assert not cur.judge([1, 1, 1, 0, 0], 100) and cur.level == 0  # 0.6 < 0.8
+    assert cur.judge([1, 1, 1, 1, 0], 200) and cur.level == 1       # 0.8 advances
+    assert cur.judge([1] * 5, 300) and cur.level == 2 and cur.at_top
+    assert not cur.judge([1] * 5, 400) and cur.level == 2           # never past the last stage
+    assert [h["env_steps"] for h in cur.history] == [0, 200, 300]
+    again = StageCurriculum(3, advance=0.8, window=5, check_every=100)
+    again.load_state_dict(cur.state_dict())
+    assert (again.level, again.checks, again.history) == (2, 4, cur.history)
+
+
+def test_episodes_start_where_the_stage_says(checked):
+    stages = curriculum_stages(checked, TASK)
+    cur = StageCurriculum(len(stages), advance=0.8, window=2, check_every=100)
+    env = make_monolithic_env(checked, TASK, slot_layout(checked), "binary", seed=0, stages=stages, curriculum=cur)
+    lay = env.task.layout
+    for level, wanted, a_placed in ((0, [1, 0], False), (1, [1, 1], True), (2, [1, 1], False)):
+        cur.level = level
+        ob, _ = env.reset(seed=5)
+        assert env.task.stage is stages[level]
+        assert list(ob["desired_goal"][0:2 * lay.slot_goal:lay.slot_goal]) == wanted
+        assert (("in_goal", ("a",)) in env.task.rt.state()) == a_placed
+
+
+# ---- object slots ------------------------------------------------------------------------------------------
+def test_shuffled_slots_make_every_slot_visible_to_the_normaliser(checked):
+    lay = slot_layout(checked)
+    assert (lay.n_slots, lay.obs_dim, lay.goal_dim) == (4, 74, 16)  # InTwoTower has four cubes
+    seen = {}
+    for shuffle in (False, True):
+        env = make_monolithic_env(checked, TASK, lay, "binary", seed=0, shuffle_slots=shuffle)
+        norm = Normalizer(lay.obs_dim)
+        for k in range(12):
+            ob, _ = env.reset(seed=k)
+            norm.update(ob["observation"][None])
+        pos = [10 + s * lay.slot_obs + 1 for s in range(lay.n_slots)]  # each slot's x position
+        seen[shuffle] = norm.inv_std[pos] > 0
+    assert list(seen[False]) == [True, True, False, False]  # zero-padding: slots 3 and 4 read 0 whatever they hold
+    assert all(seen[True])
+
+
+def test_evaluation_scene_is_the_chains_and_shows_every_cube(checked):
+    lay = slot_layout(checked)
+    env = make_monolithic_env(checked, "InTwoTower", lay, "binary")
+    chain = EvalTask(checked, "InTwoTower")
+    for seed in (0, 7):
+        env.task.reseed(seed)
+        env.task.initialize_episode()
+        chain.reseed(seed)
+        chain.initialize_episode()
+        np.testing.assert_allclose(env.task.snapshot().points[1:5], chain.snapshot().points[1:5])
+        ob = env.task.get_observation()
+        assert [ob["observation"][10 + s * lay.slot_obs] for s in range(4)] == [1.0] * 4
+    assert env.task.episode_steps == monolithic_episode_steps(checked, "InTwoTower") == 12 * 50
+
+
+def test_a_spec_whose_goals_are_encoded_differently_has_no_slot_layout(tmp_path):
+    spec = tmp_path / "mixed.sic"  # c's goal in InTowerOfThree adds a height slice that a's and b's lack
+    spec.write_text(f'import "{SPEC}"\nextend task InTowerOfThree {{\n  goal: in_air(c)\n}}\n')
+    with pytest.raises(MonolithicError, match="one encoding for every body"):
+        slot_layout(check_spec(spec))
+
+
+def test_unknown_reward_is_refused():
+    with pytest.raises(MonolithicError, match="unknown monolithic reward"):
+        SlotLayout(2, (("abs_ball", 3, 0.02),)).reward("dense", np.zeros(8), np.zeros(8))
+
+
+# ---- training and evaluation end to end ---------------------------------------------------------------------
+def test_method_configs():
+    assert baseline_config("lr").relabel_strategy == "none" and not baseline_config("lr").clip_target_q
+    assert baseline_config("cb").relabel_strategy == "future" and baseline_config("cb").clip_target_q
+    assert baseline_config("bp").relabel_strategy == "future" and not baseline_config("bp").clip_target_q
+    with pytest.raises(BaselineError):
+        baseline_config("sic")
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_train_and_evaluate_end_to_end(checked, tmp_path, method):
+    out = tmp_path / method
+    man = train_baseline(checked, str(SPEC), method, 200, 0, out, TINY, resume=False, progress=False)
+    assert man["method"] == method and man["task"] == TASK and man["steps"] == 200
+    assert (out / "policy.pt").exists() and (out / "manifest.json").exists()
+    if method == "cb":  # advance 0: every check (every 40 steps) moves on, up to the last of the three stages
+        assert man["curriculum"]["level"] == 2 and [h["env_steps"] for h in man["curriculum"]["history"]] == [0, 40, 80]
+    if method == "lr":
+        assert len(man["landmarks"]) == 11
+    b = load_baseline(out, checked)
+    assert b.method == method and b.policy.obs_dim == 74
+    results = evaluate_baseline(checked, b, "InTwoTower", 2, seed=3, episode_length=10)
+    assert len(results) == 2 and all(isinstance(r, bool) for r in results)
+    again = train_baseline(checked, str(SPEC), method, 300, 0, out, TINY, resume=True, progress=False)
+    assert again["steps"] == 300 and again["history"][0]["steps"] == 200
+
+
+def test_load_baseline_refuses_what_is_no_baseline(tmp_path, checked):
+    with pytest.raises(BaselineError, match="no trained baseline"):
+        load_baseline(tmp_path, checked)

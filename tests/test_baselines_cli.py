@@ -1,0 +1,43 @@
+"""`sicdsl train --method lr|cb|bp` and `sicdsl eval --policy` as a user runs them, on a tiny budget."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from cli_runner import both_entry_points, one_error_line, sicdsl  # noqa: F401 - the fixture runs every test both ways
+
+ROOT = Path(__file__).resolve().parents[1]
+SPEC = str(ROOT / "specs" / "blocks.sic")
+TINY = ("--steps", "300", "--no-progress", "--config", "eval_episodes=1", "hidden_sizes=16,16", "eval_every=0",
+        "curriculum_check_every=100", "curriculum_window=1")
+
+
+@pytest.mark.parametrize("method", ["lr", "cb", "bp"])
+def test_a_baseline_trains_and_evaluates_on_every_task_from_the_spec(tmp_path, method, both_entry_points):
+    if both_entry_points != "console-script":
+        pytest.skip("trains for real: once is enough")
+    r = sicdsl("train", SPEC, "--method", method, *TINY, cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "episodes of 300 steps" in r.stdout  # InTowerOfTwo: the six planned operators' 50 steps each
+    run = tmp_path / "runs" / f"blocks-{method}"
+    manifest = json.loads((run / "seed0" / "manifest.json").read_text())
+    assert manifest["method"] == method and manifest["steps"] >= 300 and manifest["task"] == "InTowerOfTwo"
+    for task, steps in (("InTowerOfTwo", 300), ("InTowerOfThree", 450)):  # a third cube: the padded slots see it
+        r = sicdsl("eval", SPEC, "--task", task, "--policy", str(run), "--episodes", "2", "--json-out",
+                   str(tmp_path / f"{task}.json"), cwd=tmp_path)
+        assert r.returncode == 0, r.stderr
+        result = json.loads((tmp_path / f"{task}.json").read_text())
+        assert result["episode_steps"] == steps and len(result["runs"]["seed0"]["episodes"]) == 2
+
+
+def test_baseline_flags_that_do_not_apply_are_one_line(tmp_path):
+    assert "--target is not a setting of a monolithic baseline" in one_error_line(
+        sicdsl("train", SPEC, "--method", "bp", "--target", "90%", cwd=tmp_path))
+    assert "--task names a baseline's training task" in one_error_line(
+        sicdsl("train", SPEC, "--task", "InTowerOfTwo", cwd=tmp_path))
+    assert "--policy" in one_error_line(sicdsl("eval", SPEC, "--task", "InTowerOfTwo", "--policy", str(tmp_path / "none"),
+                                               cwd=tmp_path))
+    assert not (tmp_path / "runs").exists()

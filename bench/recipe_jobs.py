@@ -1,9 +1,9 @@
 """The staged recipe's jobs on one process, on a local pool of two workers and on Ray, side by side in one run.
 
-    .venv/bin/python bench/recipe_jobs.py [--spec specs/blocks_goalframe_no_reach_retreat.sic] [--seeds 5]
-                                          [--budget 2000] [--no-ray] [--out FILE]
+    .venv/bin/python bench/recipe_jobs.py [--spec specs/blocks_goalframe_no_reach_retreat.sic] [--seeds 2]
+                                          [--budget 1000] [--no-ray] [--out FILE]
 
-Trains every operator of the spec for `--seeds` seeds on a short fixed budget (two rounds, small hand-off and
+Trains every operator of the spec for `--seeds` seeds on a short fixed budget (one round, small hand-off and
 measurement settings: the work is the recipe's, its sizes are not), once with `--jobs 1`, once with `--jobs 2`
 and, where Ray is installed, once with `--backend ray --jobs 2`, in fresh folders; checks that the skills'
 states and weights are identical; times the commands; reads each job's time from the journal (OUT/jobs.log).
@@ -27,7 +27,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-RECIPE = ["--rounds", "2", "--recipe", "check_every=1000", "stall_steps=100000", "handoff_episodes=4",
+RECIPE = ["--rounds", "1", "--recipe", "check_every=1000", "stall_steps=100000", "handoff_episodes=4",
           "heldback_episodes=4", "max_heldback_episodes=8", "half_width=0.15", "max_measure_episodes=40",
           "--no-progress"]
 
@@ -130,8 +130,8 @@ def ray_overhead(n: int = 200) -> dict:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--spec", default="specs/blocks_goalframe_no_reach_retreat.sic")
-    ap.add_argument("--seeds", type=int, default=5)
-    ap.add_argument("--budget", type=int, default=2000)
+    ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--budget", type=int, default=1000)
     ap.add_argument("--no-ray", action="store_true")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "recipe_jobs.json")
     args = ap.parse_args()

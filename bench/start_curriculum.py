@@ -87,6 +87,17 @@ def read_run(run_dir: Path, spec: str, skill: str, half_width: float, min_episod
     }
 
 
+def portable_command(args, arm: str, seed: int, config: list[str]) -> str:
+    """The command that trained a run, as one runs it from the repository (RUNS for --runs): no machine path."""
+    base = (f"sicdsl train {args.spec} --skills {args.skill} --steps {{steps}} --seed {seed} --retrain "
+            f"--out RUNS/{arm}/seed{seed} --no-progress")
+    with_cfg = lambda cfg: " --config " + " ".join(cfg) if cfg else ""  # noqa: E731
+    if arm.startswith("switch_at_"):
+        return (base.format(steps=args.switch_at) + with_cfg(list(args.config)) + " && "
+                + base.format(steps=args.steps) + " --resume" + with_cfg(config))
+    return base.format(steps=args.steps) + " --overwrite" + with_cfg(config)
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--spec", default="specs/blocks_goalframe_no_reach_retreat.sic")
@@ -129,8 +140,7 @@ def main(argv: list[str] | None = None) -> int:
                 else:
                     cmd, wall = train(args.spec, args.skill, args.steps, seed, out, config)
             run = read_run(out / args.skill, args.spec, args.skill, args.half_width, args.min_episodes)
-            run["command"] = (" ".join(["sicdsl", *cmd[1:]]) if cmd is not None
-                              else json.loads(manifest.read_text()).get("command"))
+            run["command"] = portable_command(args, arm, seed, config)
             run["command_wall_s"] = wall
             results["arms"].setdefault(arm, {})[f"seed{seed}"] = run
             print(f"{arm} seed {seed}: t80 {run['t80']}, t95 {run['t95']}, final eval {run['final_eval_success']}, "

@@ -15,7 +15,7 @@ TINY = ("--steps", "300", "--no-progress", "--config", "eval_episodes=1", "hidde
         "curriculum_check_every=100", "curriculum_window=1")
 
 
-@pytest.mark.parametrize("method", ["lr", "cb", "bp"])
+@pytest.mark.parametrize("method", ["cb"])  # every method trains end to end in tests/test_baselines.py
 def test_a_baseline_trains_and_evaluates_on_every_task_from_the_spec(tmp_path, method, both_entry_points):
     if both_entry_points != "console-script":
         pytest.skip("trains for real: once is enough")

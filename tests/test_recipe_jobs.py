@@ -1,5 +1,5 @@
 """The staged recipe's jobs on a local pool of workers and on Ray: they run side by side, their results equal
-the sequential run's, a failing job is isolated (its seed's later jobs skipped, the other seeds go on), and a
+the sequential run's (seed 0 of every run here is compared with a sequential one), a failing job is isolated (its seed's later jobs skipped, the other seeds go on), and a
 run whose parent or worker is killed resumes to the sequential result. (Each trains for real on a tiny budget,
 through the console script only.)"""
 
@@ -67,21 +67,6 @@ def _alive(pid: int) -> bool:
     return True
 
 
-def test_the_pool_runs_jobs_side_by_side_with_the_sequential_results(tmp_path, reference):
-    r = sicdsl(*TINY, "--jobs", "2", cwd=tmp_path, timeout=600)
-    assert "missed the target" in one_error_line(r)
-    assert _result(tmp_path / "runs" / "blocks" / "seed0") == reference
-    rows = _journal(tmp_path / "runs" / "blocks")
-    spans = {}
-    for stamp, event, what in rows:
-        spans.setdefault(what.split(" (")[0], []).append(stamp)
-    train = [v for k, v in spans.items() if "training" in k and "round 0" in k]
-    assert len(train) == 3
-    starts_before_ends = sum(a[0] < b[1] and b[0] < a[1] for i, a in enumerate(train) for b in train[i + 1:])
-    assert starts_before_ends >= 1, rows  # two trainings of round 0 overlapped
-    assert len({w.split("worker pid ")[1] for _, e, w in rows if e == "start" and "worker pid" in w}) <= 2  # reused
-
-
 def test_a_failing_job_is_isolated_and_the_other_seeds_go_on(tmp_path, reference):
     pools = tmp_path / "runs" / "blocks" / "seed1" / "pools"
     pools.mkdir(parents=True)
@@ -95,6 +80,16 @@ def test_a_failing_job_is_isolated_and_the_other_seeds_go_on(tmp_path, reference
     state1 = json.loads((tmp_path / "runs" / "blocks" / "seed1" / "recipe.json").read_text())
     assert all(len(s["rounds"]) == 1 for s in state1["skills"].values())  # no round 1 for seed 1
     assert re.search(r"^0\s+StackOn", r.stdout, re.M) and not re.search(r"^1\s+StackOn", r.stdout, re.M)
+    # the two workers ran jobs side by side (and were reused: at most two worker processes)
+    rows = _journal(tmp_path / "runs" / "blocks")
+    spans: dict[str, list] = {}
+    for stamp, _, what in rows:
+        spans.setdefault(what.split(" (")[0], []).append(stamp)
+    spans = {k: v for k, v in spans.items() if len(v) == 2}
+    overlapping = sum(a[0] < b[1] and b[0] < a[1] for i, a in enumerate(spans.values())
+                      for b in list(spans.values())[i + 1:])
+    assert overlapping >= 1, rows
+    assert len({w.split("worker pid ")[1] for _, e, w in rows if e == "start" and "worker pid" in w}) <= 2
 
 
 def test_killing_the_parent_stops_its_workers_and_resume_finishes_the_run(tmp_path, reference):

@@ -48,6 +48,57 @@ def after_literals(start: Iterable[GroundLiteral], effects: Iterable[GroundLiter
     return list(dict.fromkeys(kept + effects))
 
 
+class LevelChecks:
+    """What every curriculum that rises by checks shares: `judge` a check of the deterministic policy, and the
+    level and checks as plain data for the trainer's checkpoint.
+
+    A subclass is a dataclass with the fields `advance`, `window`, `check_every`, `level`, `checks`, `last` and
+    `history`, class attributes `FORMAT` (its state's format) and `KIND` (its name in errors), and the property
+    `at_top`; `_reached` adds to a level's history entry what the subclass knows of it.
+    """
+
+    FORMAT = ""
+    KIND = ""
+
+    def _reached(self) -> dict:
+        """What a history entry records of the level just reached besides its env steps and checks."""
+        return {}
+
+    def _check_settings(self, what: str) -> None:
+        """Refuse bad check settings; start the history at level 0."""
+        if not 0.0 <= self.advance <= 1.0 or self.window < 1 or self.check_every < 1:
+            raise ValueError(f"{what} advance must be in [0, 1] ({self.advance}), window ({self.window}) and "
+                             f"check_every ({self.check_every}) at least 1")
+        if not self.history:
+            self.history.append({"level": 0, **self._reached(), "env_steps": 0, "checks": 0})
+
+    def judge(self, successes: Iterable[bool], env_steps: int) -> bool:
+        """One check's outcome (its episodes' successes, at `env_steps`): the level rises when at least
+        `advance` of them succeeded, never past the top. Returns whether it rose."""
+        successes = [bool(s) for s in successes]
+        self.checks += 1
+        self.last = float(np.mean(successes)) if successes else 0.0
+        if self.at_top or not successes or self.last < self.advance:
+            return False
+        self.level += 1
+        self.history.append({"level": self.level, **self._reached(), "env_steps": int(env_steps),
+                             "checks": self.checks})
+        return True
+
+    def state_dict(self) -> dict:
+        """The level and the checks as plain data (what a checkpoint keeps)."""
+        return {"format": self.FORMAT, "level": int(self.level), "checks": int(self.checks), "last": self.last,
+                "history": [dict(h) for h in self.history]}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Continue at the level and with the checks of `state` (from `state_dict`)."""
+        if state.get("format") != self.FORMAT:
+            raise ValueError(f"not a {self.KIND} state: {state.get('format')!r}")
+        self.level, self.checks = int(state["level"]), int(state["checks"])
+        self.last = None if state["last"] is None else float(state["last"])
+        self.history = [dict(h) for h in state["history"]]
+
+
 class CurriculumStart(NamedTuple):
     """What one episode's start was drawn as: at which level, and how many random steps from the after-state."""
 
@@ -56,7 +107,7 @@ class CurriculumStart(NamedTuple):
 
 
 @dataclass
-class ReverseCurriculum:
+class ReverseCurriculum(LevelChecks):
     """The level of a reverse start curriculum and the checks it rises by (see the module docstring).
 
     One object serves every training environment of a skill: each draws its starts from it. The defaults of
@@ -84,6 +135,7 @@ class ReverseCurriculum:
     """One entry per level reached: the level, its horizon, and the env steps and checks when it was reached."""
     last: float | None = None
     """Success of the last check."""
+    FORMAT, KIND = STATE_FORMAT, "reverse curriculum"
 
     def __post_init__(self) -> None:
         if not 0.0 <= self.fraction <= 1.0:
@@ -93,11 +145,7 @@ class ReverseCurriculum:
                              f"({self.max_steps})")
         if self.growth < 1.0:
             raise ValueError(f"curriculum growth must be at least 1, not {self.growth}")
-        if not 0.0 <= self.advance <= 1.0 or self.window < 1 or self.check_every < 1:
-            raise ValueError(f"curriculum advance must be in [0, 1] ({self.advance}), window ({self.window}) and "
-                             f"check_every ({self.check_every}) at least 1")
-        if not self.history:
-            self.history.append({"level": 0, "horizon": self.horizon_of(0), "env_steps": 0, "checks": 0})
+        self._check_settings("curriculum")
 
     def horizon_of(self, level: int) -> int:
         """K of `level`: `first_steps * growth**level`, rounded, at least one more step per level, capped."""
@@ -131,37 +179,14 @@ class ReverseCurriculum:
         """What the envs of the checks draw from: this curriculum's level, every start from it."""
         return CurriculumChecks(self)
 
-    def judge(self, successes: Iterable[bool], env_steps: int) -> bool:
-        """One check's outcome (its episodes' successes, at `env_steps`): the level rises when at least
-        `advance` of them succeeded. Returns whether it rose."""
-        successes = [bool(s) for s in successes]
-        self.checks += 1
-        self.last = float(np.mean(successes)) if successes else 0.0
-        if self.at_top or not successes or self.last < self.advance:
-            return False
-        self.level += 1
-        self.history.append({"level": self.level, "horizon": self.horizon, "env_steps": int(env_steps),
-                             "checks": self.checks})
-        return True
+    def _reached(self) -> dict:
+        return {"horizon": self.horizon}
 
     def describe(self) -> str:
         """One line for the training log: the level, its horizon and the last check's success."""
         last = "no check yet" if self.last is None else f"last check {self.last:.2f}"
         return (f"start curriculum level {self.level} (up to {self.horizon} random steps from the goal"
                 f"{', the top' if self.at_top else ''}), {last}, {self.checks} checks")
-
-    def state_dict(self) -> dict:
-        """The level and the checks as plain data (what a checkpoint keeps)."""
-        return {"format": STATE_FORMAT, "level": int(self.level), "checks": int(self.checks), "last": self.last,
-                "history": [dict(h) for h in self.history]}
-
-    def load_state_dict(self, state: dict) -> None:
-        """Continue at the level and with the checks of `state` (from `state_dict`)."""
-        if state.get("format") != STATE_FORMAT:
-            raise ValueError(f"not a reverse curriculum state: {state.get('format')!r}")
-        self.level, self.checks = int(state["level"]), int(state["checks"])
-        self.last = None if state["last"] is None else float(state["last"])
-        self.history = [dict(h) for h in state["history"]]
 
 
 class CurriculumChecks:

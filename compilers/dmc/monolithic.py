@@ -45,6 +45,7 @@ from typing import Literal
 
 import numpy as np
 
+from compilers.dmc.curriculum import LevelChecks
 from compilers.dmc.layout import GRIPPER_OBS, OBJECT_OBS, goal_layout
 from compilers.dmc.scene import body_specs
 from compilers.dmc.skillspec import SkillStart
@@ -190,7 +191,7 @@ class Stage:
 
 
 @dataclass
-class StageCurriculum:
+class StageCurriculum(LevelChecks):
     """The current stage of a CB curriculum and the checks it advances by.
 
     Every `check_every` env steps the trainer runs `window` episodes of its deterministic policy on the current
@@ -207,46 +208,20 @@ class StageCurriculum:
     checks: int = 0
     last: float | None = None
     history: list[dict] = field(default_factory=list)
+    FORMAT, KIND = STAGES_FORMAT, "stage curriculum"
 
     def __post_init__(self) -> None:
         if self.n_stages < 1:
             raise ValueError("a stage curriculum needs at least one stage")
-        if not 0.0 <= self.advance <= 1.0 or self.window < 1 or self.check_every < 1:
-            raise ValueError(f"stage curriculum advance must be in [0, 1] ({self.advance}), window ({self.window}) and "
-                             f"check_every ({self.check_every}) at least 1")
-        if not self.history:
-            self.history.append({"level": 0, "env_steps": 0, "checks": 0})
+        self._check_settings("stage curriculum")
 
     @property
     def at_top(self) -> bool:
         return self.level >= self.n_stages - 1
 
-    def judge(self, successes, env_steps: int) -> bool:
-        """One check's outcome at `env_steps`: the stage advances when at least `advance` of `successes` hold
-        (never past the last). Returns whether it advanced."""
-        successes = [bool(s) for s in successes]
-        self.checks += 1
-        self.last = float(np.mean(successes)) if successes else 0.0
-        if self.at_top or not successes or self.last < self.advance:
-            return False
-        self.level += 1
-        self.history.append({"level": self.level, "env_steps": int(env_steps), "checks": self.checks})
-        return True
-
     def describe(self) -> str:
         last = "no check yet" if self.last is None else f"last check {self.last:.2f}"
         return f"stage {self.level + 1} of {self.n_stages}{' (the last)' if self.at_top else ''}, {last}, {self.checks} checks"
-
-    def state_dict(self) -> dict:
-        return {"format": STAGES_FORMAT, "level": int(self.level), "checks": int(self.checks), "last": self.last,
-                "history": [dict(h) for h in self.history]}
-
-    def load_state_dict(self, state: dict) -> None:
-        if state.get("format") != STAGES_FORMAT:
-            raise ValueError(f"not a stage curriculum state: {state.get('format')!r}")
-        self.level, self.checks = int(state["level"]), int(state["checks"])
-        self.last = None if state["last"] is None else float(state["last"])
-        self.history = [dict(h) for h in state["history"]]
 
 
 class MonolithicTask(EvalTask):

@@ -48,6 +48,7 @@ from sicdsl.learning.skillset import (
     portable_command,
     portable_path,
     read_manifest,
+    train_with_notices,
     versions,
 )
 
@@ -172,12 +173,7 @@ def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, ste
     with Trainer(env_fn, cfg, out, meta, resume=resume, progress=progress, name=f"{method}:{plan.task}",
                  overwrite=overwrite, eval_env_fn=eval_env_fn, curriculum=curriculum,
                  curriculum_env_fn=env_fn if curriculum is not None else None) as trainer:
-        for notice in trainer.notices:
-            print(f"warning: {notice}", file=sys.stderr)
-        seen = len(trainer.notices)
-        summary = trainer.train(steps)
-        for notice in trainer.notices[seen:]:
-            print(f"note: {notice}", file=sys.stderr)
+        summary = train_with_notices(trainer, steps)
     path = out / "manifest.json"
     if summary.get("nothing_to_do"):
         return {**(read_manifest(path) or {"method": method, "steps": summary.get("env_steps")}), "nothing_to_do": True}

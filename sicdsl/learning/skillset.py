@@ -213,12 +213,7 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
     with Trainer(env_fn, cfg, run_dir, meta, resume=resume, progress=progress, name=op_name, overwrite=overwrite,
                  eval_env_fn=eval_env_fn if reverse is not None else None, curriculum=reverse,
                  curriculum_env_fn=check_env_fn if reverse is not None else None) as trainer:
-        for notice in trainer.notices:  # e.g. a resume that found no checkpoint: the user must see it, not only train.log
-            print(f"warning: {notice}", file=sys.stderr)
-        seen = len(trainer.notices)
-        summary = trainer.train(steps)
-        for notice in trainer.notices[seen:]:
-            print(f"note: {notice}", file=sys.stderr)
+        summary = train_with_notices(trainer, steps)
     prev = run_dir / "manifest.json"
     if summary.get("nothing_to_do"):  # a resume past its steps trains nothing, so its record stays as it was
         return {**(read_manifest(prev) or {"operator": op_name, "steps": summary.get("env_steps")}), "nothing_to_do": True}
@@ -274,6 +269,18 @@ def start_curriculum(cfg: DDPGHERConfig) -> ReverseCurriculum | None:
                                  check_every=cfg.curriculum_check_every)
     except ValueError as e:
         raise SkillSetError(f"training config: {e}") from None
+
+
+def train_with_notices(trainer, steps: int) -> dict:
+    """`trainer.train(steps)`, with the trainer's notices on the terminal, not only in train.log: those of its
+    start as warnings (a resume that found no checkpoint), the later ones as notes (nothing to do)."""
+    for notice in trainer.notices:
+        print(f"warning: {notice}", file=sys.stderr)
+    seen = len(trainer.notices)
+    summary = trainer.train(steps)
+    for notice in trainer.notices[seen:]:
+        print(f"note: {notice}", file=sys.stderr)
+    return summary
 
 
 def versions() -> dict:

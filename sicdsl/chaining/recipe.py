@@ -160,7 +160,9 @@ class SkillWork:
         self.per_skill = {op: spec_recipe_config(checked, op, self.cfg) for op in run.operators}
         self.log = log or print
         self._envs: dict = {}
-        self._pool_cache: dict[Path, list[HandoffState]] = {}
+        # a pool's states (whole, and per operator) and its hash, read once per job
+        self._pool_cache: dict[tuple[Path, str | None], list[HandoffState]] = {}
+        self._pool_ids: dict[Path, str] = {}
 
     # ---- per-skill state
     def state_path(self, op: str) -> Path:
@@ -267,10 +269,11 @@ class SkillWork:
 
     # ---- hand-off pools
     def _states(self, path: Path, op: str | None = None) -> list[HandoffState]:
-        if path not in self._pool_cache:
-            self._pool_cache[path] = load_pool(path)[1]
-        states = self._pool_cache[path]
-        return states if op is None else [h for h in states if h.operator == op]
+        if (path, None) not in self._pool_cache:
+            self._pool_cache[path, None] = load_pool(path)[1]
+        if (path, op) not in self._pool_cache:
+            self._pool_cache[path, op] = [h for h in self._pool_cache[path, None] if h.operator == op]
+        return self._pool_cache[path, op]
 
     def _chained_skills(self) -> dict:
         from sicdsl.learning.skillset import load_skills
@@ -330,7 +333,9 @@ class SkillWork:
 
         c = self.per_skill[op]
         steps = self._steps(op, rec)
-        pool_id = "" if pool is None else hashlib.sha256(pool.read_bytes()).hexdigest()[:16]
+        if pool is not None and pool not in self._pool_ids:
+            self._pool_ids[pool] = hashlib.sha256(pool.read_bytes()).hexdigest()[:16]
+        pool_id = "" if pool is None else self._pool_ids[pool]
         key = f"{steps}|{pool_id}|{self.cfg.half_width}|{c.target if give_up else 'full'}"
         cached = rec["measurements"].get(key)
         if cached is not None:

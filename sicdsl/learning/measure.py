@@ -138,16 +138,18 @@ def measure_skill(checked, op_name: str, policy, handoff: list | None = None, ha
                   env_cache: dict | None = None) -> Measurement:
     """A skill's success from L⁻¹ samples (no `handoff`) or from each of the held-back `handoff` states once.
 
-    `env_cache` keeps the compiled scenes between measurements of one operator (keyed by operator and pool)."""
+    `env_cache` keeps the compiled scenes between measurements of one operator and pool (the very list: the
+    cache holds it, so that its id is never another list's)."""
     from sicdsl.runtime.env import make_env
 
     key = (op_name, id(handoff) if handoff else None)
-    env = (env_cache or {}).get(key)
+    cached = (env_cache or {}).get(key)
+    env = cached[0] if cached is not None and cached[1] is (handoff or None) else None
     if env is None:
         env = make_env(checked.path, skill=op_name, seed=MEASURE_FIRST_SEED, fluents_in_info=False, checked=checked,
                        handoff=handoff, handoff_fraction=1.0 if handoff else 0.0)
         if env_cache is not None:
-            env_cache[key] = env
+            env_cache[key] = (env, handoff or None)
     if handoff:
         n = len(env.task.handoff)
         return measure(lambda kw: run_episode(env, policy, kw), handoff_starts(n), "handoffs", half_width, target,

@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import subprocess
 import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -54,3 +55,15 @@ def absolute_paths(record) -> list[str]:
     if isinstance(record, list):
         return [w for v in record for w in absolute_paths(v)]
     return [w for w in record.split() if w.startswith("/")] if isinstance(record, str) else []
+
+
+def poll_until(proc: subprocess.Popen, found, timeout: float = 300, every: float = 0.02):
+    """The first truthy value of `found()` while `proc` runs (polled every `every` s); None when `proc` ended or
+    `timeout` passed first. For tests that kill a run at a chosen moment."""
+    deadline = time.time() + timeout
+    while time.time() < deadline and proc.poll() is None:
+        got = found()
+        if got:
+            return got
+        time.sleep(every)
+    return None

@@ -9,11 +9,10 @@ import json
 import os
 import signal
 import subprocess
-import time
 from pathlib import Path
 
 import pytest
-from cli_runner import absolute_paths, command, one_error_line, sicdsl
+from cli_runner import absolute_paths, command, one_error_line, poll_until, sicdsl
 
 from sicdsl.learning.measure import Measurement, episodes_needed, measure, wilson
 
@@ -147,17 +146,16 @@ def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(tm
     assert whole.returncode == 1, whole.stderr
     run_a, run_b = (tmp_path / p / "runs" / "blocks" / "seed0" for p in ("a", "b"))
     proc = subprocess.Popen(args, cwd=tmp_path / "b", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-    deadline = time.time() + 300
+    def round_1_began() -> bool:
+        try:
+            state = _state(run_b)
+        except (OSError, json.JSONDecodeError):
+            return False
+        return any(e["round"] == 1 for s in state.get("skills", {}).values() for e in s["rounds"])
+
     try:
-        while time.time() < deadline and proc.poll() is None:  # kill it once round 1 has begun training
-            try:
-                state = _state(run_b)
-            except (OSError, json.JSONDecodeError):
-                state = {}
-            if any(e["round"] == 1 for s in state.get("skills", {}).values() for e in s["rounds"]):
-                os.kill(proc.pid, signal.SIGKILL)
-                break
-            time.sleep(0.02)
+        if poll_until(proc, round_1_began):  # kill it once round 1 has begun training
+            os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(timeout=60)
     assert proc.returncode == -signal.SIGKILL, "the run ended before round 1 began"

@@ -15,7 +15,7 @@ import time
 from pathlib import Path
 
 import pytest
-from cli_runner import command, one_error_line, sicdsl
+from cli_runner import command, one_error_line, poll_until, sicdsl
 
 ROOT = Path(__file__).resolve().parents[1]
 SPEC = str(ROOT / "specs" / "blocks.sic")
@@ -96,14 +96,13 @@ def test_killing_the_parent_stops_its_workers_and_resume_finishes_the_run(tmp_pa
     run = tmp_path / "runs" / "blocks"
     proc = subprocess.Popen([*command(), *TINY, "--jobs", "2"], cwd=tmp_path, stdout=subprocess.DEVNULL,
                             stderr=subprocess.DEVNULL, env=_env())
-    deadline = time.time() + 300
+    def round_1_trains() -> bool:
+        log = run / "jobs.log"
+        return log.exists() and bool(re.search(r"start seed 0: training \w+ in round 1", log.read_text()))
+
     try:
-        while time.time() < deadline and proc.poll() is None:  # kill it once round 1 trains
-            if (run / "jobs.log").exists() and re.search(r"start seed 0: training \w+ in round 1",
-                                                            (run / "jobs.log").read_text()):
-                os.kill(proc.pid, signal.SIGKILL)
-                break
-            time.sleep(0.02)
+        if poll_until(proc, round_1_trains):  # kill it once round 1 trains
+            os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(timeout=60)
     assert proc.returncode == -signal.SIGKILL, "the run ended before round 1 trained"
@@ -121,16 +120,15 @@ def test_a_killed_worker_fails_its_job_alone_and_a_retry_finishes_it(tmp_path, r
     run = tmp_path / "runs" / "blocks"
     proc = subprocess.Popen([*command(), *TINY, "--jobs", "2", "--retries", "1"], cwd=tmp_path,
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_env())
-    killed = None
-    deadline = time.time() + 300
-    while time.time() < deadline and proc.poll() is None and killed is None:
-        if (run / "jobs.log").exists():
-            for _, event, what in _journal(run):
-                if event == "start" and "training LiftUp in round 1" in what:
-                    killed = int(what.split("worker pid ")[1].rstrip(")"))
-                    os.kill(killed, signal.SIGKILL)
-                    break
-        time.sleep(0.02)
+    def lift_round_1_worker() -> int | None:
+        if not (run / "jobs.log").exists():
+            return None
+        return next((int(what.split("worker pid ")[1].rstrip(")")) for _, event, what in _journal(run)
+                     if event == "start" and "training LiftUp in round 1" in what), None)
+
+    killed = poll_until(proc, lift_round_1_worker)
+    if killed is not None:
+        os.kill(killed, signal.SIGKILL)
     out, err = proc.communicate(timeout=600)
     assert killed is not None, "LiftUp's round 1 never started"
     assert proc.returncode == 1 and "missed the target" in err, err

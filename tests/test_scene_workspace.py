@@ -3,26 +3,15 @@ that cause, and the checker compares the task's regions with the workspace (test
 
 from __future__ import annotations
 
-import mujoco
 import numpy as np
 import pytest
+from test_executor import move_cube
 
 from sicdsl.chaining.executor import Executor, summarize
 from sicdsl.chaining.scripted import blocks_skills
 
 TASK = "InTowerOfTwo"
 SEED = 1  # a scene that starts with neither cube in its goal
-
-
-def _move(rt, name: str, pos) -> None:
-    """Teleport body `name` (upright, at rest) and recompute positions and contacts."""
-    i = [b.name for b in rt.idx.bodies].index(name)
-    qa, va = rt.idx.free_qpos[i], rt.idx.free_qvel[i]
-    d = rt.physics.data.ptr
-    d.qpos[qa:qa + 3] = pos
-    d.qpos[qa + 3:qa + 7] = (1.0, 0.0, 0.0, 0.0)
-    d.qvel[va:va + 6] = 0.0
-    mujoco.mj_forward(rt.physics.model.ptr, d)
 
 
 class PushOut(Executor):
@@ -35,7 +24,7 @@ class PushOut(Executor):
     def run_skill(self, action):
         out = super().run_skill(action)
         if not self.pushed:
-            _move(self.rt, self.victim, self.where)
+            move_cube(self.rt, self.victim, self.where)
             self.pushed = True
         return out
 
@@ -54,7 +43,7 @@ def test_a_needed_cube_outside_the_workspace_ends_the_episode_with_that_cause(ch
 def test_out_of_reach_is_the_workspace_edge_not_the_table_edge(runtimes):
     rt = runtimes(TASK)
     rt.sampler.apply(rt.physics, rt.sampler.sample_scene(np.random.default_rng(0)))
-    _move(rt, "b", (0.34, 0.0, 0.025))
+    move_cube(rt, "b", (0.34, 0.0, 0.025))
     assert rt.out_of_reach() == [] and rt.off_table() == []
-    _move(rt, "b", (0.0, -0.36, 0.025))
+    move_cube(rt, "b", (0.0, -0.36, 0.025))
     assert rt.out_of_reach() == ["b"] and rt.off_table() == []

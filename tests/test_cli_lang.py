@@ -147,7 +147,9 @@ def test_compile_bad_spec_writes_nothing(tmp_path: Path):
 
 
 def test_fmt_check_on_specs():
-    r = sicdsl("fmt", "--check", *[str(p.relative_to(ROOT)) for p in sorted(SPECS.glob("*.sic"))])
+    shipped = sorted(SPECS.glob("*.sic")) + sorted((ROOT / "examples").rglob("*.sic"))
+    assert any("examples" in p.parts for p in shipped)
+    r = sicdsl("fmt", "--check", *[str(p.relative_to(ROOT)) for p in shipped])
     assert r.returncode == 0, r.stderr
 
 

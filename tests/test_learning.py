@@ -416,3 +416,106 @@ def test_config_is_tyro_compatible():
     cfg = tyro.cli(DDPGHERConfig, args=["--seed", "3", "--hidden-sizes", "64", "64", "--target-update", "update"])
     assert cfg.seed == 3 and cfg.hidden_sizes == (64, 64) and cfg.target_update == "update"
     assert cfg.updates_per_step == 0.4 and cfg.polyak == 0.95 and cfg.replay_k == 4
+
+
+# ------------------------------------------------------------------------------------------ n-step, ensemble
+def test_n_step_returns_sum_the_next_rewards_against_the_goal_and_bootstrap_after_them():
+    env, buf, (o, ag, g, a) = _filled_buffer()
+    gamma, n = 0.9, 3
+    rng = np.random.default_rng(5)
+    idx = buf.sample_indices(512, rng)
+    b = buf.gather_n_step(idx, n, gamma)
+    for i in range(0, 512, 7):
+        ep, t = idx.ep[i], idx.t[i]
+        m = min(n, T - t)
+        want = sum(gamma**k * env.compute_reward(ag[ep, t + 1 + k], b.goals[i], {}) for k in range(m))
+        assert b.rewards[i] == pytest.approx(float(want), abs=1e-6)
+        assert b.discounts[i] == pytest.approx(gamma**m)
+        np.testing.assert_array_equal(b.next_observations[i], o[ep, t + m])
+    assert (T - idx.t < n).any()  # the episode's end truncated some sums
+    one = buf.gather(idx)
+    np.testing.assert_array_equal(buf.gather_n_step(idx, 1, gamma).rewards, one.rewards)
+
+
+def test_n_step_one_and_one_critic_are_ddpg_bit_for_bit(tmp_path):
+    a = make_trainer(tmp_path / "a")
+    a.train(300)
+    b = make_trainer(tmp_path / "b", n_step=1, n_critics=1, critic_subset=5)
+    b.train(300)
+    _state_equal(a.actor.state_dict(), b.actor.state_dict())
+    a.close()
+    b.close()
+
+
+def test_critic_ensemble_targets_the_minimum_of_a_random_subset(tmp_path):
+    from sicdsl.learning.ddpg_her import EnsembleMLP
+
+    ens = EnsembleMLP(4, 6, (8,), 1)
+    x = torch.randn(5, 6)
+    out = ens(x)
+    assert out.shape == (4, 5, 1)
+    for k in range(4):  # member k is the MLP of its own weights
+        h = torch.relu(x @ ens.weights[0][k] + ens.biases[0][k])
+        torch.testing.assert_close(out[k], h @ ens.weights[1][k] + ens.biases[1][k])
+    assert not torch.allclose(out[0], out[1])
+
+    tr = make_trainer(tmp_path, n_critics=4, critic_subset=2, clip_target_q=False)
+    tr.train(200)
+    state = copy.deepcopy(tr.rng.bit_generator.state)
+    calls = []
+    real = tr.critic_targ.forward
+    tr.critic_targ.forward = lambda inp: calls.append(real(inp)) or calls[-1]
+    before = [p.detach().clone() for p in tr.critic.parameters()]
+    tr.update(1)
+    tr.critic_targ.forward = real
+    rng = np.random.default_rng()
+    rng.bit_generator.state = state
+    tr.buffer.sample(tr.cfg.batch_size, rng)
+    subset = rng.choice(4, 2, replace=False)
+    q2 = calls[0][torch.from_numpy(subset)].amin(dim=0)
+    assert calls[0].shape[0] == 4 and not torch.equal(q2, calls[0].amin(dim=0))
+    assert all(not torch.equal(p, q) for p, q in zip(before, tr.critic.parameters()))  # every member trained
+    tr.close()
+
+
+@pytest.mark.parametrize("cfg", [dict(n_step=3), dict(n_critics=3, critic_subset=2)])
+def test_options_learn_point_reach_and_resume_exactly(tmp_path, cfg):
+    a = make_trainer(tmp_path / "split", **cfg)
+    a.train(1500)
+    a.close()
+    b = make_trainer(tmp_path / "split", resume=True, **cfg)
+    summary = b.train(3000)
+    c = make_trainer(tmp_path / "whole", **cfg)
+    c.train(3000)
+    _state_equal(b.actor.state_dict(), c.actor.state_dict())
+    _state_equal(b.critic_targ.state_dict(), c.critic_targ.state_dict())
+    assert summary["final_success"] >= 0.8, summary["eval_history"]
+    policy = Policy.load(tmp_path / "split" / "policy.pt")  # the actor alone: a plain policy file
+    assert policy.act(make_env().reset(seed=0)[0]).shape == (2,)
+    b.close()
+    c.close()
+
+
+@pytest.mark.parametrize("cfg,word", [(dict(n_step=0), "n_step"), (dict(n_critics=2, critic_subset=3), "critic_subset")])
+def test_bad_option_values_are_refused(tmp_path, cfg, word):
+    with pytest.raises(ValueError, match=word):
+        make_trainer(tmp_path, **cfg)
+
+
+def test_resume_refuses_another_ensemble_size_and_takes_checkpoints_older_than_the_field(tmp_path):
+    a = make_trainer(tmp_path, n_critics=3)
+    a.train(100)
+    a.close()
+    with pytest.raises(CheckpointError, match="n_critics"):
+        make_trainer(tmp_path, resume=True, n_critics=1)
+    b = make_trainer(tmp_path / "old")
+    b.train(100)
+    b.close()
+    from sicdsl.learning.checkpoint import check_resumable
+
+    state = {"metadata": dict(META), "dims": b._dims(), "config": {"hidden_sizes": [64, 64], "buffer_size": 1_000_000}}
+    assert check_resumable(state, "ckpt", dict(META), b._dims(), {"hidden_sizes": (64, 64), "buffer_size": 1_000_000,
+                                                                    "n_critics": 1}) == []
+    with pytest.raises(CheckpointError, match="n_critics"):
+        check_resumable(state, "ckpt", dict(META), b._dims(), {"hidden_sizes": (64, 64), "buffer_size": 1_000_000,
+                                                              "n_critics": 5})

@@ -70,7 +70,9 @@ METADATA_KEYS = ("spec_hash", "operator", "signature", "obs_dim", "goal_dim")
 #: Dimensions of the networks and the replay buffer, which a checkpoint must match.
 DIM_KEYS = ("obs_dim", "goal_dim", "act_dim", "episode_length")
 #: Config fields a run cannot change when it resumes (they shape the networks or the buffer).
-FIXED_CONFIG_KEYS = ("hidden_sizes", "buffer_size")
+FIXED_CONFIG_KEYS = ("hidden_sizes", "buffer_size", "n_critics")
+#: The value of a fixed field in checkpoints written before the field existed.
+FIXED_CONFIG_DEFAULTS = {"n_critics": 1}
 
 
 class CheckpointError(SicError, RuntimeError):
@@ -219,7 +221,7 @@ def check_resumable(state: Mapping[str, Any], path: str | os.PathLike, metadata:
     saved_meta, old_cfg = _with_legacy_hash(parts["metadata"]), parts["config"]
     check_metadata(saved_meta, metadata, path, resume_keys(saved_meta, metadata))
     check_metadata(parts["dims"], dims, path, DIM_KEYS)
-    check_metadata(old_cfg, config, path, FIXED_CONFIG_KEYS)
+    check_metadata({**FIXED_CONFIG_DEFAULTS, **old_cfg}, config, path, FIXED_CONFIG_KEYS)
     return [f"{k}: {old_cfg[k]!r} -> {config[k]!r}" for k in config
             if k in old_cfg and _normalise(old_cfg[k]) != _normalise(config[k])]
 

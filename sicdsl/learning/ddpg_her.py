@@ -16,6 +16,11 @@ gradient updates run (fractions carry over), followed by one target-network upda
 (``target_update="update"``).  With the defaults (2 envs x 50 steps, 0.4) that is
 baselines' cycle of 2 rollouts and 40 batches.
 
+Two options beyond baselines, both off by default: n-step targets (``n_step``: the rewards of the next n
+steps of the stored episode against the relabelled goal, then the bootstrap) and an ensemble of critics
+(``n_critics``, ``critic_subset``: REDQ's minimum over a random subset of target critics, evaluated as one
+batched network, ``EnsembleMLP``).  With both off an update is DDPG's, operation for operation.
+
 Environment contract: gymnasium goal env (dict observation with ``observation``,
 ``achieved_goal``, ``desired_goal``), actions in a Box (rescaled from [-1, 1]),
 ``env.unwrapped.compute_reward(achieved, desired, info)`` vectorised over a leading
@@ -130,6 +135,16 @@ class DDPGHERConfig:
     """Gradient updates per environment step (0.4 = baselines' 40 updates per 2 episodes of 50 steps)."""
     target_update: Literal["cycle", "update"] = "cycle"
     """Polyak-update targets once after each rollout batch's updates ('cycle', baselines) or after every update."""
+    n_step: int = 1
+    """Rewards summed before the target bootstraps: ``sum_k gamma^k r_{t+k} + gamma^m Q(o_{t+m}, g)`` over the
+    stored episode with the (relabelled) goal, m = min(n_step, T - t). 1 = baselines' one-step target. Longer
+    sums carry a sparse reward back faster, at the price of a bias from the exploration actions in them."""
+    n_critics: int = 1
+    """Critics of an ensemble (REDQ, Chen et al. 2021); 1 = DDPG's one critic. Each update trains every critic
+    on the same target; the actor ascends the critics' mean. An update costs about n_critics times more."""
+    critic_subset: int = 2
+    """With ``n_critics > 1``: the target takes the minimum over this many target critics drawn at random for
+    each update (REDQ's M), which keeps the ensemble's over-estimation in check."""
     torch_threads: int = 1
     """torch.set_num_threads for this process. The networks are small, so more intra-op threads gain little,
     and they compete for the cores with the environments and with any other process."""
@@ -285,7 +300,9 @@ class ReplaySamples(NamedTuple):
     actions: np.ndarray | None
     """``a[ep, t]`` in [-1, 1] (None where actions were not gathered)."""
     rewards: np.ndarray | None
-    """``reward_fn(next_achieved_goals, goals)`` (None until computed)."""
+    """``reward_fn(next_achieved_goals, goals)`` (None until computed); an n-step sample's discounted sum."""
+    discounts: np.ndarray | None = None
+    """An n-step sample's ``gamma^m`` for the bootstrap at ``next_observations`` (None: one step, ``gamma``)."""
 
 
 def her_indices(n_episodes: int, T: int, batch_size: int, future_p: float, rng: np.random.Generator) -> HerIndices:
@@ -350,9 +367,26 @@ class HerReplayBuffer:
         rewards = np.asarray(self.reward_fn(batch.next_achieved_goals, batch.goals), np.float32).reshape(-1)
         return batch._replace(rewards=rewards)
 
-    def sample(self, batch_size: int, rng: np.random.Generator) -> ReplaySamples:
-        """Sample transitions with 'future' relabelling; rewards recomputed with ``reward_fn``."""
-        return self.gather(self.sample_indices(batch_size, rng))
+    def gather_n_step(self, idx: HerIndices, n_step: int, gamma: float) -> ReplaySamples:
+        """``gather`` with n-step returns: the rewards of steps t .. t+m-1 (m = min(n_step, T - t)) against the
+        sample's goal, discounted and summed; ``next_observations`` is ``o[ep, t + m]``, ``discounts`` gamma^m."""
+        batch = relabel_batch(self.o, self.ag, self.g, self.a, idx)
+        B, n = idx.t.shape[0], int(n_step)
+        m = np.minimum(n, self.T - idx.t)
+        k = np.arange(n)
+        steps = np.minimum(idx.t[:, None] + 1 + k[None, :], self.T)  # (B, n) into the T+1 achieved goals
+        achieved = self.ag[idx.ep[:, None], steps].reshape(B * n, -1)
+        r = np.asarray(self.reward_fn(achieved, np.repeat(batch.goals, n, axis=0)), np.float32).reshape(B, n)
+        weights = np.where(k[None, :] < m[:, None], np.float32(gamma) ** k[None, :].astype(np.float32), 0.0)
+        return batch._replace(next_observations=self.o[idx.ep, idx.t + m],
+                              rewards=(r * weights).sum(axis=1, dtype=np.float32),
+                              discounts=(np.float32(gamma) ** m.astype(np.float32)).astype(np.float32))
+
+    def sample(self, batch_size: int, rng: np.random.Generator, n_step: int = 1, gamma: float = 1.0) -> ReplaySamples:
+        """Sample transitions with 'future' relabelling; rewards recomputed with ``reward_fn`` (n-step sums
+        discounted by ``gamma`` when ``n_step > 1``)."""
+        idx = self.sample_indices(batch_size, rng)
+        return self.gather(idx) if n_step <= 1 else self.gather_n_step(idx, n_step, gamma)
 
     def state_arrays(self) -> dict[str, np.ndarray]:
         """The filled part only, in storage order, plus the write pointer and counts."""
@@ -388,6 +422,31 @@ def build_mlp(in_dim: int, hidden: tuple[int, ...], out_dim: int, tanh: bool = F
     if tanh:
         layers.append(nn.Tanh())
     return nn.Sequential(*layers)
+
+
+class EnsembleMLP(nn.Module):
+    """``n`` MLPs of one shape evaluated together: batched matrix products over stacked weights, so that an
+    ensemble of critics costs a few large products rather than n small ones. ``forward(x)`` maps a batch
+    ``(B, in)`` to ``(n, B, out)``. Each member is initialised as ``nn.Linear`` would be."""
+
+    def __init__(self, n: int, in_dim: int, hidden: tuple[int, ...], out_dim: int):
+        super().__init__()
+        sizes = [in_dim, *hidden, out_dim]
+        self.weights, self.biases = nn.ParameterList(), nn.ParameterList()
+        for fan_in, fan_out in zip(sizes[:-1], sizes[1:]):
+            bound = 1.0 / math.sqrt(fan_in)
+            self.weights.append(nn.Parameter(torch.empty(n, fan_in, fan_out).uniform_(-bound, bound)))
+            self.biases.append(nn.Parameter(torch.empty(n, 1, fan_out).uniform_(-bound, bound)))
+        self.n = int(n)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        h = x.unsqueeze(0).expand(self.n, *x.shape)
+        last = len(self.weights) - 1
+        for i, (w, b) in enumerate(zip(self.weights, self.biases)):
+            h = torch.baddbmm(b, h, w)
+            if i < last:
+                h = torch.relu(h)
+        return h
 
 
 def _obs_arrays(obs: dict) -> tuple[np.ndarray, np.ndarray]:
@@ -562,8 +621,13 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         D = self.obs_dim + self.goal_dim
         hidden = tuple(cfg.hidden_sizes)
+        if cfg.n_step < 1 or cfg.n_critics < 1:
+            raise ValueError("n_step and n_critics must be >= 1")
+        if cfg.n_critics > 1 and not 1 <= cfg.critic_subset <= cfg.n_critics:
+            raise ValueError(f"critic_subset must lie in 1 .. n_critics ({cfg.n_critics}), not {cfg.critic_subset}")
         self.actor = build_mlp(D, hidden, self.act_dim, tanh=True)
-        self.critic = build_mlp(D + self.act_dim, hidden, 1)
+        self.critic = (build_mlp(D + self.act_dim, hidden, 1) if cfg.n_critics == 1
+                       else EnsembleMLP(cfg.n_critics, D + self.act_dim, hidden, 1))
         self.actor_targ, self.critic_targ = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
         for p in [*self.actor_targ.parameters(), *self.critic_targ.parameters()]:
             p.requires_grad_(False)
@@ -588,7 +652,9 @@ class Trainer:
         B = cfg.batch_size
         self._x, self._x2 = torch.zeros(B, D), torch.zeros(B, D)
         self._xa, self._r = torch.zeros(B, D + self.act_dim), torch.zeros(B, 1)
+        self._disc = torch.full((B, 1), cfg.gamma)  # gamma^m per sample (n-step); gamma for one step
         self._x_np, self._x2_np, self._xa_np, self._r_np = (t.numpy() for t in (self._x, self._x2, self._xa, self._r))
+        self._disc_np = self._disc.numpy()
         self._loss_acc = torch.zeros(2)
         self._q_lo = -1.0 / (1.0 - cfg.gamma) if cfg.clip_target_q else -math.inf
         self._q_hi = 0.0 if cfg.clip_target_q else math.inf
@@ -696,7 +762,7 @@ class Trainer:
 
     def _fill_batch(self) -> None:
         """Sample a relabelled batch and write it, normalised, into the preallocated update tensors."""
-        b = self.buffer.sample(self.cfg.batch_size, self.rng)
+        b = self.buffer.sample(self.cfg.batch_size, self.rng, self.cfg.n_step, self.cfg.gamma)
         od, D = self.obs_dim, self.obs_dim + self.goal_dim
         x, x2, xa = self._x_np, self._x2_np, self._xa_np
         # Raw [o, g] and [o2, g] rows, then one in-place normalisation over the whole matrix
@@ -718,6 +784,8 @@ class Trainer:
         xa[:, :D] = x
         xa[:, D:] = b.actions
         self._r_np[:, 0] = b.rewards
+        if b.discounts is not None:
+            self._disc_np[:, 0] = b.discounts
 
     def update(self, n_updates: int = 1) -> tuple[float, float]:
         """``n_updates`` gradient updates (critic then actor), then target update(s) per ``target_update``.
@@ -730,12 +798,19 @@ class Trainer:
         x, x2, xa, r = self._x, self._x2, self._xa, self._r
         acc = self._loss_acc.zero_()
         per_update = cfg.target_update == "update"
+        ensemble = cfg.n_critics > 1
         for _ in range(n_updates):
             self._fill_batch()
             with torch.no_grad():
                 q2 = self.critic_targ(torch.cat([x2, self.actor_targ(x2)], dim=1))
-                y = (r + cfg.gamma * q2).clamp_(self._q_lo, self._q_hi)
-            critic_loss = (self.critic(xa) - y).pow(2).mean()
+                if ensemble:  # REDQ: the minimum over a random subset of the target critics
+                    subset = torch.from_numpy(self.rng.choice(cfg.n_critics, cfg.critic_subset, replace=False))
+                    q2 = q2.index_select(0, subset).amin(dim=0)
+                y = (r + (self._disc if cfg.n_step > 1 else cfg.gamma) * q2).clamp_(self._q_lo, self._q_hi)
+            # One target for every critic; the ensemble's losses are summed so that each critic's gradient is
+            # that of its own mean squared error.
+            q = self.critic(xa)
+            critic_loss = (q - y).pow(2).mean(dim=(-2, -1)).sum() if ensemble else (q - y).pow(2).mean()
             self.critic_opt.zero_grad(set_to_none=True)
             critic_loss.backward()
             self.critic_opt.step()
@@ -746,7 +821,7 @@ class Trainer:
             actor_loss.backward(inputs=self._actor_params)  # no gradients into the critic's weights
             self.actor_opt.step()
             with torch.no_grad():
-                acc[0] += critic_loss
+                acc[0] += critic_loss / cfg.n_critics if ensemble else critic_loss
                 acc[1] += actor_loss
                 if per_update:
                     torch._foreach_lerp_(self._targ_params, self._main_params, 1.0 - cfg.polyak)

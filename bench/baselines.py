@@ -1,0 +1,166 @@
+"""The paper's monolithic baselines (LR, CB, BP) beside SIC: t80, learning curves, and success on the four tasks.
+
+    .venv/bin/python bench/baselines.py [--spec specs/blocks.sic] [--runs RUNS] [--methods lr cb bp]
+        [--sic sicdsl/skills/blocks] [--episodes 20] [--out bench/results/baselines.json]
+        [--plot bench/results/baselines_curves.png]
+
+RUNS/<method> is the `--out` of a baseline's training, one seed<N>/ folder per training seed:
+
+    sicdsl train specs/blocks.sic --method lr --seeds 0 --out RUNS/lr --no-progress --config eval_every=20000
+
+This script trains nothing. For each method it reads every seed's manifest and progress.csv (the trainer's
+evaluation on the training task every 20 000 env steps: 20 episodes of the deterministic policy, the task
+itself with the bodies in their own slots), takes t80 (the first env steps at 80 %), and runs, for each of the
+four tasks,
+
+    sicdsl eval SPEC --task TASK --policy RUNS/<method> --episodes EPISODES --json-out ...
+
+(episodes from seeds 0 .. EPISODES-1, the scenes the SIC rows of bench/table3.py chain skills from: the same
+episode seeds and count per training seed). SIC's side comes from the shipped set `--sic`: each skill's t80 and
+evaluation curve from its manifest and progress.csv (5 000-step evaluations on fresh L⁻¹ samples), and its
+open-loop success per task from `bench/results/table3.json` (row "SIC (open loop)"). Writes JSON to --out and
+the curves of all methods in one plot (the paper's Fig. 3) to --plot.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import os
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+TASKS = ["InTowerOfTwo", "InPyramid", "InTowerOfThree", "InTwoTower"]
+PAPER = {"cb": [100.0, 65.0, 0.0, 1.6], "lr": [88.0, 8.0, 0.0, 4.8], "bp": [0.0, 0.0, 0.0, 0.0],
+         "sic": [90.0, 68.0, 64.0, 54.0]}
+NAMES = {"lr": "Landmark-Rewarding", "cb": "Curriculum-Based", "bp": "Binary-Policy"}
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def curve(progress: Path) -> list[dict]:
+    with open(progress) as f:
+        return [{"env_steps": int(r["env_steps"]), "eval_success": float(r["eval_success"]),
+                 "train_success": float(r["train_success"]), "wall_s": float(r["wall_s"])} for r in csv.DictReader(f)]
+
+
+def first_at(rows: list[dict], rate: float) -> int | None:
+    return next((r["env_steps"] for r in rows if r["eval_success"] >= rate - 1e-9), None)
+
+
+def seed_dirs(folder: Path) -> list[Path]:
+    return sorted((p for p in folder.iterdir() if p.is_dir() and p.name.startswith("seed") and (p / "policy.pt").exists()),
+                  key=lambda p: int(p.name[4:]))
+
+
+def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> dict:
+    folder = runs / method
+    seeds = {}
+    for d in seed_dirs(folder):
+        m = json.loads((d / "manifest.json").read_text())
+        rows = curve(d / "progress.csv")
+        seeds[d.name] = {"steps": m["steps"], "t80": first_at(rows, 0.8), "final_eval_success": rows[-1]["eval_success"],
+                         "wall_s": m.get("wall_s"), "episode_length": m.get("episode_length"), "curve": rows,
+                         "config": {k: m["config"][k] for k in ("actor_lr", "critic_lr", "updates_per_step",
+                                                               "relabel_strategy", "clip_target_q")}}
+        if "curriculum" in m:
+            seeds[d.name]["curriculum"] = m["curriculum"]
+    tasks = {}
+    for task in TASKS:
+        out = tmp / f"{method}_{task}.json"
+        cmd = [sys.executable, "-m", "sicdsl.cli", "eval", spec, "--task", task, "--policy", str(folder),
+               "--episodes", str(episodes), "--json-out", str(out)]
+        subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True)
+        r = json.loads(out.read_text())
+        tasks[task] = {"success": round(100 * r["mean"], 1), "episode_steps": r["episode_steps"],
+                       "first_seed": r["first_seed"], "episodes": r["episodes"],
+                       "per_seed": {k: round(100 * v["success"], 1) for k, v in r["runs"].items()}}
+        print(f"{method} {task}: {tasks[task]['success']} %", file=sys.stderr, flush=True)
+    return {"name": NAMES[method], "seeds": seeds, "tasks": tasks,
+            "command": f"sicdsl train {spec} --method {method} --seeds {' '.join(s[4:] for s in seeds)} "
+                       f"--out RUNS/{method} --no-progress --config eval_every=20000",
+            "eval_command": f"sicdsl eval {spec} --task TASK --policy RUNS/{method} --episodes {episodes}"}
+
+
+def sic(skills: Path) -> dict:
+    out: dict = {"skills": {}}
+    for d in seed_dirs_of_set(skills):
+        for op_dir in sorted(p for p in d.iterdir() if (p / "manifest.json").exists()):
+            rows = curve(op_dir / "progress.csv")
+            m = json.loads((op_dir / "manifest.json").read_text())
+            out["skills"].setdefault(op_dir.name, {})[d.name] = {"t80": first_at(rows, 0.8), "steps": m["steps"],
+                                                                 "curve": rows}
+    table3 = ROOT / "bench" / "results" / "table3.json"
+    if table3.exists():
+        row = json.loads(table3.read_text())["table"].get("SIC (open loop)", {})
+        out["open_loop"] = {t: row[t]["success_mean"] for t in TASKS if t in row}
+        out["open_loop_command"] = "python bench/table3.py --rows 'SIC (open loop)'"
+    return out
+
+
+def seed_dirs_of_set(skills: Path) -> list[Path]:
+    return sorted((p for p in skills.iterdir() if p.is_dir() and p.name.startswith("seed")), key=lambda p: int(p.name[4:]))
+
+
+def plot(results: dict, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    ax = axes[0]
+    for op, seeds in results["sic"]["skills"].items():
+        grid = sorted({r["env_steps"] for s in seeds.values() for r in s["curve"]})
+        ys = np.array([[next((r["eval_success"] for r in reversed(s["curve"]) if r["env_steps"] <= x), 0.0) for x in grid]
+                       for s in seeds.values()])
+        ax.plot(grid, ys.mean(0), label=f"SIC {op}")
+        ax.fill_between(grid, ys.mean(0) - ys.std(0), ys.mean(0) + ys.std(0), alpha=0.2)
+    ax.set_title(f"SIC skills ({len(next(iter(results['sic']['skills'].values())))} seeds, fresh L⁻¹ starts)")
+    ax = axes[1]
+    for method, r in results["baselines"].items():
+        for seed, s in r["seeds"].items():
+            ax.plot([p["env_steps"] for p in s["curve"]], [p["eval_success"] for p in s["curve"]],
+                    label=f"{method.upper()} {seed}")
+    ax.set_title("monolithic baselines on InTowerOfTwo")
+    for ax in axes:
+        ax.set_xlabel("env steps")
+        ax.grid(alpha=0.3)
+        ax.legend(fontsize=8)
+    axes[0].set_ylabel("success (20 eval episodes)")
+    fig.tight_layout()
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=110)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--spec", default="specs/blocks.sic")
+    ap.add_argument("--runs", type=Path, required=True)
+    ap.add_argument("--methods", nargs="+", default=["lr", "cb", "bp"])
+    ap.add_argument("--sic", type=Path, default=ROOT / "sicdsl" / "skills" / "blocks")
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "baselines.json")
+    ap.add_argument("--plot", type=Path, default=ROOT / "bench" / "results" / "baselines_curves.png")
+    args = ap.parse_args(argv)
+    tmp = Path(tempfile.mkdtemp(prefix="baselines-"))
+    results = {"spec": args.spec, "episodes_per_seed": args.episodes, "paper": PAPER,
+               "command": "python bench/baselines.py --runs RUNS --methods " + " ".join(args.methods)
+                          + f" --episodes {args.episodes}",
+               "sic": sic(args.sic), "baselines": {}}
+    for method in args.methods:
+        if (args.runs / method).is_dir() and seed_dirs(args.runs / method):
+            results["baselines"][method] = baseline(args.spec, args.runs, method, args.episodes, tmp)
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(results, indent=1) + "\n")
+    plot(results, args.plot)
+    print(f"wrote {args.out} and {args.plot}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

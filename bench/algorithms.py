@@ -20,7 +20,8 @@ Arms (name: trainer config overrides on the DDPG+HER defaults; DDPGHERConfig in 
 core (runs of different arms may share the machine: env steps to a success rate do not depend on the load),
 then reads each run: evaluation every 10 000 env steps (20 episodes from L⁻¹ samples, the deterministic policy),
 the first env steps at which it reached 80 % and 95 %, and the final policy's success on at least 100 fresh L⁻¹
-episodes (sicdsl/learning/measure.py). A run already trained to STEPS is read, not trained again.
+episodes (sicdsl/learning/measure.py). A run already trained to STEPS is read, not trained again; with
+`--no-train` every run in RUNS is read as it stands (one stopped early, with SIGTERM, is marked so).
 
 `throughput` needs an idle machine (it records the other processes' CPU share, `foreign_cpu`): for each arm, in
 the same process, round robin over `--repeats` rounds, a Trainer on the skill's env runs `--batches` rollout
@@ -33,6 +34,7 @@ command once both are in the JSON.
 from __future__ import annotations
 
 import argparse
+import csv
 import json
 import os
 import platform
@@ -94,8 +96,14 @@ def estimate(results: dict) -> dict:
     return out
 
 
+def read_curve(progress: Path) -> list[dict]:
+    with open(progress) as f:
+        return [{"env_steps": int(r["env_steps"]), "eval_success": float(r["eval_success"]),
+                 "train_success": float(r["train_success"]), "wall_s": float(r["wall_s"])} for r in csv.DictReader(f)]
+
+
 def learn(args) -> None:
-    from start_curriculum import read_run
+    from start_curriculum import first_at, read_run
 
     results = load(args.out, args.spec, args.skill)
     if set(args.arms) & set(LEARNS_AS):
@@ -107,19 +115,29 @@ def learn(args) -> None:
             manifest = out / args.skill / "manifest.json"
             config = EVAL + ARMS[arm]
             done = manifest.exists() and (json.loads(manifest.read_text()).get("steps") or 0) >= args.steps
-            if not done:
+            if args.no_train and not (out / args.skill / "progress.csv").exists():
+                continue
+            if not done and not args.no_train:
                 cmd = [str(ROOT / ".venv" / "bin" / "sicdsl"), "train", args.spec, "--skills", args.skill,
                        "--steps", str(args.steps), "--seed", str(seed), "--retrain", "--out", str(out),
                        "--no-progress", "--overwrite", "--config", *config]
                 subprocess.run(cmd, check=True, cwd=ROOT)
-            run = read_run(out / args.skill, args.spec, args.skill, 0.05, 100)
+            if manifest.exists():
+                run = read_run(out / args.skill, args.spec, args.skill, 0.05, 100)
+            else:  # stopped by a signal before its end: its evaluation curve only, no final measurement
+                curve = read_curve(out / args.skill / "progress.csv")
+                run = {"curve": curve, "t80": first_at(curve, 0.8), "t95": first_at(curve, 0.95),
+                       "final_eval_success": curve[-1]["eval_success"] if curve else None,
+                       "steps": curve[-1]["env_steps"] if curve else 0, "measured": None}
+            run["stopped_early"] = not done  # --no-train: stopped before --steps (its steps are run["steps"])
             run["command"] = (f"sicdsl train {args.spec} --skills {args.skill} --steps {args.steps} --seed {seed} "
                               f"--retrain --out RUNS/{arm}/seed{seed} --no-progress --overwrite --config "
                               + " ".join(config))
             run["config"] = ARMS[arm]
             results["learn"].setdefault(arm, {})[f"seed{seed}"] = run
+            m = run["measured"]
             print(f"{arm} seed {seed}: t80 {run['t80']}, t95 {run['t95']}, final eval {run['final_eval_success']}, "
-                  f"measured {run['measured']['rate']:.2f} (n={run['measured']['episodes']})", flush=True)
+                  + (f"measured {m['rate']:.2f} (n={m['episodes']})" if m else f"stopped at {run['steps']}"), flush=True)
             save(args.out, results)
 
 
@@ -183,6 +201,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--steps", type=int, default=150_000)
     ap.add_argument("--seeds", type=int, nargs="+", default=[0])
     ap.add_argument("--runs", type=Path, default=Path("/tmp/algorithms"))
+    ap.add_argument("--no-train", action="store_true",
+                    help="learn: read the runs in RUNS as they are, also those stopped before --steps")
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--batches", type=int, default=6, help="rollout batches (2 episodes each) per timing")
     ap.add_argument("--updates", type=int, default=200, help="updates per timing of Trainer.update alone")

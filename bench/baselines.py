@@ -6,7 +6,11 @@
 
 RUNS/<method> is the `--out` of a baseline's training, one seed<N>/ folder per training seed:
 
-    sicdsl train specs/blocks.sic --method lr --seeds 0 --out RUNS/lr --no-progress --config eval_every=20000
+    sicdsl train specs/blocks.sic --method lr --seeds 0 --out RUNS/lr --no-progress --algorithm paper \
+        --config eval_every=20000
+
+(`--algorithm paper`: the settings blocks.sic's shipped skills were trained with, which the baselines are
+compared with; `--resume` continues an interrupted one.)
 
 This script trains nothing. For each method it reads every seed's manifest and progress.csv (the trainer's
 evaluation on the training task every 20 000 env steps: 20 episodes of the deterministic policy, the task
@@ -60,12 +64,16 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
     folder = runs / method
     seeds = {}
     for d in seed_dirs(folder):
-        m = json.loads((d / "manifest.json").read_text())
         rows = curve(d / "progress.csv")
-        seeds[d.name] = {"steps": m["steps"], "t80": first_at(rows, 0.8), "final_eval_success": rows[-1]["eval_success"],
-                         "wall_s": m.get("wall_s"), "episode_length": m.get("episode_length"), "curve": rows,
-                         "config": {k: m["config"][k] for k in ("actor_lr", "critic_lr", "updates_per_step",
-                                                               "relabel_strategy", "clip_target_q")}}
+        mpath = d / "manifest.json"  # written when a training ends; a run stopped by a signal has none yet
+        m = json.loads(mpath.read_text()) if mpath.exists() else {}
+        seeds[d.name] = {"steps": m.get("steps", rows[-1]["env_steps"] if rows else 0), "finished": bool(m),
+                         "t80": first_at(rows, 0.8), "final_eval_success": rows[-1]["eval_success"] if rows else None,
+                         "wall_s": m.get("wall_s"), "episode_length": m.get("episode_length"), "curve": rows}
+        if m:
+            seeds[d.name]["config"] = {k: m["config"][k] for k in ("hidden_sizes", "actor_lr", "critic_lr",
+                                                                   "updates_per_step", "relabel_strategy",
+                                                                   "clip_target_q")}
         if "curriculum" in m:
             seeds[d.name]["curriculum"] = m["curriculum"]
     tasks = {}
@@ -81,7 +89,7 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
         print(f"{method} {task}: {tasks[task]['success']} %", file=sys.stderr, flush=True)
     return {"name": NAMES[method], "seeds": seeds, "tasks": tasks,
             "command": f"sicdsl train {spec} --method {method} --seeds {' '.join(s[4:] for s in seeds)} "
-                       f"--out RUNS/{method} --no-progress --config eval_every=20000",
+                       f"--out RUNS/{method} --no-progress --algorithm paper --config eval_every=20000",
             "eval_command": f"sicdsl eval {spec} --task TASK --policy RUNS/{method} --episodes {episodes}"}
 
 
@@ -112,7 +120,7 @@ def plot(results: dict, path: Path) -> None:
     import matplotlib.pyplot as plt
     import numpy as np
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharey=True)
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4), sharex=True, sharey=True)
     ax = axes[0]
     for op, seeds in results["sic"]["skills"].items():
         grid = sorted({r["env_steps"] for s in seeds.values() for r in s["curve"]})

@@ -6,6 +6,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+import pytest
+
 from cli_runner import absolute_paths, both_entry_points, one_error_line, sicdsl  # noqa: F401 - the fixture runs every test both ways
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -85,3 +87,34 @@ def test_operators_a_skill_of_this_seed_already_serves_are_not_trained_again(tmp
     assert r.returncode == 0, r.stderr
     assert "LiftUp: skipped" not in r.stdout and (tmp_path / "run" / "LiftUp" / "policy.pt").exists()
     assert not (tmp_path / "run" / "StackOn").exists()
+
+
+def test_the_paper_algorithm_trains_baselines_networks_and_a_resume_keeps_to_its_own(tmp_path, both_entry_points):
+    if both_entry_points != "console-script":
+        pytest.skip("trains for real: once is enough")
+    r = sicdsl(*TRAIN, "--steps", "50", "--out", "paper", "--algorithm", "paper", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    manifest = json.loads((tmp_path / "paper" / "Reach" / "manifest.json").read_text())
+    assert list(manifest["config"]["hidden_sizes"]) == [256, 256, 256] and "--algorithm paper" in manifest["command"]
+    err = one_error_line(sicdsl(*TRAIN, "--steps", "100", "--out", "paper", "--resume", cwd=tmp_path))
+    assert "hidden_sizes = [256, 256, 256]" in err and "--config hidden_sizes=(256,256,256)" in err
+    r = sicdsl(*TRAIN, "--steps", "100", "--out", "paper", "--resume", "--algorithm", "paper", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    r = sicdsl(*TRAIN, "--steps", "50", "--out", "default", cwd=tmp_path)
+    manifest = json.loads((tmp_path / "default" / "Reach" / "manifest.json").read_text())
+    assert list(manifest["config"]["hidden_sizes"]) == [128, 128, 128]
+
+
+def test_a_recorded_command_rewrites_paths_only(tmp_path, monkeypatch):
+    from sicdsl.learning.skillset import portable_command
+
+    monkeypatch.chdir(tmp_path)
+    for d in ("runs/paper/Reach", "Reach", "pools"):
+        (tmp_path / d).mkdir(parents=True, exist_ok=True)
+    (tmp_path / "pools" / "p.npz").write_bytes(b"")
+    (tmp_path / "s.sic").write_text("domain d\n")
+    argv = ["/x/bin/sicdsl", "train", "s.sic", "--skills", "Reach", "--algorithm", "paper", "--out", "runs/paper",
+            "--handoff=pools/p.npz", "--handoff-fraction", "0.5"]
+    cmd = portable_command(argv, tmp_path / "runs" / "paper" / "Reach")
+    assert cmd == ("sicdsl train ../../../s.sic --skills Reach --algorithm paper --out .. "
+                   "--handoff=../../../pools/p.npz --handoff-fraction 0.5")

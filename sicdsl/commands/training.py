@@ -27,7 +27,8 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
           progress: bool = True, handoff: Path | None = None, handoff_fraction: float | None = None,
           jobs: int = 1, threads_per_job: int | None = None, retries: int = 0,
           backend: Literal["local", "ray"] = "local", ray_address: str | None = None,
-          method: Literal["sic", "lr", "cb", "bp"] = "sic", task: str | None = None) -> int:
+          method: Literal["sic", "lr", "cb", "bp"] = "sic", task: str | None = None,
+          algorithm: Literal["default", "paper"] = "default") -> int:
     """Train the spec's skill set: every operator's skill until it meets the target (the staged recipe).
 
     Without --steps or --handoff this runs the staged recipe: round 0 trains each skill from L⁻¹ samples; each
@@ -65,11 +66,16 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
             (Landmark-Rewarding), `cb` (Curriculum-Based), `bp` (Binary-Policy), one policy for the training task
             trained for --steps (default 600000) into OUT/seed<N>/ (default runs/<spec name>-<method>).
         task: The training task of a baseline (default: the spec's task marked `training`).
+        algorithm: Trainer settings: `default` (DDPG+HER with 3×128 networks, the fastest in wall-clock measured
+            here) or `paper` (OpenAI baselines' DDPG+HER exactly, 3×256, as the paper and the shipped skills were
+            trained); --config overrides either.
     """
     from sicdsl.learning.checkpoint import CHECKPOINT_NAME
     from sicdsl.learning.runlog import RunLock, claim_run_dir
+    from sicdsl.learning.schedule import ALGORITHMS
     from sicdsl.learning.skillset import train_skill
 
+    config = [*ALGORITHMS[algorithm], *(config or [])]
     at_least("--steps", steps, 1)
     at_least("--budget", budget, 1)
     at_least("--rounds", rounds, 1)

@@ -221,7 +221,14 @@ def check_resumable(state: Mapping[str, Any], path: str | os.PathLike, metadata:
     saved_meta, old_cfg = _with_legacy_hash(parts["metadata"]), parts["config"]
     check_metadata(saved_meta, metadata, path, resume_keys(saved_meta, metadata))
     check_metadata(parts["dims"], dims, path, DIM_KEYS)
-    check_metadata({**FIXED_CONFIG_DEFAULTS, **old_cfg}, config, path, FIXED_CONFIG_KEYS)
+    saved_cfg = {**FIXED_CONFIG_DEFAULTS, **old_cfg}
+    for key in FIXED_CONFIG_KEYS:
+        old, new = _normalise(saved_cfg.get(key)), _normalise(config.get(key))
+        if old != new:
+            value = "(" + ",".join(str(v) for v in old) + ")" if isinstance(old, list) else old
+            raise CheckpointError(f"checkpoint {path} was trained with {key} = {old}, but this run asks for {new}: "
+                                  f"a resumed run keeps its networks and replay buffer; resume with --config "
+                                  f"{key}={value}, or train afresh into another directory")
     return [f"{k}: {old_cfg[k]!r} -> {config[k]!r}" for k in config
             if k in old_cfg and _normalise(old_cfg[k]) != _normalise(config[k])]
 

@@ -91,7 +91,10 @@ __all__ = [
 # ----------------------------------------------------------------------------------------------
 @dataclass
 class DDPGHERConfig:
-    """DDPG + HER hyper-parameters (defaults: OpenAI baselines HER for Fetch) and run settings."""
+    """DDPG + HER hyper-parameters and run settings. The defaults are OpenAI baselines' HER for Fetch except the
+    networks' width (3×128 instead of 3×256: as good per env step on the blocks skills and 1.7× the env steps per
+    second on a 2-core CPU; BENCHMARKS, "Training algorithms"). ``PAPER`` (sicdsl/learning/schedule.py,
+    ``sicdsl train --algorithm paper``) restores baselines' settings exactly, as the paper trained."""
 
     seed: int = 0
     """Seed for network initialisation, exploration, replay sampling and environment resets."""
@@ -103,8 +106,8 @@ class DDPGHERConfig:
     """Replay capacity in transitions (stored as buffer_size // T whole episodes, FIFO)."""
     batch_size: int = 256
     """Transitions per gradient update."""
-    hidden_sizes: tuple[int, ...] = (256, 256, 256)
-    """Hidden layer widths of actor and critic MLPs (ReLU; actor output tanh)."""
+    hidden_sizes: tuple[int, ...] = (128, 128, 128)
+    """Hidden layer widths of actor and critic MLPs (ReLU; actor output tanh); baselines' are (256, 256, 256)."""
     actor_lr: float = 1e-3
     """Adam learning rate of the actor."""
     critic_lr: float = 1e-3

@@ -10,6 +10,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields
 
+#: Named trainer settings for `sicdsl train --algorithm NAME`: `key=value` overrides of `DDPGHERConfig` that
+#: come before `--config` (so `--config` still overrides them). `default` is the trainer's own defaults;
+#: `paper` is OpenAI baselines' DDPG+HER for Fetch, as the paper trained and the shipped skills were trained.
+ALGORITHMS: dict[str, tuple[str, ...]] = {
+    "default": (),
+    "paper": ("hidden_sizes=(256,256,256)",),
+}
+
 
 @dataclass
 class RecipeConfig:

@@ -313,12 +313,26 @@ def portable_path(path: str | Path, run_dir: Path) -> str:
     return Path(os.path.relpath(Path(path).resolve(), run_dir.resolve())).as_posix()
 
 
+#: Options of `sicdsl train` whose value is a path (its other values are names and numbers, even where a file
+#: of that name exists: `--skills Reach` beside a folder `Reach`, `--algorithm paper` beside `--out paper`).
+PATH_OPTIONS = frozenset({"--out", "--handoff"})
+
+
 def portable_command(argv: list[str], run_dir: Path) -> str | None:
-    """The `sicdsl` command line that trained a run, its paths relative to the run folder; None outside the CLI."""
+    """The `sicdsl` command line that trained a run, its paths (the spec, the values of `PATH_OPTIONS`) relative
+    to the run folder; None outside the CLI."""
     if not argv or "sicdsl" not in Path(argv[0]).name and not argv[0].endswith("cli.py"):
         return None
-    args = [portable_path(a, run_dir) if a and not a.startswith("-") and Path(a).exists() else a for a in argv[1:]]
-    return " ".join(shlex.quote(a) for a in ["sicdsl", *args])
+    args = list(argv[1:])
+    out = []
+    for i, a in enumerate(args):
+        flag, eq, value = a.partition("=")
+        if eq and flag in PATH_OPTIONS:
+            out.append(f"{flag}={portable_path(value, run_dir)}")
+            continue
+        is_path = (i > 0 and args[i - 1] in PATH_OPTIONS) or (a.endswith(".sic") and not a.startswith("-"))
+        out.append(portable_path(a, run_dir) if is_path and Path(a).exists() else a)
+    return " ".join(shlex.quote(a) for a in ["sicdsl", *out])
 
 
 # ---- loading -------------------------------------------------------------------

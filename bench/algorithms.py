@@ -6,11 +6,12 @@
 
 Arms (name: trainer config overrides on the DDPG+HER defaults; DDPGHERConfig in sicdsl/learning/ddpg_her.py):
 
-    ddpg     -                                      OpenAI baselines' DDPG+HER (the paper's algorithm)
-    nstep3   n_step=3                               3-step returns over the stored episode, HER goals
-    redq     n_critics=5 critic_subset=2            REDQ-style ensemble, DDPG's update ratio (0.4)
-    redq_utd n_critics=5 critic_subset=2 updates_per_step=1.0
-    small    hidden_sizes=(128,128,128)             networks of half the width, a quarter of the cost
+    ddpg     hidden_sizes=256,256,256               OpenAI baselines' DDPG+HER (the paper's algorithm)
+    nstep3   ddpg's, n_step=3                       3-step returns over the stored episode, HER goals
+    redq     ddpg's, n_critics=5 critic_subset=2    REDQ-style ensemble, DDPG's update ratio (0.4)
+    redq_utd redq's, updates_per_step=1.0
+    small    hidden_sizes=128,128,128               networks of half the width, a quarter of the cost (the
+                                                    trainer's default since this comparison)
     nstep3_small                                    both
     ddpg_t2, small_t2  torch_threads=2              ddpg / small with two threads per update (throughput only:
                                                     they learn as their base arm)
@@ -51,16 +52,17 @@ for _p in (str(ROOT), str(ROOT / "bench")):
         sys.path.insert(0, _p)
 os.environ.setdefault("MUJOCO_GL", "egl")
 
+WIDE, NARROW = "hidden_sizes=256,256,256", "hidden_sizes=128,128,128"  # every arm names its width
 ARMS: dict[str, list[str]] = {
-    "ddpg": [],
-    "nstep3": ["n_step=3"],
-    "redq": ["n_critics=5", "critic_subset=2"],
-    "redq_utd": ["n_critics=5", "critic_subset=2", "updates_per_step=1.0"],
-    "small": ["hidden_sizes=(128,128,128)"],
-    "nstep3_small": ["n_step=3", "hidden_sizes=(128,128,128)"],
+    "ddpg": [WIDE],
+    "nstep3": [WIDE, "n_step=3"],
+    "redq": [WIDE, "n_critics=5", "critic_subset=2"],
+    "redq_utd": [WIDE, "n_critics=5", "critic_subset=2", "updates_per_step=1.0"],
+    "small": [NARROW],
+    "nstep3_small": [NARROW, "n_step=3"],
     # the same learning as their base arm, with two torch threads per update (the second core): throughput only
-    "ddpg_t2": ["torch_threads=2"],
-    "small_t2": ["hidden_sizes=(128,128,128)", "torch_threads=2"],
+    "ddpg_t2": [WIDE, "torch_threads=2"],
+    "small_t2": [NARROW, "torch_threads=2"],
 }
 LEARNS_AS = {"ddpg_t2": "ddpg", "small_t2": "small"}  # arms whose learning is their base arm's
 EVAL = ["eval_every=10000"]

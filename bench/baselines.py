@@ -38,6 +38,7 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
 TASKS = ["InTowerOfTwo", "InPyramid", "InTowerOfThree", "InTwoTower"]
 PAPER = {"cb": [100.0, 65.0, 0.0, 1.6], "lr": [88.0, 8.0, 0.0, 4.8], "bp": [0.0, 0.0, 0.0, 0.0],
          "sic": [90.0, 68.0, 64.0, 54.0]}
@@ -76,6 +77,10 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
                                                                    "clip_target_q")}
         if "curriculum" in m:
             seeds[d.name]["curriculum"] = m["curriculum"]
+    from sicdsl.learning.ddpg_her import Policy
+
+    widths = {tuple(Policy.load(d / "policy.pt").hidden_sizes) for d in seed_dirs(folder)}
+    algorithm = " --algorithm paper" if widths == {(256, 256, 256)} else ""
     tasks = {}
     for task in TASKS:
         out = tmp / f"{method}_{task}.json"
@@ -89,7 +94,8 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
         print(f"{method} {task}: {tasks[task]['success']} %", file=sys.stderr, flush=True)
     return {"name": NAMES[method], "seeds": seeds, "tasks": tasks,
             "command": f"sicdsl train {spec} --method {method} --seeds {' '.join(s[4:] for s in seeds)} "
-                       f"--out RUNS/{method} --no-progress --algorithm paper --config eval_every=20000",
+                       f"--out RUNS/{method} --no-progress{algorithm} --config eval_every=20000",
+            "hidden_sizes": sorted(widths),
             "eval_command": f"sicdsl eval {spec} --task TASK --policy RUNS/{method} --episodes {episodes}"}
 
 

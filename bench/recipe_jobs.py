@@ -153,7 +153,7 @@ def main() -> None:
             where = Path(tmp) / name
             where.mkdir()
             cmd = [exe, "train", str(ROOT / args.spec), "--retrain", "--seeds", *seeds, "--budget", str(args.budget),
-                   *RECIPE, *flags]
+                   "--algorithm", "paper", *RECIPE, *flags]
             t = time.perf_counter()
             r = subprocess.run(cmd, cwd=where, capture_output=True, text=True)
             result["wall_s"][name] = round(time.perf_counter() - t, 2)

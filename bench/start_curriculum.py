@@ -44,7 +44,8 @@ def train(spec: str, skill: str, steps: int, seed: int, out: Path, config: list[
           resume: bool = False) -> tuple[list[str], float]:
     """Run one `sicdsl train` (a fresh run, or `resume` one in `out`); its command line and wall-clock seconds."""
     cmd = [str(ROOT / ".venv" / "bin" / "sicdsl"), "train", spec, "--skills", skill, "--steps", str(steps),
-           "--seed", str(seed), "--retrain", "--out", str(out), "--no-progress", "--resume" if resume else "--overwrite"]
+           "--seed", str(seed), "--retrain", "--out", str(out), "--no-progress", "--algorithm", "paper",
+           "--resume" if resume else "--overwrite"]
     if config:
         cmd += ["--config", *config]
     t0 = time.perf_counter()
@@ -90,7 +91,7 @@ def read_run(run_dir: Path, spec: str, skill: str, half_width: float, min_episod
 def portable_command(args, arm: str, seed: int, config: list[str]) -> str:
     """The command that trained a run, as one runs it from the repository (RUNS for --runs): no machine path."""
     base = (f"sicdsl train {args.spec} --skills {args.skill} --steps {{steps}} --seed {seed} --retrain "
-            f"--out RUNS/{arm}/seed{seed} --no-progress")
+            f"--out RUNS/{arm}/seed{seed} --no-progress --algorithm paper")
     with_cfg = lambda cfg: " --config " + " ".join(cfg) if cfg else ""  # noqa: E731
     if arm.startswith("switch_at_"):
         return (base.format(steps=args.switch_at) + with_cfg(list(args.config)) + " && "

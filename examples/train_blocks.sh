@@ -47,7 +47,7 @@ train() {  # train SPEC_STEM SEED OPERATOR STEPS [EXTRA ARGS...]
   if [ -f "$out/$3/manifest.json" ] && [ -z "$resume" ]; then ship "$1" "$2" "$3"; return; fi
   # a finished leg that already went as far (or further): ship it, add no empty leg to its history
   if [ -f "$out/$3/manifest.json" ] && [ "$(manifest_steps "$out/$3/manifest.json")" -ge "$4" ]; then ship "$1" "$2" "$3"; return; fi
-  $SIC train "specs/$1.sic" --skills "$3" --steps "$4" --seed "$2" --out "$out" --no-progress $resume "${@:5}"
+  $SIC train "specs/$1.sic" --skills "$3" --steps "$4" --seed "$2" --out "$out" --no-progress --algorithm paper $resume "${@:5}"
   ship "$1" "$2" "$3"
 }
 ship_set() {  # ship_set SPEC_STEM: the set manifest (default seed, ranking) of its shipped skills

@@ -508,7 +508,7 @@ def test_resume_refuses_another_ensemble_size_and_takes_checkpoints_older_than_t
     a.close()
     with pytest.raises(CheckpointError, match=r"n_critics = 3, but this run asks for 1.*--config n_critics=3"):
         make_trainer(tmp_path, resume=True, n_critics=1)
-    with pytest.raises(CheckpointError, match=r"--config hidden_sizes=\(64,64\)"):
+    with pytest.raises(CheckpointError, match=r"--config hidden_sizes=64,64,"):
         make_trainer(tmp_path, resume=True, n_critics=3, hidden_sizes=(32, 32))
     b = make_trainer(tmp_path / "old")
     b.train(100)

@@ -97,7 +97,7 @@ def test_the_paper_algorithm_trains_baselines_networks_and_a_resume_keeps_to_its
     manifest = json.loads((tmp_path / "paper" / "Reach" / "manifest.json").read_text())
     assert list(manifest["config"]["hidden_sizes"]) == [256, 256, 256] and "--algorithm paper" in manifest["command"]
     err = one_error_line(sicdsl(*TRAIN, "--steps", "100", "--out", "paper", "--resume", cwd=tmp_path))
-    assert "hidden_sizes = [256, 256, 256]" in err and "--config hidden_sizes=(256,256,256)" in err
+    assert "hidden_sizes = [256, 256, 256]" in err and "resume with --algorithm paper" in err
     r = sicdsl(*TRAIN, "--steps", "100", "--out", "paper", "--resume", "--algorithm", "paper", cwd=tmp_path)
     assert r.returncode == 0, r.stderr
     r = sicdsl(*TRAIN, "--steps", "50", "--out", "default", cwd=tmp_path)
@@ -118,3 +118,7 @@ def test_a_recorded_command_rewrites_paths_only(tmp_path, monkeypatch):
     cmd = portable_command(argv, tmp_path / "runs" / "paper" / "Reach")
     assert cmd == ("sicdsl train ../../../s.sic --skills Reach --algorithm paper --out .. "
                    "--handoff=../../../pools/p.npz --handoff-fraction 0.5")
+    (tmp_path / "myspec").write_text("domain d\n")  # a spec by any name
+    cmd = portable_command(["/x/bin/sicdsl", "train", "--steps", "5", "myspec", "--out=runs/paper"],
+                           tmp_path / "runs" / "paper" / "Reach")
+    assert cmd == "sicdsl train --steps 5 ../../../myspec --out=.."

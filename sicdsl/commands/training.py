@@ -68,7 +68,7 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         task: The training task of a baseline (default: the spec's task marked `training`).
         algorithm: Trainer settings: `default` (DDPG+HER with 3×128 networks, the fastest in wall-clock measured
             here) or `paper` (OpenAI baselines' DDPG+HER exactly, 3×256, as the paper and the shipped skills were
-            trained); --config overrides either.
+            trained). Like --config, it overrides the spec's `config { }`; --config overrides it.
     """
     from sicdsl.learning.checkpoint import CHECKPOINT_NAME
     from sicdsl.learning.runlog import RunLock, claim_run_dir

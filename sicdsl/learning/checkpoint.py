@@ -225,10 +225,12 @@ def check_resumable(state: Mapping[str, Any], path: str | os.PathLike, metadata:
     for key in FIXED_CONFIG_KEYS:
         old, new = _normalise(saved_cfg.get(key)), _normalise(config.get(key))
         if old != new:
-            value = "(" + ",".join(str(v) for v in old) + ")" if isinstance(old, list) else old
+            value = ",".join(str(v) for v in old) if isinstance(old, list) else old
+            fits = ("--algorithm paper" if key == "hidden_sizes" and old == [256, 256, 256]
+                    else f"--config {key}={value}")
             raise CheckpointError(f"checkpoint {path} was trained with {key} = {old}, but this run asks for {new}: "
-                                  f"a resumed run keeps its networks and replay buffer; resume with --config "
-                                  f"{key}={value}, or train afresh into another directory")
+                                  f"a resumed run keeps its networks and replay buffer; resume with {fits}, or "
+                                  "train afresh into another directory")
     return [f"{k}: {old_cfg[k]!r} -> {config[k]!r}" for k in config
             if k in old_cfg and _normalise(old_cfg[k]) != _normalise(config[k])]
 

@@ -92,9 +92,10 @@ __all__ = [
 @dataclass
 class DDPGHERConfig:
     """DDPG + HER hyper-parameters and run settings. The defaults are OpenAI baselines' HER for Fetch except the
-    networks' width (3×128 instead of 3×256: as good per env step on the blocks skills and 1.7× the env steps per
-    second on a 2-core CPU; BENCHMARKS, "Training algorithms"). ``PAPER`` (sicdsl/learning/schedule.py,
-    ``sicdsl train --algorithm paper``) restores baselines' settings exactly, as the paper trained."""
+    networks' width: 3×128 instead of 3×256, 1.7× the env steps per second on a 2-core CPU, which took the best
+    spec's StackOn to 80 % and 95 % sooner in wall-clock on both seeds measured, with somewhat more env steps
+    (BENCHMARKS, "Training algorithms"). ``ALGORITHMS["paper"]`` (sicdsl/learning/schedule.py, ``sicdsl train
+    --algorithm paper``) restores baselines' settings exactly, as the paper trained."""
 
     seed: int = 0
     """Seed for network initialisation, exploration, replay sampling and environment resets."""

@@ -134,6 +134,9 @@ def port_checkpoint_dir(src: Path, dst: Path, checked: CheckedSpec, op_name: str
     if not isinstance(state, dict) or state.get("format") != CHECKPOINT_FORMAT:
         raise PortError(f"{src / 'checkpoint.pt'} is not a sicdsl DDPG+HER checkpoint")
     meta, dims = state["metadata"], state["dims"]
+    if int((state.get("config") or {}).get("n_critics", 1)) > 1:
+        raise PortError(f"{src} trains an ensemble of critics (n_critics > 1): porting a checkpoint handles one "
+                        "critic only; port its policy (policy.pt) instead, or train afresh")
     if meta.get("operator") not in (None, op_name):
         raise PortError(f"{src} is a training run of `{meta['operator']}`, not `{op_name}`")
     want = skill_metadata(checked, op_name)

@@ -319,8 +319,8 @@ PATH_OPTIONS = frozenset({"--out", "--handoff"})
 
 
 def portable_command(argv: list[str], run_dir: Path) -> str | None:
-    """The `sicdsl` command line that trained a run, its paths (the spec, the values of `PATH_OPTIONS`) relative
-    to the run folder; None outside the CLI."""
+    """The `sicdsl` command line that trained a run, its paths (the spec and any other argument that names a
+    file, the values of `PATH_OPTIONS`) relative to the run folder; None outside the CLI."""
     if not argv or "sicdsl" not in Path(argv[0]).name and not argv[0].endswith("cli.py"):
         return None
     args = list(argv[1:])
@@ -330,7 +330,8 @@ def portable_command(argv: list[str], run_dir: Path) -> str | None:
         if eq and flag in PATH_OPTIONS:
             out.append(f"{flag}={portable_path(value, run_dir)}")
             continue
-        is_path = (i > 0 and args[i - 1] in PATH_OPTIONS) or (a.endswith(".sic") and not a.startswith("-"))
+        # the value of a path option, or a positional argument that names a file (the spec, whatever its name)
+        is_path = (i > 0 and args[i - 1] in PATH_OPTIONS) or (not a.startswith("-") and Path(a).is_file())
         out.append(portable_path(a, run_dir) if is_path and Path(a).exists() else a)
     return " ".join(shlex.quote(a) for a in ["sicdsl", *out])
 

@@ -221,9 +221,9 @@ def check_resumable(state: Mapping[str, Any], path: str | os.PathLike, metadata:
     saved_meta, old_cfg = _with_legacy_hash(parts["metadata"]), parts["config"]
     check_metadata(saved_meta, metadata, path, resume_keys(saved_meta, metadata))
     check_metadata(parts["dims"], dims, path, DIM_KEYS)
-    saved_cfg = {**FIXED_CONFIG_DEFAULTS, **old_cfg}
+    saved_cfg, asked = {**FIXED_CONFIG_DEFAULTS, **old_cfg}, {**FIXED_CONFIG_DEFAULTS, **config}
     for key in FIXED_CONFIG_KEYS:
-        old, new = _normalise(saved_cfg.get(key)), _normalise(config.get(key))
+        old, new = _normalise(saved_cfg.get(key)), _normalise(asked.get(key))
         if old != new:
             value = ",".join(str(v) for v in old) if isinstance(old, list) else old
             fits = ("--algorithm paper" if key == "hidden_sizes" and old == [256, 256, 256]

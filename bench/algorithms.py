@@ -35,7 +35,6 @@ command once both are in the JSON.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import platform
@@ -52,7 +51,10 @@ for _p in (str(ROOT), str(ROOT / "bench")):
         sys.path.insert(0, _p)
 os.environ.setdefault("MUJOCO_GL", "egl")
 
-WIDE, NARROW = "hidden_sizes=256,256,256", "hidden_sizes=128,128,128"  # every arm names its width
+from sicdsl.learning.schedule import ALGORITHMS  # noqa: E402
+
+# every arm names its width: the paper's (`--algorithm paper`) or half of it
+WIDE, NARROW = ALGORITHMS["paper"][0], "hidden_sizes=128,128,128"
 ARMS: dict[str, list[str]] = {
     "ddpg": [WIDE],
     "nstep3": [WIDE, "n_step=3"],
@@ -98,14 +100,8 @@ def estimate(results: dict) -> dict:
     return out
 
 
-def read_curve(progress: Path) -> list[dict]:
-    with open(progress) as f:
-        return [{"env_steps": int(r["env_steps"]), "eval_success": float(r["eval_success"]),
-                 "train_success": float(r["train_success"]), "wall_s": float(r["wall_s"])} for r in csv.DictReader(f)]
-
-
 def learn(args) -> None:
-    from start_curriculum import first_at, read_run
+    from start_curriculum import first_at, read_curve, read_run
 
     results = load(args.out, args.spec, args.skill)
     if set(args.arms) & set(LEARNS_AS):

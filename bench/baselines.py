@@ -29,7 +29,6 @@ the curves of all methods in one plot (the paper's Fig. 3) to --plot.
 from __future__ import annotations
 
 import argparse
-import csv
 import json
 import os
 import subprocess
@@ -38,22 +37,17 @@ import tempfile
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+for _p in (str(ROOT), str(ROOT / "bench")):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+
+from start_curriculum import first_at, read_curve  # noqa: E402
+
 TASKS = ["InTowerOfTwo", "InPyramid", "InTowerOfThree", "InTwoTower"]
 PAPER = {"cb": [100.0, 65.0, 0.0, 1.6], "lr": [88.0, 8.0, 0.0, 4.8], "bp": [0.0, 0.0, 0.0, 0.0],
          "sic": [90.0, 68.0, 64.0, 54.0]}
 NAMES = {"lr": "Landmark-Rewarding", "cb": "Curriculum-Based", "bp": "Binary-Policy"}
 os.environ.setdefault("MUJOCO_GL", "egl")
-
-
-def curve(progress: Path) -> list[dict]:
-    with open(progress) as f:
-        return [{"env_steps": int(r["env_steps"]), "eval_success": float(r["eval_success"]),
-                 "train_success": float(r["train_success"]), "wall_s": float(r["wall_s"])} for r in csv.DictReader(f)]
-
-
-def first_at(rows: list[dict], rate: float) -> int | None:
-    return next((r["env_steps"] for r in rows if r["eval_success"] >= rate - 1e-9), None)
 
 
 def seed_dirs(folder: Path) -> list[Path]:
@@ -62,10 +56,15 @@ def seed_dirs(folder: Path) -> list[Path]:
 
 
 def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> dict:
+    from sicdsl.learning.ddpg_her import DDPGHERConfig, Policy
+    from sicdsl.learning.schedule import ALGORITHMS
+    from sicdsl.learning.skillset import parse_overrides
+
     folder = runs / method
-    seeds = {}
+    seeds, widths = {}, set()
     for d in seed_dirs(folder):
-        rows = curve(d / "progress.csv")
+        widths.add(tuple(Policy.load(d / "policy.pt").hidden_sizes))
+        rows = read_curve(d / "progress.csv")
         mpath = d / "manifest.json"  # written when a training ends; a run stopped by a signal has none yet
         m = json.loads(mpath.read_text()) if mpath.exists() else {}
         seeds[d.name] = {"steps": m.get("steps", rows[-1]["env_steps"] if rows else 0), "finished": bool(m),
@@ -77,10 +76,8 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
                                                                    "clip_target_q")}
         if "curriculum" in m:
             seeds[d.name]["curriculum"] = m["curriculum"]
-    from sicdsl.learning.ddpg_her import Policy
-
-    widths = {tuple(Policy.load(d / "policy.pt").hidden_sizes) for d in seed_dirs(folder)}
-    algorithm = " --algorithm paper" if widths == {(256, 256, 256)} else ""
+    paper = tuple(parse_overrides(list(ALGORITHMS["paper"]), DDPGHERConfig()).hidden_sizes)
+    algorithm = " --algorithm paper" if widths == {paper} else ""
     tasks = {}
     for task in TASKS:
         out = tmp / f"{method}_{task}.json"
@@ -100,10 +97,12 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
 
 
 def sic(skills: Path) -> dict:
+    from sicdsl.learning.skillset import seed_dirs as skill_sets
+
     out: dict = {"skills": {}}
-    for d in seed_dirs_of_set(skills):
+    for d in skill_sets(skills):
         for op_dir in sorted(p for p in d.iterdir() if (p / "manifest.json").exists()):
-            rows = curve(op_dir / "progress.csv")
+            rows = read_curve(op_dir / "progress.csv")
             m = json.loads((op_dir / "manifest.json").read_text())
             out["skills"].setdefault(op_dir.name, {})[d.name] = {"t80": first_at(rows, 0.8), "steps": m["steps"],
                                                                  "curve": rows}
@@ -113,10 +112,6 @@ def sic(skills: Path) -> dict:
         out["open_loop"] = {t: row[t]["success_mean"] for t in TASKS if t in row}
         out["open_loop_command"] = "python bench/table3.py --rows 'SIC (open loop)'"
     return out
-
-
-def seed_dirs_of_set(skills: Path) -> list[Path]:
-    return sorted((p for p in skills.iterdir() if p.is_dir() and p.name.startswith("seed")), key=lambda p: int(p.name[4:]))
 
 
 def plot(results: dict, path: Path) -> None:

@@ -53,6 +53,13 @@ def train(spec: str, skill: str, steps: int, seed: int, out: Path, config: list[
     return cmd, time.perf_counter() - t0
 
 
+def read_curve(progress: Path) -> list[dict]:
+    """A run's progress.csv rows: env steps, evaluation and training success, wall-clock seconds."""
+    with open(progress) as f:
+        return [{"env_steps": int(r["env_steps"]), "eval_success": float(r["eval_success"]),
+                 "train_success": float(r["train_success"]), "wall_s": float(r["wall_s"])} for r in csv.DictReader(f)]
+
+
 def first_at(curve: list[dict], rate: float) -> int | None:
     """The first env steps at which the evaluation reached `rate`."""
     return next((r["env_steps"] for r in curve if r["eval_success"] >= rate - 1e-9), None)
@@ -66,9 +73,7 @@ def read_run(run_dir: Path, spec: str, skill: str, half_width: float, min_episod
     from sicdsl.learning.measure import MEASURE_FIRST_SEED, measure, run_episode, sample_starts, wilson
     from sicdsl.runtime.env import make_env
 
-    with open(run_dir / "progress.csv") as f:
-        curve = [{"env_steps": int(r["env_steps"]), "eval_success": float(r["eval_success"]),
-                  "train_success": float(r["train_success"]), "wall_s": float(r["wall_s"])} for r in csv.DictReader(f)]
+    curve = read_curve(run_dir / "progress.csv")
     manifest = json.loads((run_dir / "manifest.json").read_text())
     checked = check_spec(spec)
     env = make_env(spec, skill=skill, seed=MEASURE_FIRST_SEED, fluents_in_info=False, checked=checked)

@@ -36,6 +36,7 @@ import numpy as np
 
 from sicdsl.errors import SicError
 from sicdsl.fileio import atomic_write
+from sicdsl.learning.schedule import ALGORITHMS
 
 __all__ = [
     "CheckpointError",
@@ -225,9 +226,9 @@ def check_resumable(state: Mapping[str, Any], path: str | os.PathLike, metadata:
     for key in FIXED_CONFIG_KEYS:
         old, new = _normalise(saved_cfg.get(key)), _normalise(asked.get(key))
         if old != new:
-            value = ",".join(str(v) for v in old) if isinstance(old, list) else old
-            fits = ("--algorithm paper" if key == "hidden_sizes" and old == [256, 256, 256]
-                    else f"--config {key}={value}")
+            setting = f"{key}=" + (",".join(str(v) for v in old) if isinstance(old, list) else str(old))
+            named = [name for name, overrides in ALGORITHMS.items() if overrides == (setting,)]
+            fits = f"--algorithm {named[0]}" if named else f"--config {setting}"
             raise CheckpointError(f"checkpoint {path} was trained with {key} = {old}, but this run asks for {new}: "
                                   f"a resumed run keeps its networks and replay buffer; resume with {fits}, or "
                                   "train afresh into another directory")

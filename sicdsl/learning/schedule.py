@@ -15,7 +15,7 @@ from dataclasses import dataclass, fields
 #: `paper` is OpenAI baselines' DDPG+HER for Fetch, as the paper trained and the shipped skills were trained.
 ALGORITHMS: dict[str, tuple[str, ...]] = {
     "default": (),
-    "paper": ("hidden_sizes=(256,256,256)",),
+    "paper": ("hidden_sizes=256,256,256",),
 }
 
 

@@ -174,10 +174,25 @@ def test_a_run_trained_without_the_curriculum_resumes_with_it(checked, tmp_path,
     from sicdsl.learning.skillset import train_skill
 
     train_skill(checked, str(SPEC), "LiftUp", 200, 0, tmp_path, SMALL, resume=False, progress=False)
+    capsys.readouterr()
     m = _train(checked, tmp_path, 400, resume=True)
-    assert "holds no start curriculum" in capsys.readouterr().err
+    # the caller (the staged recipe) switched it on: train.log says so, the terminal gets no warning about it
+    err, log = capsys.readouterr().err, (tmp_path / "LiftUp" / "train.log").read_text()
+    assert "holds no start curriculum" not in err and "changed config fields" not in err
+    assert "holds no start curriculum" in log and "start_curriculum: 'none' -> 'reverse'" in log
     assert m["config"]["start_curriculum"] == "reverse" and m["history"][0]["steps"] == 200
     assert [h["env_steps"] for h in m["curriculum"]["history"]] == [0, 300, 400]  # checked from where it resumed
+
+
+def test_a_resume_that_the_user_gives_the_curriculum_warns(checked, tmp_path, capsys):
+    from sicdsl.learning.skillset import train_skill
+
+    train_skill(checked, str(SPEC), "LiftUp", 200, 0, tmp_path, SMALL, resume=False, progress=False)
+    capsys.readouterr()
+    train_skill(checked, str(SPEC), "LiftUp", 300, 0, tmp_path, SMALL + ["start_curriculum=reverse"], resume=True,
+                progress=False)
+    err = capsys.readouterr().err
+    assert "holds no start curriculum" in err and "changed config fields: start_curriculum: 'none' -> 'reverse'" in err
 
 
 def test_training_episodes_use_the_curriculum_and_evaluation_does_not(checked, tmp_path):

@@ -48,7 +48,7 @@ import os
 import pathlib
 import time
 from dataclasses import dataclass
-from typing import Any, Callable, Literal, NamedTuple
+from typing import Any, Callable, Collection, Literal, NamedTuple
 
 import numpy as np
 import torch
@@ -558,8 +558,11 @@ class Trainer:
     def __init__(self, env_fn: Callable[[], Any], config: DDPGHERConfig, out_dir: pathlib.Path, metadata: dict,
                  resume: bool = False, progress: bool = True, name: str = "skill", overwrite: bool = False,
                  eval_env_fn: Callable[[], Any] | None = None, curriculum: Any = None,
-                 curriculum_env_fn: Callable[[], Any] | None = None):
+                 curriculum_env_fn: Callable[[], Any] | None = None, decided: Collection[str] = ()):
         self.env_fn, self.cfg, self.name, self.progress = env_fn, config, name, progress
+        # Config fields the caller changed on purpose before a resume (the staged recipe switching a start
+        # curriculum on): their change goes to train.log, not to the user as a warning.
+        self.decided = frozenset(decided)
         # Evaluation envs (default: env_fn's); training envs with a start curriculum do not measure the skill.
         self.eval_env_fn = eval_env_fn or env_fn
         # A start curriculum the training envs share (compilers/dmc/curriculum.py: check_every, window, judge,
@@ -1037,7 +1040,11 @@ class Trainer:
             if "curriculum" in state:
                 self.curriculum.load_state_dict(state["curriculum"])
             else:  # e.g. a skill that stalled without one and goes on with it
-                self._notice(f"{self.name}: the checkpoint holds no start curriculum; it begins at its first level")
+                msg = f"{self.name}: the checkpoint holds no start curriculum; it begins at its first level"
+                if "start_curriculum" in self.decided:
+                    self.runlog.log(msg)
+                else:
+                    self._notice(msg)
 
     def save_policy(self, path: str | os.PathLike | None = None) -> pathlib.Path:
         return self.policy.save(path or self.policy_path)
@@ -1052,7 +1059,9 @@ class Trainer:
         state, arrays, changed = self.checkpointer.load(self.metadata, self._dims(), dataclasses.asdict(self.cfg))
         if changed:  # allowed, and the continued trajectory differs from an uninterrupted run's: say so
             self.runlog.log("resuming with changed config fields: " + ", ".join(changed), level=30)
-            self._notice(f"{self.name} resumes with changed config fields: " + ", ".join(changed))
+            unasked = [c for c in changed if c.split(":", 1)[0] not in self.decided]
+            if unasked:
+                self._notice(f"{self.name} resumes with changed config fields: " + ", ".join(unasked))
         try:
             self.load_state_dict(state)
             self.buffer.load_state_arrays(arrays)

@@ -164,7 +164,8 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
     where chained skills invoked this operator; the pool's hash and size go into the manifest. `leg` names a
     stage of the staged recipe (`round 1`): successive calls of one leg, with the same command and pool, are
     one entry of the manifest's history. `curriculum` ('reverse' or 'none') sets the trainer config's
-    `start_curriculum` (otherwise the spec's `config { }` or `--config start_curriculum=reverse` decide):
+    `start_curriculum` (otherwise the spec's `config { }` or `--config start_curriculum=reverse` decide; a
+    resume that changes it is the caller's decision, so it goes to train.log, not to the terminal):
     with 'reverse', part of the episodes start from a reverse start curriculum (compilers/dmc/curriculum.py),
     whose level is kept in the checkpoint and recorded in the manifest; evaluation starts from L⁻¹ samples.
     """
@@ -212,7 +213,8 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
     run_dir = out / op_name
     with Trainer(env_fn, cfg, run_dir, meta, resume=resume, progress=progress, name=op_name, overwrite=overwrite,
                  eval_env_fn=eval_env_fn if reverse is not None else None, curriculum=reverse,
-                 curriculum_env_fn=check_env_fn if reverse is not None else None) as trainer:
+                 curriculum_env_fn=check_env_fn if reverse is not None else None,
+                 decided=("start_curriculum",) if curriculum is not None else ()) as trainer:
         summary = train_with_notices(trainer, steps)
     prev = run_dir / "manifest.json"
     if summary.get("nothing_to_do"):  # a resume past its steps trains nothing, so its record stays as it was

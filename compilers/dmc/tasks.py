@@ -132,11 +132,15 @@ class SceneRuntime:
 
     def out_of_reach(self, s=None) -> list[str]:
         """The bodies whose centre lies outside the pinch point's horizontal workspace: the gripper cannot be
-        brought over them, so no skill can pick them up again (the table is wider than the workspace)."""
+        brought over them, so no skill can pick them up again (the table is wider than the workspace). A body the
+        pinch point is over now (within its footprint's horizontal reach: one held in the gripper near the
+        workspace's edge, its centre a little past it) is within reach, whatever its centre."""
         s = s if s is not None else self.snap()
-        xy = s.points[1:len(self.idx.names), :2]
+        n = len(self.idx.names)
+        xy = s.points[1:n, :2]
         out = np.any((xy < self._lo[:2] - 1e-9) | (xy > self._hi[:2] + 1e-9), axis=1)
-        return [n for n, o in zip(self.idx.names[1:], out) if o]
+        under = np.linalg.norm(xy - s.points[0, :2], axis=1) <= self.idx.radius[1:n]
+        return [name for name, o, u in zip(self.idx.names[1:], out, under) if o and not u]
 
     def off_table(self, s=None) -> list[str]:
         """The bodies whose centre is below the tabletop: fallen off it, out of every skill's reach."""

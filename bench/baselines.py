@@ -22,7 +22,9 @@ four tasks,
 (episodes from seeds 0 .. EPISODES-1, the scenes the SIC rows of bench/table3.py chain skills from: the same
 episode seeds and count per training seed). SIC's side comes from the shipped set `--sic`: each skill's t80 and
 evaluation curve from its manifest and progress.csv (5 000-step evaluations on fresh L⁻¹ samples), and its
-open-loop success per task from `bench/results/table3.json` (row "SIC (open loop)"). Writes JSON to --out and
+open-loop success per task from bench/table3.py's results (`--table3`, default bench/results/table3.json, row
+`--row`, default "SIC (open loop)"; for a set trained elsewhere: `bench/table3.py --spec SPEC --skills DIR
+--label L --out FILE`, then `--table3 FILE --row "L (open loop)"`). Writes JSON to --out and
 the curves of all methods in one plot (the paper's Fig. 3) to --plot.
 """
 
@@ -96,7 +98,7 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
             "eval_command": f"sicdsl eval {spec} --task TASK --policy RUNS/{method} --episodes {episodes}"}
 
 
-def sic(skills: Path) -> dict:
+def sic(skills: Path, table3: Path, row: str) -> dict:
     from sicdsl.learning.skillset import seed_dirs as skill_sets
 
     out: dict = {"skills": {}}
@@ -106,11 +108,12 @@ def sic(skills: Path) -> dict:
             m = json.loads((op_dir / "manifest.json").read_text())
             out["skills"].setdefault(op_dir.name, {})[d.name] = {"t80": first_at(rows, 0.8), "steps": m["steps"],
                                                                  "curve": rows}
-    table3 = ROOT / "bench" / "results" / "table3.json"
     if table3.exists():
-        row = json.loads(table3.read_text())["table"].get("SIC (open loop)", {})
-        out["open_loop"] = {t: row[t]["success_mean"] for t in TASKS if t in row}
-        out["open_loop_command"] = "python bench/table3.py --rows 'SIC (open loop)'"
+        t3 = json.loads(table3.read_text())
+        cells = t3["table"].get(row, {})
+        out["open_loop"] = {t: cells[t]["success_mean"] for t in TASKS if t in cells}
+        out["open_loop_episodes_per_seed"] = t3["episodes_per_seed"]
+        out["open_loop_command"] = t3.get("command", f"python bench/table3.py --rows '{row}'")
     return out
 
 
@@ -152,15 +155,18 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--runs", type=Path, required=True)
     ap.add_argument("--methods", nargs="+", default=["lr", "cb", "bp"])
     ap.add_argument("--sic", type=Path, default=ROOT / "sicdsl" / "skills" / "blocks")
+    ap.add_argument("--table3", type=Path, default=ROOT / "bench" / "results" / "table3.json",
+                    help="bench/table3.py's results holding SIC's open-loop row")
+    ap.add_argument("--row", default="SIC (open loop)", help="the row of --table3 that is SIC's open loop")
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "baselines.json")
     ap.add_argument("--plot", type=Path, default=ROOT / "bench" / "results" / "baselines_curves.png")
     args = ap.parse_args(argv)
     tmp = Path(tempfile.mkdtemp(prefix="baselines-"))
     results = {"spec": args.spec, "episodes_per_seed": args.episodes, "paper": PAPER,
-               "command": "python bench/baselines.py --runs RUNS --methods " + " ".join(args.methods)
-                          + f" --episodes {args.episodes}",
-               "sic": sic(args.sic), "baselines": {}}
+               "command": f"python bench/baselines.py --spec {args.spec} --runs RUNS --methods "
+                          + " ".join(args.methods) + f" --episodes {args.episodes}",
+               "sic": sic(args.sic, args.table3, args.row), "baselines": {}}
     for method in args.methods:
         if (args.runs / method).is_dir() and seed_dirs(args.runs / method):
             results["baselines"][method] = baseline(args.spec, args.runs, method, args.episodes, tmp)

@@ -3,8 +3,11 @@ open-loop and closed-loop with re-planning (and both with the goal-frame StackOn
 specs/blocks_goalframe.sic); mean ± std over training seeds, 20 episodes each.
 
     .venv/bin/python bench/table3.py [--episodes 20] [--rows ROW...] [--out bench/results/table3.json]
+    .venv/bin/python bench/table3.py --spec SPEC --skills DIR --label LABEL [--episodes 100] --out FILE
 
-Runs `sicdsl eval` for each row and task and prints one JSON object (also written to --out).
+Runs `sicdsl eval` for each row and task and prints one JSON object (also written to --out). With `--spec`
+and `--skills` the rows are that skill set's instead, open loop and closed loop, named after `--label`
+(a set trained anywhere, or one seed of a shipped set: `--skills sicdsl/skills/NAME/seed0`).
 """
 
 from __future__ import annotations
@@ -65,22 +68,31 @@ def main() -> None:
     ap.add_argument("--episodes", type=int, default=20)
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "table3.json")
     ap.add_argument("--rows", nargs="*", default=list(ROWS))
+    ap.add_argument("--spec", help="with --skills: evaluate this spec's skill set instead of ROWS")
+    ap.add_argument("--skills", help="a skill set or a folder of seed<N>/ sets (absolute or relative to the repo)")
+    ap.add_argument("--label", default="set", help="the rows' name with --spec/--skills")
     ap.add_argument("--markdown", nargs="*", type=Path, default=None,
                     help="print the table of these result files as Markdown instead of running anything")
     a = ap.parse_args()
     if a.markdown is not None:
         print(markdown(a.markdown))
         return
+    rows = ROWS
+    if (a.spec is None) != (a.skills is None):
+        ap.error("--spec and --skills go together")
+    if a.spec is not None:
+        rows = {f"{a.label} (open loop)": (a.spec, a.skills, ["--open-loop"]), f"{a.label}, closed loop": (a.spec, a.skills, [])}
+        a.rows = list(rows)
     table = {}
     tmp = Path(tempfile.mkdtemp(prefix="table3-"))
-    for row in a.rows:
-        spec, skills, flags = ROWS[row]
+    for i, row in enumerate(a.rows):
+        spec, skills, flags = rows[row]
         if not (ROOT / skills).exists():
             table[row] = {"skipped": f"no skills in {skills}"}
             continue
         table[row] = {}
         for task in TASKS:
-            out = tmp / f"{row[:12].replace(' ', '_')}_{task}.json"
+            out = tmp / f"row{i}_{task}.json"
             cmd = [sys.executable, "-m", "sicdsl.cli", "eval", spec, "--task", task, "--skills", skills,
                    "--episodes", str(a.episodes), "--json-out", str(out), "--no-plot", *flags]
             subprocess.run(cmd, cwd=ROOT, check=True, capture_output=True, text=True)
@@ -97,10 +109,19 @@ def main() -> None:
             }
             print(f"{row:32s} {task:15s} {table[row][task]['success_mean']:5.1f} ± {table[row][task]['success_std']:4.1f}",
                   file=sys.stderr)
-    result = {"episodes_per_seed": a.episodes, "paper": PAPER, "table": table}
+    result = {"episodes_per_seed": a.episodes, "paper": PAPER, "table": table,
+              "command": "python bench/table3.py " + " ".join(_portable(x) for x in sys.argv[1:])}
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(result, indent=1))
     print(json.dumps(result))
+
+
+def _portable(arg: str) -> str:
+    """A command-line argument as the results file records it: a path outside the repo as RUNS/<last two parts>."""
+    p = Path(arg)
+    if p.is_absolute() and p.exists() and ROOT not in p.resolve().parents:
+        return "RUNS/" + "/".join(p.resolve().parts[-2:])
+    return arg
 
 
 def _merge(dicts) -> dict:

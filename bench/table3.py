@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import shlex
 import subprocess
 import sys
 import tempfile
@@ -110,7 +111,7 @@ def main() -> None:
             print(f"{row:32s} {task:15s} {table[row][task]['success_mean']:5.1f} ± {table[row][task]['success_std']:4.1f}",
                   file=sys.stderr)
     result = {"episodes_per_seed": a.episodes, "paper": PAPER, "table": table,
-              "command": "python bench/table3.py " + " ".join(_portable(x) for x in sys.argv[1:])}
+              "command": "python bench/table3.py " + shlex.join(_portable(x) for x in sys.argv[1:])}
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(result, indent=1))
     print(json.dumps(result))

@@ -89,6 +89,10 @@ def test_a_skill_at_its_target_stops_while_the_others_enter_the_next_round(tmp_p
     # the summary table names every skill and its verdict
     rows = {ln.split()[1]: ln for ln in r.stdout.splitlines() if ln.startswith("0 ")}
     assert "at target" in rows["Reach"] and "MISSED 95%" in rows["LiftUp"]
+    # and the chains of the training task with the final skills, as recorded after the last round
+    chains = state["chains"][max(state["chains"], key=int)]
+    assert (f"seed 0: the training tasks chained with the final skills (closed loop, 2 episodes each): "
+            f"InTowerOfTwo {100 * chains['InTowerOfTwo']:.0f}% solved") in r.stdout
     for op in ("Reach", "LiftUp", "StackOn"):
         manifest = json.loads((run / op / "manifest.json").read_text())
         assert manifest["measured"]["status"] == state["skills"][op]["status"]

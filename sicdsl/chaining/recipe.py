@@ -501,6 +501,12 @@ class SeedRun:
     def results(self) -> dict[str, SkillResult]:
         return {op: SkillResult(**self.skills[op]) for op in self.run.operators}
 
+    def chains(self) -> dict[str, float]:
+        """The training tasks' closed-loop success when the hand-offs were last recorded: with the final skills
+        once the run is done (what the skills' own measurements do not show: their failures compound)."""
+        recorded = self.state.get("chains") or {}
+        return dict(sorted(recorded[max(recorded, key=int)].items())) if recorded else {}
+
     def _stamp_manifests(self) -> None:
         """Write each skill's measured success and the recipe's verdict into its manifest."""
         from sicdsl.learning.skillset import read_manifest

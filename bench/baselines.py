@@ -93,6 +93,7 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
         print(f"{method} {task}: {tasks[task]['success']} %", file=sys.stderr, flush=True)
     return {"name": NAMES[method], "seeds": seeds, "tasks": tasks,
             "command": f"sicdsl train {spec} --method {method} --seeds {' '.join(s[4:] for s in seeds)} "
+                       f"--steps {max(s['steps'] for s in seeds.values())} "
                        f"--out RUNS/{method} --no-progress{algorithm} --config eval_every=20000",
             "hidden_sizes": sorted(widths),
             "eval_command": f"sicdsl eval {spec} --task TASK --policy RUNS/{method} --episodes {episodes}"}

@@ -118,10 +118,10 @@ def main() -> None:
 
 
 def _portable(arg: str) -> str:
-    """A command-line argument as the results file records it: a path outside the repo as RUNS/<last two parts>."""
+    """A command-line argument as the results file records it: a path outside the repo as RUNS/<its last part>."""
     p = Path(arg)
     if p.is_absolute() and p.exists() and ROOT not in p.resolve().parents:
-        return "RUNS/" + "/".join(p.resolve().parts[-2:])
+        return "RUNS/" + p.resolve().name
     return arg
 
 

@@ -32,21 +32,33 @@ RECIPE = ["--rounds", "1", "--recipe", "check_every=1000", "stall_steps=100000",
           "--no-progress"]
 
 
-def jobs_of(run: Path) -> list[dict]:
-    """[{job, seed, stage, s}] in the order they started; stage = the job's position in its seed's sequence of
-    stages (train, record, measure per round)."""
+def journal(run: Path) -> list[dict]:
+    """Every job of OUT/jobs.log: {job, seed, what, event, start, end}, in the order they ended (`event` is the
+    line that ended it, `done` or a failure); then those that started and never ended (`event` "unfinished",
+    `end` None: running, or stopped by a signal). `job` is "seed N: what", without the worker's pid."""
     opened: dict[str, datetime.datetime] = {}
     rows = []
     for line in (run / "jobs.log").read_text().splitlines():
-        stamp, event, what = line.split(" ", 2)
-        t, name = datetime.datetime.fromisoformat(stamp), what.split(" (")[0]
+        stamp, event, text = line.split(" ", 2)
+        t, name = datetime.datetime.fromisoformat(stamp), text.split(" (")[0]
         if event == "start":
             opened[name] = t
-        elif event == "done" and name in opened:
-            rows.append({"job": name, "s": (t - opened.pop(name)).total_seconds()})
+        elif name in opened:
+            rows.append({"job": name, "event": event, "start": opened.pop(name), "end": t})
+    rows += [{"job": name, "event": "unfinished", "start": t, "end": None} for name, t in opened.items()]
     for r in rows:
-        seed_part, what = r["job"].split(": ", 1)
+        seed_part, r["what"] = r["job"].split(": ", 1)
         r["seed"] = int(seed_part.split()[1])
+    return rows
+
+
+def jobs_of(run: Path) -> list[dict]:
+    """[{job, seed, stage, s}] of the jobs that ended `done`; stage = the job's position in its seed's sequence
+    of stages (train, record, measure per round)."""
+    rows = [{"job": r["job"], "seed": r["seed"], "what": r["what"], "s": (r["end"] - r["start"]).total_seconds()}
+            for r in journal(run) if r["event"] == "done"]
+    for r in rows:
+        what = r.pop("what")
         k = int(what.rsplit(" ", 1)[1])
         if what.startswith("training"):
             r["stage"] = 3 * k

@@ -14,15 +14,14 @@ full measurements from fresh L⁻¹ samples and from held-back hand-off states (
 from __future__ import annotations
 
 import argparse
-import datetime
 import json
-import re
 import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "bench"))
 
-JOB = re.compile(r"seed (?P<seed>\d+): (?P<what>.*?)(?: \(pid \d+\))?$")
+from recipe_jobs import journal  # noqa: E402
 
 
 def kind_of(what: str) -> str:
@@ -33,27 +32,6 @@ def kind_of(what: str) -> str:
     return what.split(" ", 1)[0]
 
 
-def read_jobs(path: Path) -> dict[int, list[dict]]:
-    """Each seed's jobs from jobs.log: what, kind, start, end (seconds since the seed's first start)."""
-    open_jobs: dict[tuple[int, str], datetime.datetime] = {}
-    jobs: dict[int, list[dict]] = {}
-    for line in path.read_text().splitlines():
-        stamp, event, rest = line.split(" ", 2)
-        m = JOB.match(rest)
-        if m is None:
-            continue
-        seed, what, t = int(m["seed"]), m["what"], datetime.datetime.fromisoformat(stamp)
-        if event == "start":
-            open_jobs[seed, what] = t
-        elif (seed, what) in open_jobs:
-            jobs.setdefault(seed, []).append({"what": what, "kind": kind_of(what), "event": event,
-                                              "start": open_jobs.pop((seed, what)), "end": t})
-    for (seed, what), t in open_jobs.items():  # started, never ended: running, or stopped by a signal
-        jobs.setdefault(seed, []).append({"what": what, "kind": kind_of(what), "event": "unfinished",
-                                          "start": t, "end": None})
-    return jobs
-
-
 def interval(m: dict | None) -> dict | None:
     if not m:
         return None
@@ -61,7 +39,9 @@ def interval(m: dict | None) -> dict | None:
 
 
 def summarize(run: Path) -> dict:
-    jobs = read_jobs(run / "jobs.log") if (run / "jobs.log").exists() else {}
+    jobs: dict[int, list[dict]] = {}
+    for j in journal(run) if (run / "jobs.log").exists() else []:
+        jobs.setdefault(j["seed"], []).append({**j, "kind": kind_of(j["what"])})
     seeds = {}
     for seed_dir in sorted(run.glob("seed*/recipe.json"), key=lambda p: int(p.parent.name[4:])):
         seed = int(seed_dir.parent.name[4:])
@@ -100,6 +80,10 @@ def summarize(run: Path) -> dict:
     return {"run": run.name, "seeds": seeds}
 
 
+def fmt(m: dict | None) -> str:
+    return "-" if not m else f"{100 * m['rate']:.0f}% [{100 * m['low']:.0f}, {100 * m['high']:.0f}] n={m['episodes']}"
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("run", type=Path, help="the --out folder of a `sicdsl train SPEC` staged run")
@@ -113,8 +97,6 @@ def main(argv: list[str] | None = None) -> int:
         wall = "-" if s["wall_s"] is None else f"{s['wall_s'] / 60:.1f} min"
         print(f"seed {seed}: {wall}, {s['env_steps']} env steps, {s['seconds_by_kind']}", file=sys.stderr)
         for op, k in s["skills"].items():
-            fmt = (lambda m: "-" if not m else f"{100 * m['rate']:.0f}% [{100 * m['low']:.0f}, {100 * m['high']:.0f}] "
-                   f"n={m['episodes']}")
             print(f"  {op:10s} {k.get('status'):8s} {k.get('steps', 0):>7} steps  rounds "
                   f"{[(r['round'], r['end'], r['stopped']) for r in k.get('rounds', [])]}  samples {fmt(k.get('samples'))}"
                   f"  hand-offs {fmt(k.get('handoffs'))}", file=sys.stderr)

@@ -51,16 +51,13 @@ def test_out_of_reach_is_the_workspace_edge_not_the_table_edge(runtimes):
 
 def test_a_body_under_the_pinch_point_is_within_reach_past_the_workspace_edge(runtimes):
     # a cube held at the workspace's edge has its centre a little past it; the gripper is over it all the same
-    import mujoco
-
     rt = runtimes(TASK)
     rt.sampler.apply(rt.physics, rt.sampler.sample_scene(np.random.default_rng(0)))
     edge = rt._hi[1]
     d = rt.physics.data.ptr
     d.qpos[rt.idx.grip_qpos] = (0.0, edge, 0.1)
     move_cube(rt, "a", (0.0, 0.0, 0.025))
-    move_cube(rt, "b", (0.0, edge + 0.01, 0.1))  # 1 cm past the edge, under the pinch point
-    mujoco.mj_forward(rt.physics.model.ptr, d)
+    move_cube(rt, "b", (0.0, edge + 0.01, 0.1))  # 1 cm past the edge, under the pinch point (move_cube recomputes)
     assert rt.out_of_reach() == []
     move_cube(rt, "b", (0.0, edge + 0.04, 0.025))  # 4 cm past it: beyond the cube's 2.5 cm footprint
     assert rt.out_of_reach() == ["b"]

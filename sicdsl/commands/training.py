@@ -288,10 +288,11 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
     if results:
         print(summary_table(results, targets))
         for sr in runs:
-            if sr.failed is None and sr.chains():
+            chains = sr.chains() if sr.failed is None else {}
+            if chains:
                 print(f"seed {sr.run.seed}: the training tasks chained with the final skills (closed loop, "
                       f"{sr.cfg.handoff_episodes} episodes each): "
-                      + ", ".join(f"{task} {100 * rate:.0f}% solved" for task, rate in sr.chains().items()))
+                      + ", ".join(f"{task} {100 * rate:.0f}% solved" for task, rate in chains.items()))
     if failures:
         lines = "; ".join(f"{f.job}: {f.error.splitlines()[0]}" + (f" (log: {f.log})" if f.log else "") for f in failures)
         if any(f.bug for f in failures):

@@ -55,7 +55,7 @@ def summarize(run: Path) -> dict:
             rec = json.loads(rec_path.read_text())
             skills[op] = {"status": rec["status"], "steps": rec["steps"],
                           "rounds": [{k: r.get(k) for k in ("round", "start", "end", "stopped")} for r in rec["rounds"]],
-                          "curriculum": rec.get("curriculum"),
+                          "curriculum": rec.get("curriculum"), "raised": rec.get("raised") or [],
                           "samples": interval(rec.get("samples")), "handoffs": interval(rec.get("handoffs")),
                           "checks": [c for r in rec["rounds"] for c in r.get("checks", [])]}
         mine = jobs.get(seed, [])
@@ -75,6 +75,8 @@ def summarize(run: Path) -> dict:
             "started": None if t0 is None else t0.isoformat(timespec="seconds"),
             "seconds_by_kind": {k: round(v, 1) for k, v in sorted(by_kind.items())},
             "env_steps": sum(s.get("steps", 0) for s in skills.values()),
+            "chains": state.get("chains"), "chain_episodes": state.get("chain_episodes"),
+            "chain_failures": state.get("chain_failures"),
             "skills": skills, "jobs": per_job, "recipe_config": state.get("config"),
         }
     return {"run": run.name, "seeds": seeds}

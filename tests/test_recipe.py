@@ -67,10 +67,36 @@ def test_measure_stops_when_precise_when_hopeless_or_when_the_starts_run_out():
     assert Measurement.from_json(few.to_json()) == few
 
 
+def test_a_failed_episode_is_blamed_on_the_skills_that_missed_or_else_on_the_last_one_run():
+    from sicdsl.chaining.executor import EpisodeResult, SkillOutcome
+    from sicdsl.chaining.handoff import failed_by
+
+    def episode(success: bool, *outcomes: tuple[str, bool]) -> EpisodeResult:
+        return EpisodeResult("T", 0, success, [], [SkillOutcome([op, "g", "a"], ok, 10) for op, ok in outcomes], [],
+                             None if success else "why", 10, 0)
+
+    assert failed_by(episode(False, ("Reach", True), ("LiftUp", False), ("Reach", True), ("LiftUp", False))) == ["LiftUp"]
+    assert failed_by(episode(False, ("Reach", False), ("StackOn", False))) == ["Reach", "StackOn"]
+    assert failed_by(episode(False, ("Reach", True), ("StackOn", True))) == ["StackOn"]  # e.g. the goal did not last
+    assert failed_by(episode(True, ("Reach", False), ("Reach", True))) == []  # recovered by re-planning
+    assert failed_by(episode(False)) == []  # no plan: no skill ran
+
+
+def test_chain_statistics_add_up_over_the_training_and_held_back_episodes():
+    from sicdsl.chaining.recipe import _add_chains
+
+    empty = {"episodes": {}, "wins": {}, "failed_by": {}}
+    train = {"episodes": {"T": 100}, "wins": {"T": 90}, "success": {"T": 0.9}, "failed_by": {"T": {"B": 6, "A": 4}}}
+    old_pool = {"episodes": {"T": 50}, "success": {"T": 0.96}}  # recorded before wins and blame were kept
+    total = _add_chains(_add_chains(empty, train), old_pool)
+    assert total == {"episodes": {"T": 150}, "wins": {"T": 138}, "failed_by": {"T": {"A": 4, "B": 6}}}
+    assert empty == {"episodes": {}, "wins": {}, "failed_by": {}}  # not changed in place
+
+
 # ---- the command ----------------------------------------------------------------------------------------------
 def test_a_skill_at_its_target_stops_while_the_others_enter_the_next_round(tmp_path):
     spec = _spec(tmp_path, "target = 0")  # Reach's own target: met by any skill at its first check
-    r = sicdsl("train", str(spec), "--retrain", *TINY, cwd=tmp_path)
+    r = sicdsl("train", str(spec), "--retrain", "--chain-target", "0", *TINY, cwd=tmp_path)  # the skills alone
     err = one_error_line(r)  # LiftUp and StackOn cannot reach 95% in 400 steps
     assert "missed the target" in err and "LiftUp (seed 0)" in err and "StackOn (seed 0)" in err and "Reach" not in err
     run = tmp_path / "runs" / "blocks" / "seed0"
@@ -90,9 +116,11 @@ def test_a_skill_at_its_target_stops_while_the_others_enter_the_next_round(tmp_p
     rows = {ln.split()[1]: ln for ln in r.stdout.splitlines() if ln.startswith("0 ")}
     assert "at target" in rows["Reach"] and "MISSED 95%" in rows["LiftUp"]
     # and the chains of the training task with the final skills, as recorded after the last round
-    chains = state["chains"][max(state["chains"], key=int)]
-    assert (f"seed 0: the training tasks chained with the final skills (closed loop, 2 episodes each): "
-            f"InTowerOfTwo {100 * chains['InTowerOfTwo']:.0f}% solved") in r.stdout
+    last = max(state["chains"], key=int)
+    chains, episodes = state["chains"][last], state["chain_episodes"][last]
+    assert episodes["InTowerOfTwo"] >= 4  # the training episodes and the held-back ones
+    assert (f"seed 0: the training tasks chained with the final skills, closed loop: "
+            f"InTowerOfTwo {100 * chains['InTowerOfTwo']:.0f}% solved of {episodes['InTowerOfTwo']}") in r.stdout
     for op in ("Reach", "LiftUp", "StackOn"):
         manifest = json.loads((run / op / "manifest.json").read_text())
         assert manifest["measured"]["status"] == state["skills"][op]["status"]
@@ -105,7 +133,7 @@ def test_a_skill_at_its_target_stops_while_the_others_enter_the_next_round(tmp_p
 
 def test_a_staged_run_is_refused_without_resume_and_finishes_with_it(tmp_path):
     spec = _spec(tmp_path, "target = 0")
-    args = ("train", str(spec), "--retrain", "--skills", "Reach", *TINY)
+    args = ("train", str(spec), "--retrain", "--skills", "Reach", "--chain-target", "0", *TINY)
     assert sicdsl(*args, cwd=tmp_path).returncode == 0
     run = tmp_path / "runs" / "blocks" / "seed0"
     before = (run / "recipe.json").read_bytes()
@@ -120,12 +148,40 @@ def test_a_staged_run_is_refused_without_resume_and_finishes_with_it(tmp_path):
     assert "Reach from runs/blocks" in note and "LiftUp from shipped blocks" in note
 
 
+def test_chains_under_their_target_raise_the_target_of_the_skill_that_fails_them(tmp_path):
+    # Reach meets its own target (0) at its first check, but a skill of 200 env steps fails the chains, which
+    # the shipped LiftUp and StackOn serve: the chains' rule blames Reach and raises its target
+    spec = _spec(tmp_path, "target = 0")
+    r = sicdsl("train", str(spec), "--retrain", "--skills", "Reach", "--chain-target", "90%", *TINY, cwd=tmp_path)
+    err = one_error_line(r)
+    assert "every skill is at its target, but the chains fall short of --chain-target 90%" in err
+    assert "InTowerOfTwo" in err
+    run = tmp_path / "runs" / "blocks" / "seed0"
+    state = _state(run)
+    reach = state["skills"]["Reach"]
+    failures = state["chain_failures"]["1"]["InTowerOfTwo"]
+    assert failures.get("Reach", 0) >= 1 and state["chains"]["1"]["InTowerOfTwo"] < 0.9
+    raised = reach["raised"][0]
+    assert raised["round"] == 1 and 0 < raised["target"] <= 0.99 and "InTowerOfTwo chained" in raised["why"]
+    # it trained on in round 1 although it met its own target, to its budget; its own verdict stays "met"
+    assert [e["round"] for e in reach["rounds"]] == [0, 1] and reach["steps"] == 400
+    assert reach["status"] == "met" and reach["met_base"]
+    row = next(ln for ln in r.stdout.splitlines() if ln.startswith("0 ") and ln.split()[1] == "Reach")
+    assert f"> {100 * raised['target']:.1f}".rstrip("0").rstrip(".") in row and "at target" in row
+    manifest = json.loads((run / "Reach" / "manifest.json").read_text())
+    assert manifest["measured"]["raised"] == reach["raised"]
+
+
 def test_recipe_flags_and_bad_targets_are_one_line(tmp_path):
     spec = str(ROOT / "specs" / "blocks.sic")
     assert "--target is a setting of the staged recipe" in one_error_line(
         sicdsl("train", spec, "--steps", "100", "--target", "90%", cwd=tmp_path))
     assert "--target expects a success rate" in one_error_line(sicdsl("train", spec, "--target", "most", cwd=tmp_path))
     assert "between 0% and 100%" in one_error_line(sicdsl("train", spec, "--target", "120%", cwd=tmp_path))
+    assert "--chain-target must lie between" in one_error_line(
+        sicdsl("train", spec, "--chain-target", "2", cwd=tmp_path))
+    assert "--chain-target is a setting of the staged recipe" in one_error_line(
+        sicdsl("train", spec, "--steps", "100", "--chain-target", "90%", cwd=tmp_path))
     assert "unknown training config field `rounds_steps`" in one_error_line(
         sicdsl("train", spec, "--recipe", "rounds_steps=5", cwd=tmp_path))
     assert not (tmp_path / "runs").exists()

@@ -4,6 +4,10 @@ Every invocation whose operator's preconditions hold under L in the observed sta
 not all hold already) becomes a `HandoffState`; `sicdsl train --handoff POOL` then starts part of a skill's
 training episodes from them. Episode seeds start at 100000 by default, away from the evaluation's (0..),
 so a pool never holds the scenes Table III is measured on.
+
+The same episodes say how well the skills chain: each task's successes, and for every failed episode the
+operators that failed it (`failed_by`), which the staged recipe uses to decide which skill trains on when the
+chains fall short of their target although every skill meets its own.
 """
 
 from __future__ import annotations
@@ -13,11 +17,21 @@ from typing import Callable, Literal
 
 from compilers.dmc.handoff import HandoffState, capture
 from compilers.dmc.tasks import effect_literals
-from sicdsl.chaining.executor import Executor
+from sicdsl.chaining.executor import EpisodeResult, Executor
 from sicdsl.checked import CheckedSpec
 from sicdsl.language import formulas
 
 DEFAULT_FIRST_SEED = 100_000
+
+
+def failed_by(result: EpisodeResult) -> list[str]:
+    """The operators a failed episode is blamed on: those whose skill missed its effects in it; where none did
+    (a cube fell, the goal did not last after settling), the operator of the last skill run, whose motion
+    left the scene so. A successful episode, or one with no skill run (no plan), blames none."""
+    if result.success or not result.outcomes:
+        return []
+    missed = sorted({o.action[0] for o in result.outcomes if not o.success})
+    return missed or [result.outcomes[-1].action[0]]
 
 
 def collect_handoffs(checked: CheckedSpec, skills: dict, tasks: list[str], episodes: int, mode: Literal["open", "closed"] = "closed",
@@ -25,12 +39,13 @@ def collect_handoffs(checked: CheckedSpec, skills: dict, tasks: list[str], episo
                      log: Callable[[str], None] | None = None, on_episode: Callable[[], None] | None = None,
                      **executor_kw) -> tuple[list[HandoffState], dict]:
     """(states, stats): the hand-off states of `episodes` chained episodes of each task; `on_episode` is called
-    after each episode (a progress bar's update)."""
+    after each episode (a progress bar's update). stats per task: `episodes`, `wins`, `success` and
+    `failed_by` (failed episodes per operator blamed, `failed_by()`)."""
     d = checked.domain
     wanted = set(operators or d.operators)
     states: list[HandoffState] = []
-    stats = {"episodes": {}, "success": {}, "recorded": Counter(), "skipped_preconditions": Counter(),
-             "skipped_effects_hold": Counter()}
+    stats = {"episodes": {}, "wins": {}, "success": {}, "failed_by": {}, "recorded": Counter(),
+             "skipped_preconditions": Counter(), "skipped_effects_hold": Counter()}
     for task in tasks:
         ex: Executor | None = None
         where = {"episode": 0}
@@ -52,13 +67,17 @@ def collect_handoffs(checked: CheckedSpec, skills: dict, tasks: list[str], episo
             stats["recorded"][op.name] += 1
 
         ex = Executor(checked, task, skills, mode=mode, start_hook=hook, **executor_kw)
-        wins = 0
+        wins, blamed = 0, Counter()
         for k in range(episodes):
             where["episode"] = first_seed + k
-            wins += ex.run(first_seed + k).success
+            result = ex.run(first_seed + k)
+            wins += result.success
+            blamed.update(failed_by(result))
             if on_episode is not None:
                 on_episode()
         stats["episodes"][task] = episodes
+        stats["wins"][task] = wins
+        stats["failed_by"][task] = dict(sorted(blamed.items()))
         stats["success"][task] = wins / max(1, episodes)
         if log:
             log(f"{task}: {episodes} {mode}-loop episodes, {wins / max(1, episodes) * 100:.0f}% solved, "
@@ -67,4 +86,4 @@ def collect_handoffs(checked: CheckedSpec, skills: dict, tasks: list[str], episo
     return states, stats
 
 
-__all__ = ["collect_handoffs", "DEFAULT_FIRST_SEED"]
+__all__ = ["collect_handoffs", "failed_by", "DEFAULT_FIRST_SEED"]

@@ -10,6 +10,12 @@ k−1 skills of every operator (plans repeat operators: the dependencies are bet
 A skill that is done is measured again after every later round (its hand-offs change when the skills before
 it do) and trains on if it dropped under the target.
 
+Skills at their own target can still chain worse than it: their failures compound along a plan. The episodes
+that record the hand-offs also measure the chains, so the set has a target of its own (`chain_target`): when a
+training task's chains fall short of it, the skills blamed for a large share of its failed episodes have their
+targets raised (their measured failure rate halved, up to `max_target`) and train on in the next round. A run
+ends when every skill meets its target and the chains theirs, or when the rounds or budgets run out.
+
 Within a round a skill trains in chunks of `check_every` env steps; after each chunk a quick check (which
 gives up after 20 episodes when the interval lies under the target) decides whether it stops: at the target,
 at its round's steps, at its budget, or when its success has stalled for `stall_steps`.
@@ -76,6 +82,10 @@ class SkillResult:
     """Measurements by (env steps, starts, precision): a repeated one is read, not run again."""
     curriculum: dict | None = None
     """When and why the reverse start curriculum went on ({"at": env steps, "why": ...}), None while off."""
+    raised: list[dict] = field(default_factory=list)
+    """Its target raised by the chains' rule: {"round": k (decided on round k's hand-offs), "target", "why"}."""
+    met_base: bool = False
+    """Whether its last measurement met its own target (the spec's or the command's, before any raise)."""
 
 
 @dataclass(frozen=True)
@@ -177,6 +187,11 @@ class SkillWork:
     def _save_skill(self, rec: dict) -> None:
         _save_json(self.state_path(rec["operator"]), rec)
 
+    def target(self, op: str, rec: dict, before: int | None = None) -> float:
+        """The target `op` trains to: its own, or the last the chains' rule raised it to (before round `before`)."""
+        raised = [e for e in rec.get("raised") or [] if before is None or e["round"] < before]
+        return max([self.per_skill[op].target] + [e["target"] for e in raised])
+
     def _steps(self, op: str, rec: dict) -> int:
         from sicdsl.learning.skillset import read_manifest
 
@@ -198,6 +213,7 @@ class SkillWork:
         from sicdsl.learning.skillset import train_skill
 
         c, rec = self.per_skill[op], self.skill(op)
+        target = self.target(op, rec)
         rounds = rec["rounds"]
         if not rounds or rounds[-1]["round"] != k:
             rounds.append({"round": k, "start": self._steps(op, rec), "end": None, "stopped": None, "checks": []})
@@ -218,15 +234,15 @@ class SkillWork:
         while stopped is None:
             checked_at = entry["checks"][-1]["steps"] if entry["checks"] else entry["start"]
             if steps > checked_at:  # the chunk just trained (also one trained before a kill) is checked first
-                quick = self._measure(op, rec, None, give_up=True)
-                quick_h = (self._measure(op, rec, held_pool, give_up=True)
-                           if held_states and quick.meets(c.target) else None)
+                quick = self._measure(op, rec, None, target, give_up=True)
+                quick_h = (self._measure(op, rec, held_pool, target, give_up=True)
+                           if held_states and quick.meets(target) else None)
                 entry["checks"].append({"steps": steps, "samples": round(quick.rate, 4),
                                         "handoffs": None if quick_h is None else round(quick_h.rate, 4)})
                 rec["steps"] = steps
                 self.log(f"[seed {self.run.seed}] round {k} {op}: {steps} steps, from samples {quick}"
                          + (f", from hand-offs {quick_h}" if quick_h is not None else ""))
-                if quick.meets(c.target) and (not held_states or (quick_h is not None and quick_h.meets(c.target))):
+                if quick.meets(target) and (not held_states or (quick_h is not None and quick_h.meets(target))):
                     stopped = "target"
                 elif self._switch_on_curriculum(rec, entry, k, quick, steps, c):
                     best, best_at = quick.rate, steps  # the stall is measured afresh with the new starts
@@ -293,10 +309,10 @@ class SkillWork:
 
     def record_pools(self, k: int) -> dict:
         """Record round k's hand-off states with the skills as they stand (skipped when both pools exist);
-        returns the chains' success per task."""
+        returns how the skills chained in them (`chain_stats`)."""
         train_path, held_path = pool_paths(self.out, k)
         if train_path.exists() and held_path.exists():
-            return (load_pool(train_path)[0].get("info") or {}).get("success", {})
+            return self.chain_stats(k)
         cfg, tasks = self.cfg, self._tasks()
         if not tasks:
             raise RecipeError("the spec marks no task `training`: the skills cannot be chained to record hand-offs")
@@ -311,38 +327,77 @@ class SkillWork:
         held: list[HandoffState] = []
         done = 0
         need = episodes_needed(max(0.5, min(cfg.target, 0.99)), cfg.half_width)
+        chains: dict = {"episodes": {}, "wins": {}, "failed_by": {}}
         while True:
             batch = cfg.heldback_episodes if done == 0 else min(HELDBACK_BATCH, cfg.max_heldback_episodes - done)
-            states, _ = collect_handoffs(self.checked, skills, tasks, batch, "closed",
-                                         first_seed=_round_seed(k) + 5_000 + done)
+            states, stats = collect_handoffs(self.checked, skills, tasks, batch, "closed",
+                                             first_seed=_round_seed(k) + 5_000 + done)
+            chains = _add_chains(chains, stats)
             held += states
             done += batch
             counts = {op: sum(h.operator == op for h in held) for op in self.checked.domain.operators}
             short = [op for op in self.run.operators if 0 < counts[op] < need]
             if not short or done >= cfg.max_heldback_episodes:
                 break
-        save_pool(held_path, held, self.checked.spec_hash(), {"round": k, "held_back": True, "episodes": done})
+        save_pool(held_path, held, self.checked.spec_hash(),
+                  {"round": k, "held_back": True, "episodes": done, "chains": chains})
         self.log(f"[seed {self.run.seed}] round {k} hand-offs: " + ", ".join(
             f"{op} {len(self._states(train_path, op))} to train, {counts[op]} held back" for op in self.run.operators))
-        return (load_pool(train_path)[0].get("info") or {}).get("success", {})
+        return self.chain_stats(k)
+
+    def chain_stats(self, k: int) -> dict:
+        """How the skills chained in the episodes that recorded round k's hand-offs, training and held-back
+        together: {"success": {task: rate}, "episodes": {task: n}, "failed_by": {task: {operator: episodes}}}."""
+        train_path, held_path = pool_paths(self.out, k)
+        train = load_pool(train_path)[0].get("info") or {}
+        held = (load_pool(held_path)[0].get("info") or {}).get("chains") or {}
+        total = _add_chains(_add_chains({"episodes": {}, "wins": {}, "failed_by": {}}, train), held)
+        return {"success": {t: round(total["wins"][t] / n, 4) for t, n in sorted(total["episodes"].items()) if n},
+                "episodes": dict(sorted(total["episodes"].items())), "failed_by": total["failed_by"]}
+
+    def _raise(self, op: str, rec: dict, k: int, samples: Measurement, held: Measurement | None) -> dict | None:
+        """The chains' rule after round k − 1: a raised target for `op` when a training task's chains in round
+        k's recording fall short of `chain_target` and `op` is blamed for a large share of its failed episodes;
+        None otherwise (or when its target cannot rise further)."""
+        cfg = self.cfg
+        if not cfg.chain_target:
+            return None
+        chains = self.chain_stats(k)
+        why = None
+        for task, rate in chains["success"].items():
+            blamed = chains["failed_by"].get(task) or {}
+            if rate >= cfg.chain_target - 1e-12 or not blamed.get(op):
+                continue
+            if blamed[op] >= max(1.0, 0.5 * max(blamed.values())):
+                why = (f"{task} chained {100 * rate:.0f}% (target {100 * cfg.chain_target:.0f}%), {op} failing "
+                       f"{blamed[op]} of its {sum(blamed.values())} blamed failures in "
+                       f"{chains['episodes'][task]} episodes")
+                break
+        if why is None:
+            return None
+        rate = min(samples.rate, held.rate if held is not None else 1.0)
+        new = round(min(cfg.max_target, 1 - (1 - rate) / 2), 4)
+        if new <= self.target(op, rec, before=k) + 1e-9:
+            return None
+        return {"round": k, "target": new, "why": why}
 
     # ---- measurements
-    def _measure(self, op: str, rec: dict, pool: Path | None, give_up: bool) -> Measurement:
-        """A cached measurement of `op`'s skill as it stands, from samples (no pool) or held-back states."""
+    def _measure(self, op: str, rec: dict, pool: Path | None, target: float, give_up: bool) -> Measurement:
+        """A cached measurement of `op`'s skill as it stands, from samples (no pool) or held-back states; one that
+        gives up does so once the interval lies under `target`."""
         from sicdsl.learning.skillset import load_skills
 
-        c = self.per_skill[op]
         steps = self._steps(op, rec)
         if pool is not None and pool not in self._pool_ids:
             self._pool_ids[pool] = hashlib.sha256(pool.read_bytes()).hexdigest()[:16]
         pool_id = "" if pool is None else self._pool_ids[pool]
-        key = f"{steps}|{pool_id}|{self.cfg.half_width}|{c.target if give_up else 'full'}"
+        key = f"{steps}|{pool_id}|{self.cfg.half_width}|{target if give_up else 'full'}"
         cached = rec["measurements"].get(key)
         if cached is not None:
             return Measurement.from_json(cached)
         policy = load_skills({op: self.out / op}, self.checked)[op]
         states = self._states(pool, op) if pool is not None else None
-        m = measure_skill(self.checked, op, policy, handoff=states, half_width=self.cfg.half_width, target=c.target,
+        m = measure_skill(self.checked, op, policy, handoff=states, half_width=self.cfg.half_width, target=target,
                           give_up=give_up, max_episodes=self.cfg.max_measure_episodes, env_cache=self._envs)
         rec["measurements"][key] = m.to_json()
         self._save_skill(rec)
@@ -352,15 +407,45 @@ class SkillWork:
         """Measure `op` after round k − 1 from samples and from round k's held-back hand-offs; set its status."""
         _, held_path = pool_paths(self.out, k)
         c, rec = self.per_skill[op], self.skill(op)
-        samples = self._measure(op, rec, None, give_up=False)
-        held = self._measure(op, rec, held_path, give_up=False) if self._states(held_path, op) else None
+        samples = self._measure(op, rec, None, c.target, give_up=False)
+        held = self._measure(op, rec, held_path, c.target, give_up=False) if self._states(held_path, op) else None
         rec["samples"], rec["handoffs"] = samples.to_json(), held.to_json() if held else None
-        met = samples.meets(c.target) and (held is None or held.meets(c.target))
-        rec["status"] = "met" if met else ("missed" if self._steps(op, rec) >= c.budget else "pending")
+
+        def meets(t: float) -> bool:
+            return samples.meets(t) and (held is None or held.meets(t))
+
+        # decided afresh from this round's files when the job runs again (after a kill), never raised twice
+        raised = self._raise(op, rec, k, samples, held)
+        rec["raised"] = [e for e in rec.get("raised") or [] if e["round"] < k] + ([raised] if raised else [])
+        rec["met_base"] = meets(c.target)
+        if meets(self.target(op, rec)):
+            rec["status"] = "met"
+        elif self._steps(op, rec) >= c.budget:
+            rec["status"] = "met" if rec["met_base"] else "missed"
+        else:
+            rec["status"] = "pending"
         self._save_skill(rec)
         self.log(f"[seed {self.run.seed}] after round {k - 1} {op}: from samples {samples}, from hand-offs "
-                 f"{held if held is not None else 'none recorded'}: {rec['status']}")
+                 f"{held if held is not None else 'none recorded'}: {rec['status']}"
+                 + (f"; target raised to {100 * raised['target']:.1f}%: {raised['why']}" if raised else ""))
         return rec
+
+
+def _add_chains(total: dict, stats: dict) -> dict:
+    """`total` with the chain statistics of `stats` (collect_handoffs' or a pool's) added, task by task."""
+    out = {"episodes": dict(total["episodes"]), "wins": dict(total["wins"]),
+           "failed_by": {t: dict(v) for t, v in total["failed_by"].items()}}
+    for task, n in (stats.get("episodes") or {}).items():
+        wins = (stats.get("wins") or {}).get(task)
+        if wins is None:  # a pool recorded before wins were kept
+            wins = round((stats.get("success") or {}).get(task, 0.0) * n)
+        out["episodes"][task] = out["episodes"].get(task, 0) + n
+        out["wins"][task] = out["wins"].get(task, 0) + wins
+        blamed = out["failed_by"].setdefault(task, {})
+        for op, m in ((stats.get("failed_by") or {}).get(task) or {}).items():
+            blamed[op] = blamed.get(op, 0) + m
+    out["failed_by"] = {t: dict(sorted(v.items())) for t, v in sorted(out["failed_by"].items())}
+    return out
 
 
 _CHECKED: dict[str, CheckedSpec] = {}
@@ -454,7 +539,9 @@ class SeedRun:
         """Take a finished job's result; when its stage is complete, move to the next."""
         self._waiting.discard(job)
         if job.kind == "record":
-            self.state["chains"][str(job.round)] = result
+            self.state["chains"][str(job.round)] = result["success"]
+            self.state.setdefault("chain_episodes", {})[str(job.round)] = result["episodes"]
+            self.state.setdefault("chain_failures", {})[str(job.round)] = result["failed_by"]
         else:
             self.skills[job.operator] = result
         self._save()
@@ -477,8 +564,8 @@ class SeedRun:
             k = self.round
             pending = [op for op in self.run.operators if self.skills[op]["status"] == "pending"]
             if not pending or k + 1 >= self.cfg.max_rounds:
-                for op in pending:
-                    self.skills[op]["status"] = "missed"
+                for op in pending:  # out of rounds: judged by its own target (a raised one only serves the chains)
+                    self.skills[op]["status"] = "met" if self.skills[op].get("met_base") else "missed"
                     self.work._save_skill(self.skills[op])
                 self.stage = "done"
                 self.state["finished"] = True
@@ -507,6 +594,16 @@ class SeedRun:
         recorded = self.state.get("chains") or {}
         return dict(sorted(recorded[max(recorded, key=int)].items())) if recorded else {}
 
+    def chain_episodes(self) -> dict[str, int]:
+        """Episodes per task behind `chains()`."""
+        recorded = self.state.get("chain_episodes") or {}
+        return dict(recorded[max(recorded, key=int)]) if recorded else {}
+
+    def short_chains(self) -> dict[str, float]:
+        """The training tasks whose last chains lie under the chain target (none when it is 0)."""
+        t = self.cfg.chain_target
+        return {task: rate for task, rate in self.chains().items() if t and rate < t - 1e-12}
+
     def _stamp_manifests(self) -> None:
         """Write each skill's measured success and the recipe's verdict into its manifest."""
         from sicdsl.learning.skillset import read_manifest
@@ -517,7 +614,8 @@ class SeedRun:
             if manifest is None:
                 continue
             rec = self.skills[op]
-            manifest["measured"] = {"target": self.work.per_skill[op].target, "status": rec["status"],
+            manifest["measured"] = {"target": self.work.per_skill[op].target, "raised": rec.get("raised") or [],
+                                    "status": rec["status"],
                                     "samples": rec["samples"], "handoffs": rec["handoffs"],
                                     "rounds": [{k: r[k] for k in ("round", "start", "end", "stopped")} for r in rec["rounds"]]}
             text = json.dumps(manifest, indent=1, default=str).encode()
@@ -525,15 +623,21 @@ class SeedRun:
 
 
 def summary_table(results: dict[int, dict[str, SkillResult]], targets: dict[str, float]) -> str:
-    """One row per seed and skill: steps, rounds, success from samples and from hand-offs, verdict."""
+    """One row per seed and skill: steps, rounds, target (with the raises the chains' rule made), success from
+    samples and from hand-offs, verdict on its own target."""
     def fmt(m: dict | None) -> str:
         return str(Measurement.from_json(m)) if m else "-"
 
-    rows = [("seed", "skill", "steps", "rounds", "from samples", "from hand-offs", "result")]
+    def pct(x: float) -> str:
+        return f"{100 * x:.1f}".rstrip("0").rstrip(".") + "%"
+
+    rows = [("seed", "skill", "steps", "rounds", "target", "from samples", "from hand-offs", "result")]
     for seed, per_op in results.items():
         for op, r in per_op.items():
-            verdict = "at target" if r.status == "met" else f"MISSED {targets[op] * 100:.0f}%"
-            rows.append((str(seed), op, str(r.steps), str(len(r.rounds)), fmt(r.samples), fmt(r.handoffs), verdict))
+            verdict = "at target" if r.status == "met" else f"MISSED {pct(targets[op])}"
+            target = pct(targets[op]) + "".join(f" > {pct(e['target'])}" for e in r.raised)  # raised for the chains
+            rows.append((str(seed), op, str(r.steps), str(len(r.rounds)), target, fmt(r.samples), fmt(r.handoffs),
+                         verdict))
     widths = [max(len(row[i]) for row in rows) for i in range(len(rows[0]))]
     return "\n".join("  ".join(c.ljust(w) for c, w in zip(row, widths)).rstrip() for row in rows)
 

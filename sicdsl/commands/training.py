@@ -22,7 +22,7 @@ from sicdsl.errors import UserError
 
 def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = None, seed: int | None = None,
           seeds: list[int] | None = None, out: Path | None = None, target: str | None = None,
-          budget: int | None = None, rounds: int | None = None, resume: bool = False, overwrite: bool = False,
+          chain_target: str | None = None, budget: int | None = None, rounds: int | None = None, resume: bool = False, overwrite: bool = False,
           retrain: bool = False, config: list[str] | None = None, recipe: list[str] | None = None,
           progress: bool = True, handoff: Path | None = None, handoff_fraction: float | None = None,
           jobs: int = 1, threads_per_job: int | None = None, retries: int = 0,
@@ -45,9 +45,11 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         out: Run directory (default runs/<spec name> for the recipe, runs/skills for --steps); each skill goes to
             OUT/<Operator>/ (the recipe: OUT/seed<N>/<Operator>/).
         target: Success each skill must reach from samples and from hand-offs (default 95%; `90%` or `0.9`).
+        chain_target: Success the skills' chains must reach on every training task (default 95%; 0 judges the
+            skills alone): when they fall short, the skills that fail them most train on to a raised target.
         budget: Most env steps per skill in all rounds (default 800000); a skill that misses the target within it
             is kept with its measured success and the command exits 1.
-        rounds: Most rounds of the recipe (default 4).
+        rounds: Most rounds of the recipe (default 6).
         resume: Continue an interrupted run (after kill -9 too): the recipe where it stopped, or each skill from
             its last checkpoint.
         overwrite: Replace a trained run in OUT instead of refusing to touch it.
@@ -89,8 +91,8 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
     if method != "sic":
         return _train_baselines(spec, method, task, steps, seeds or [seed or 0], out, resume, overwrite,
                                 config or [], progress,
-                                [f for f, v in (("--target", target), ("--budget", budget), ("--rounds", rounds),
-                                                ("--recipe", recipe), ("--handoff", handoff), ("--skills", skills),
+                                [f for f, v in (("--target", target), ("--chain-target", chain_target),
+                                                ("--budget", budget), ("--rounds", rounds), ("--recipe", recipe), ("--handoff", handoff), ("--skills", skills),
                                                 ("--jobs", jobs > 1), ("--backend", backend != "local")) if v])
     if task is not None:
         raise UserError("--task names a baseline's training task (with --method lr|cb|bp); skills train on the tasks "
@@ -102,7 +104,8 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
     if ray_address and backend != "ray":
         raise UserError("--ray-address is for --backend ray")
     if manual:
-        recipe_flags = [f for f, v in (("--target", target), ("--budget", budget), ("--rounds", rounds),
+        recipe_flags = [f for f, v in (("--target", target), ("--chain-target", chain_target),
+                                       ("--budget", budget), ("--rounds", rounds),
                                        ("--seeds", seeds), ("--recipe", recipe), ("--jobs", jobs > 1),
                                        ("--backend", backend != "local"), ("--retries", retries)) if v]
         if recipe_flags:
@@ -115,8 +118,8 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         raise UserError(f"--out {out} is a file; give a directory for the run")
     checked = load_checked(spec)
     if not manual:
-        return _train_recipe(spec, checked, skills, seeds or [seed or 0], out, target, budget, rounds, resume,
-                             overwrite, retrain, config or [], recipe or [], progress, handoff_fraction,
+        return _train_recipe(spec, checked, skills, seeds or [seed or 0], out, target, chain_target, budget, rounds,
+                             resume, overwrite, retrain, config or [], recipe or [], progress, handoff_fraction,
                              jobs, threads_per_job, retries, backend, ray_address)
     seed = seed or 0
     names = require_operators(checked, skills or list(checked.domain.operators))
@@ -163,23 +166,23 @@ def _unserved(checked, names: list[str], seed: int) -> list[str]:
     return left
 
 
-def parse_target(text: str | None) -> float | None:
-    """`95%`, `95 %` or `0.95` as a fraction; UserError otherwise."""
+def parse_target(text: str | None, flag: str = "--target") -> float | None:
+    """`95%`, `95 %` or `0.95` as a fraction; UserError (naming `flag`) otherwise."""
     if text is None:
         return None
     t = text.strip()
     try:
         value = float(t[:-1]) / 100 if t.endswith("%") else float(t)
     except ValueError:
-        raise UserError(f"--target expects a success rate such as 95% or 0.95, not '{text}'") from None
+        raise UserError(f"{flag} expects a success rate such as 95% or 0.95, not '{text}'") from None
     if not 0.0 <= value <= 1.0:
-        raise UserError(f"--target must lie between 0% and 100%, not {text}")
+        raise UserError(f"{flag} must lie between 0% and 100%, not {text}")
     return value
 
 
 def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int], out: Path, target: str | None,
-                  budget: int | None, rounds: int | None, resume: bool, overwrite: bool, retrain: bool,
-                  config: list[str], recipe: list[str], progress: bool, handoff_fraction: float | None,
+                  chain_target: str | None, budget: int | None, rounds: int | None, resume: bool, overwrite: bool,
+                  retrain: bool,                  config: list[str], recipe: list[str], progress: bool, handoff_fraction: float | None,
                   jobs: int = 1, threads_per_job: int | None = None, retries: int = 0, backend: str = "local",
                   ray_address: str | None = None) -> int:
     """The staged recipe for each seed into OUT/seed<N>/, its jobs run by the chosen scheduler, then one summary
@@ -208,7 +211,9 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
     )
 
     cfg = parse_overrides(recipe, RecipeConfig())
-    changes = {k: v for k, v in (("target", parse_target(target)), ("budget", budget), ("max_rounds", rounds),
+    changes = {k: v for k, v in (("target", parse_target(target)),
+                                 ("chain_target", parse_target(chain_target, "--chain-target")),
+                                 ("budget", budget), ("max_rounds", rounds),
                                  ("handoff_fraction", handoff_fraction)) if v is not None}
     cfg = dataclasses.replace(cfg, **changes)
     per_job = 0
@@ -290,9 +295,11 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
         for sr in runs:
             chains = sr.chains() if sr.failed is None else {}
             if chains:
-                print(f"seed {sr.run.seed}: the training tasks chained with the final skills (closed loop, "
-                      f"{sr.cfg.handoff_episodes} episodes each): "
-                      + ", ".join(f"{task} {100 * rate:.0f}% solved" for task, rate in chains.items()))
+                episodes = sr.chain_episodes()
+                goal = f" (target {100 * sr.cfg.chain_target:.0f}%)" if sr.cfg.chain_target else ""
+                print(f"seed {sr.run.seed}: the training tasks chained with the final skills{goal}, closed loop: "
+                      + ", ".join(f"{task} {100 * rate:.0f}% solved of {episodes.get(task, sr.cfg.handoff_episodes)}"
+                                  for task, rate in chains.items()))
     if failures:
         lines = "; ".join(f"{f.job}: {f.error.splitlines()[0]}" + (f" (log: {f.log})" if f.log else "") for f in failures)
         if any(f.bug for f in failures):
@@ -303,6 +310,12 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
     if missed:
         raise UserError(f"{len(missed)} skill(s) missed the target: {', '.join(missed)}; they are kept with their measured "
                         "success in their manifests; continue with a larger --budget or --rounds and --resume")
+    short = [f"{task} {100 * rate:.0f}% (seed {sr.run.seed})" for sr in runs if sr.failed is None
+             for task, rate in sr.short_chains().items()]
+    if short:
+        raise UserError(f"every skill is at its target, but the chains fall short of --chain-target "
+                        f"{100 * cfg.chain_target:.0f}%: {', '.join(short)}; the skills are kept; continue with a "
+                        "larger --rounds or --budget and --resume")
     return 0
 
 

@@ -55,7 +55,17 @@ class RecipeConfig:
     needs gets more episodes recorded, up to this many."""
     half_width: float = 0.05
     """Precision of every success measurement: episodes run until the Wilson 95 % interval is at most ± this."""
-    max_rounds: int = 4
+    chain_target: float = 0.95
+    """Success the chains of every training task must reach (closed loop, over the episodes that record a round's
+    hand-offs and the held-back ones). Skills at their own target can still chain worse: their failures
+    compound along a plan. When a task's chains fall short, each skill blamed for a large share of its failed
+    episodes (at least half as many as the most blamed one: `sicdsl.chaining.handoff.failed_by`) has its
+    target raised so as to halve its measured failure rate, up to `max_target`, and trains on in the next
+    round. A set whose chains end under this target exits non-zero, like a skill that misses its target. 0
+    judges the skills alone."""
+    max_target: float = 0.99
+    """The highest target the chains' rule raises a skill's to."""
+    max_rounds: int = 6
     """Most rounds (round 0 from L⁻¹ samples, then rounds with hand-off states)."""
     max_measure_episodes: int = 600
     """Most episodes of one measurement (enough for ±5 points at any success rate)."""

@@ -93,6 +93,56 @@ def test_chain_statistics_add_up_over_the_training_and_held_back_episodes():
     assert empty == {"episodes": {}, "wins": {}, "failed_by": {}}  # not changed in place
 
 
+def _decide(tmp_path, monkeypatch, chains: dict, failed_by: dict, samples: float, handoffs: float):
+    """A SkillWork whose measurements and chain statistics are given (no skill is run)."""
+    import dataclasses
+
+    from sicdsl.chaining.recipe import RunSpec, SkillWork
+    from sicdsl.language.checker import check_spec
+    from sicdsl.learning.schedule import RecipeConfig
+
+    spec = ROOT / "specs" / "blocks.sic"
+    run = RunSpec(str(spec), 0, str(tmp_path), ("Reach", "LiftUp", "StackOn"), (),
+                  tuple(dataclasses.asdict(RecipeConfig()).items()))
+    work = SkillWork(check_spec(str(spec)), run, log=lambda line: None)
+    monkeypatch.setattr(SkillWork, "_steps", lambda self, op, rec: 100_000)
+    monkeypatch.setattr(SkillWork, "_states", lambda self, path, op=None: ["a held-back state"])
+    monkeypatch.setattr(SkillWork, "_measure", lambda self, op, rec, pool, target, give_up: (
+        Measurement(round(100 * samples), 100, "samples") if pool is None else
+        Measurement(round(100 * handoffs), 100, "handoffs")))
+    monkeypatch.setattr(SkillWork, "chain_stats", lambda self, k: {
+        "success": chains, "episodes": {t: 300 for t in chains}, "failed_by": failed_by})
+    return work
+
+
+def test_short_chains_raise_the_target_of_the_skill_blamed_most_and_only_once_per_round(tmp_path, monkeypatch):
+    work = _decide(tmp_path, monkeypatch, {"InTowerOfTwo": 0.90}, {"InTowerOfTwo": {"StackOn": 8, "LiftUp": 3}},
+                   samples=0.98, handoffs=0.96)
+    stack = work.measure_after("StackOn", 2)
+    assert [(e["round"], e["target"]) for e in stack["raised"]] == [(2, 0.98)]  # failure rate 4 % halved
+    assert "InTowerOfTwo chained 90%" in stack["raised"][0]["why"] and "8 of its 11" in stack["raised"][0]["why"]
+    assert stack["status"] == "pending" and stack["met_base"] and work.target("StackOn", stack) == 0.98
+    assert work.measure_after("StackOn", 2)["raised"] == stack["raised"]  # a job run again decides the same
+    lift = work.measure_after("LiftUp", 2)  # 3 failures, under half of StackOn's 8: not blamed
+    assert lift["raised"] == [] and lift["status"] == "met"
+    # the raise stays in force in later rounds, also once the chains are at their target
+    work = _decide(tmp_path, monkeypatch, {"InTowerOfTwo": 0.97}, {"InTowerOfTwo": {"StackOn": 9}}, 0.97, 0.99)
+    stack = work.measure_after("StackOn", 3)
+    assert [e["round"] for e in stack["raised"]] == [2] and stack["status"] == "pending"
+
+
+def test_chains_at_their_target_judge_the_hand_offs_but_not_the_samples(tmp_path, monkeypatch):
+    work = _decide(tmp_path, monkeypatch, {"InTowerOfTwo": 0.96}, {"InTowerOfTwo": {"StackOn": 12}},
+                   samples=0.97, handoffs=0.83)
+    stack = work.measure_after("StackOn", 3)
+    assert stack["status"] == "met" and stack["judged_by_chains"] and stack["raised"] == []
+    work = _decide(tmp_path, monkeypatch, {"InTowerOfTwo": 0.96}, {}, samples=0.90, handoffs=1.0)
+    assert work.measure_after("LiftUp", 3)["status"] == "pending"
+    work = _decide(tmp_path, monkeypatch, {"InTowerOfTwo": 0.94}, {}, samples=0.97, handoffs=0.83)
+    stack = work.measure_after("StackOn", 3)  # chains short (and StackOn not blamed): the hand-offs decide
+    assert stack["status"] == "pending" and not stack["judged_by_chains"]
+
+
 # ---- the command ----------------------------------------------------------------------------------------------
 def test_a_skill_at_its_target_stops_while_the_others_enter_the_next_round(tmp_path):
     spec = _spec(tmp_path, "target = 0")  # Reach's own target: met by any skill at its first check

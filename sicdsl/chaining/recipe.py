@@ -13,8 +13,11 @@ it do) and trains on if it dropped under the target.
 Skills at their own target can still chain worse than it: their failures compound along a plan. The episodes
 that record the hand-offs also measure the chains, so the set has a target of its own (`chain_target`): when a
 training task's chains fall short of it, the skills blamed for a large share of its failed episodes have their
-targets raised (their measured failure rate halved, up to `max_target`) and train on in the next round. A run
-ends when every skill meets its target and the chains theirs, or when the rounds or budgets run out.
+targets raised (their measured failure rate halved, up to `max_target`) and train on in the next round. Once
+every training task's chains meet it, they judge the hand-offs: a skill is then done when it meets its target
+from samples, whatever its success from hand-off states, which over-represent the episodes that failed (an
+episode that retries a skill hands it over again and again, from the states it fails from). A run ends when
+every skill meets its target and the chains theirs, or when the rounds or budgets run out.
 
 Within a round a skill trains in chunks of `check_every` env steps; after each chunk a quick check (which
 gives up after 20 episodes when the interval lies under the target) decides whether it stops: at the target,
@@ -86,6 +89,8 @@ class SkillResult:
     """Its target raised by the chains' rule: {"round": k (decided on round k's hand-offs), "target", "why"}."""
     met_base: bool = False
     """Whether its last measurement met its own target (the spec's or the command's, before any raise)."""
+    judged_by_chains: bool = False
+    """Whether it was last done although under its target from hand-offs, the chains being at theirs."""
 
 
 @dataclass(frozen=True)
@@ -223,7 +228,8 @@ class SkillWork:
             return rec
         train_pool, held_pool = pool_paths(self.out, k) if k else (None, None)
         train_states = self._states(train_pool, op) if train_pool else []
-        held_states = self._states(held_pool, op) if held_pool else []
+        # chains at their target judge the hand-offs: only the samples' check decides then
+        held_states = self._states(held_pool, op) if held_pool and not self.chains_met(k) else []
         cap = min(c.budget, entry["start"] + c.round_steps)
         best, best_at = -1.0, entry["start"]
         for chk in entry["checks"]:  # a resumed round remembers its progress
@@ -355,6 +361,15 @@ class SkillWork:
         return {"success": {t: round(total["wins"][t] / n, 4) for t, n in sorted(total["episodes"].items()) if n},
                 "episodes": dict(sorted(total["episodes"].items())), "failed_by": total["failed_by"]}
 
+    def chains_met(self, k: int) -> bool:
+        """Whether every training task's chains in round k's recording meet `chain_target` (never when it is 0,
+        nor before the first recording)."""
+        t = self.cfg.chain_target
+        if not t or k < 1:
+            return False
+        success = self.chain_stats(k)["success"]
+        return bool(success) and all(rate >= t - 1e-12 for rate in success.values())
+
     def _raise(self, op: str, rec: dict, k: int, samples: Measurement, held: Measurement | None) -> dict | None:
         """The chains' rule after round k − 1: a raised target for `op` when a training task's chains in round
         k's recording fall short of `chain_target` and `op` is blamed for a large share of its failed episodes;
@@ -411,13 +426,16 @@ class SkillWork:
         held = self._measure(op, rec, held_path, c.target, give_up=False) if self._states(held_path, op) else None
         rec["samples"], rec["handoffs"] = samples.to_json(), held.to_json() if held else None
 
+        chains_met = self.chains_met(k)
+
         def meets(t: float) -> bool:
-            return samples.meets(t) and (held is None or held.meets(t))
+            return samples.meets(t) and (held is None or held.meets(t) or chains_met)
 
         # decided afresh from this round's files when the job runs again (after a kill), never raised twice
         raised = self._raise(op, rec, k, samples, held)
         rec["raised"] = [e for e in rec.get("raised") or [] if e["round"] < k] + ([raised] if raised else [])
         rec["met_base"] = meets(c.target)
+        rec["judged_by_chains"] = bool(held is not None and chains_met and not held.meets(self.target(op, rec)))
         if meets(self.target(op, rec)):
             rec["status"] = "met"
         elif self._steps(op, rec) >= c.budget:
@@ -635,6 +653,8 @@ def summary_table(results: dict[int, dict[str, SkillResult]], targets: dict[str,
     for seed, per_op in results.items():
         for op, r in per_op.items():
             verdict = "at target" if r.status == "met" else f"MISSED {pct(targets[op])}"
+            if r.status == "met" and r.judged_by_chains:
+                verdict += " (hand-offs judged by the chains)"
             target = pct(targets[op]) + "".join(f" > {pct(e['target'])}" for e in r.raised)  # raised for the chains
             rows.append((str(seed), op, str(r.steps), str(len(r.rounds)), target, fmt(r.samples), fmt(r.handoffs),
                          verdict))

@@ -220,6 +220,12 @@ def test_chains_under_their_target_raise_the_target_of_the_skill_that_fails_them
     assert f"> {100 * raised['target']:.1f}".rstrip("0").rstrip(".") in row and "at target" in row
     manifest = json.loads((run / "Reach" / "manifest.json").read_text())
     assert manifest["measured"]["raised"] == reach["raised"]
+    # resumed with other settings, the run decides with them and says so: chains no longer judged, it is done
+    r = sicdsl("train", str(spec), "--retrain", "--skills", "Reach", "--chain-target", "0", *TINY, "--resume",
+               cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "the recipe's settings changed since" in r.stdout and "chain_target 0.9 -> 0.0" in r.stdout
+    assert _state(run)["config"]["chain_target"] == 0.0
 
 
 def test_recipe_flags_and_bad_targets_are_one_line(tmp_path):

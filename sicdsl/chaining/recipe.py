@@ -520,6 +520,13 @@ class SeedRun:
             self.log(f"note: {self.run.spec_path} changed since {self.out} was started; the skills' own checks "
                      "decide whether their runs continue")
             state["spec_hash"] = self.checked.spec_hash()
+        now = dict(self.run.config)
+        changed = [f"{k} {state.get('config', {}).get(k)} -> {v}" for k, v in now.items()
+                   if state.get("config", {}).get(k) != v]
+        if changed:  # a resumed run decides with the settings it was resumed with (--rounds 8, --chain-target 99%)
+            self.log(f"note: the recipe's settings changed since {self.out} was started: {', '.join(changed)}")
+            state.setdefault("config_changes", []).append(changed)
+            state["config"] = now
         return state
 
     def _save(self) -> None:

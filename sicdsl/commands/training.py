@@ -45,7 +45,7 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         out: Run directory (default runs/<spec name> for the recipe, runs/skills for --steps); each skill goes to
             OUT/<Operator>/ (the recipe: OUT/seed<N>/<Operator>/).
         target: Success each skill must reach from samples and from hand-offs (default 95%; `90%` or `0.9`).
-        chain_target: Success the skills' chains must reach on every training task (default 95%; 0 judges the
+        chain_target: Success the skills' chains must reach on every training task (default 99%; 0 judges the
             skills alone): when they fall short, the skills that fail them most train on to a raised target.
         budget: Most env steps per skill in all rounds (default 800000); a skill that misses the target within it
             is kept with its measured success and the command exits 1.

@@ -55,14 +55,15 @@ class RecipeConfig:
     needs gets more episodes recorded, up to this many."""
     half_width: float = 0.05
     """Precision of every success measurement: episodes run until the Wilson 95 % interval is at most ± this."""
-    chain_target: float = 0.95
+    chain_target: float = 0.99
     """Success the chains of every training task must reach (closed loop, over the episodes that record a round's
     hand-offs and the held-back ones). Skills at their own target can still chain worse: their failures
-    compound along a plan. When a task's chains fall short, each skill blamed for a large share of its failed
+    compound along a plan, and a longer task than the training one compounds them more (the best spec's set at
+    96 % on its two-cube training task chained 84-86 % on the four-cube tasks; at 100 %, 92-98 %). When a task's chains fall short, each skill blamed for a large share of its failed
     episodes (at least half as many as the most blamed one: `sicdsl.chaining.handoff.failed_by`) has its
     target raised so as to halve its measured failure rate, up to `max_target`, and trains on in the next
-    round. A set whose chains end under this target exits non-zero, like a skill that misses its target. 0
-    judges the skills alone."""
+    round. Once they meet it, they judge the hand-offs (`sicdsl/chaining/recipe.py`). A set whose chains end
+    under this target exits non-zero, like a skill that misses its target. 0 judges the skills alone."""
     max_target: float = 0.99
     """The highest target the chains' rule raises a skill's to."""
     max_rounds: int = 6

@@ -94,7 +94,8 @@ def test_chain_statistics_add_up_over_the_training_and_held_back_episodes():
 
 
 def _decide(tmp_path, monkeypatch, chains: dict, failed_by: dict, samples: float, handoffs: float):
-    """A SkillWork whose measurements and chain statistics are given (no skill is run)."""
+    """A SkillWork with a chain target of 95 % whose measurements and chain statistics are given (no skill
+    is run)."""
     import dataclasses
 
     from sicdsl.chaining.recipe import RunSpec, SkillWork
@@ -103,7 +104,7 @@ def _decide(tmp_path, monkeypatch, chains: dict, failed_by: dict, samples: float
 
     spec = ROOT / "specs" / "blocks.sic"
     run = RunSpec(str(spec), 0, str(tmp_path), ("Reach", "LiftUp", "StackOn"), (),
-                  tuple(dataclasses.asdict(RecipeConfig()).items()))
+                  tuple(dataclasses.asdict(RecipeConfig(chain_target=0.95)).items()))
     work = SkillWork(check_spec(str(spec)), run, log=lambda line: None)
     monkeypatch.setattr(SkillWork, "_steps", lambda self, op, rec: 100_000)
     monkeypatch.setattr(SkillWork, "_states", lambda self, path, op=None: ["a held-back state"])

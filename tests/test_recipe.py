@@ -205,8 +205,8 @@ def test_chains_under_their_target_raise_the_target_of_the_skill_that_fails_them
     spec = _spec(tmp_path, "target = 0")
     r = sicdsl("train", str(spec), "--retrain", "--skills", "Reach", "--chain-target", "90%", *TINY, cwd=tmp_path)
     err = one_error_line(r)
-    assert "every skill is at its target, but the chains fall short of --chain-target 90%" in err
-    assert "InTowerOfTwo" in err
+    assert "every skill is at its target, but the chains fall short of theirs" in err
+    assert "InTowerOfTwo" in err and "under 90% (seed 0)" in err
     run = tmp_path / "runs" / "blocks" / "seed0"
     state = _state(run)
     reach = state["skills"]["Reach"]
@@ -227,6 +227,11 @@ def test_chains_under_their_target_raise_the_target_of_the_skill_that_fails_them
     assert r.returncode == 0, r.stderr
     assert "the recipe's settings changed since" in r.stdout and "chain_target 0.9 -> 0.0" in r.stdout
     assert _state(run)["config"]["chain_target"] == 0.0
+    # a plain --resume keeps the settings the run has now (no note, nothing re-decided)
+    before = (run / "recipe.json").read_bytes()
+    r = sicdsl("train", str(spec), "--retrain", "--skills", "Reach", "--resume", "--no-progress", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "settings changed" not in r.stdout and (run / "recipe.json").read_bytes() == before
 
 
 def test_recipe_flags_and_bad_targets_are_one_line(tmp_path):

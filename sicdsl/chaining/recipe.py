@@ -218,7 +218,7 @@ class SkillWork:
         from sicdsl.learning.skillset import train_skill
 
         c, rec = self.per_skill[op], self.skill(op)
-        target = self.target(op, rec)
+        target = self.target(op, rec, before=k + 1)
         rounds = rec["rounds"]
         if not rounds or rounds[-1]["round"] != k:
             rounds.append({"round": k, "start": self._steps(op, rec), "end": None, "stopped": None, "checks": []})
@@ -375,7 +375,7 @@ class SkillWork:
         k's recording fall short of `chain_target` and `op` is blamed for a large share of its failed episodes;
         None otherwise (or when its target cannot rise further)."""
         cfg = self.cfg
-        if not cfg.chain_target:
+        if not cfg.chain_target or self._steps(op, rec) >= self.per_skill[op].budget:  # it cannot train on
             return None
         chains = self.chain_stats(k)
         why = None
@@ -499,8 +499,11 @@ class SeedRun:
                     shutil.rmtree(p)
                 elif p.exists():
                     p.unlink()
+        fresh = not (self.out / STATE_NAME).exists()
         self.state = self._load_state()
         self.skills = {op: self.work.skill(op) for op in run.operators}
+        if fresh:
+            self.state["trains"] = {"0": [op for op in run.operators if self.skills[op]["status"] == "pending"]}
         self.stage, self._waiting = "train", set()
         self._pending_jobs = self._stage_jobs()
 
@@ -545,7 +548,10 @@ class SeedRun:
     def _stage_jobs(self) -> list[Job]:
         k, seed = self.round, self.run.seed
         if self.stage == "train":
-            return [Job("train", seed, k, op) for op in self.run.operators if self.skills[op]["status"] == "pending"]
+            listed = (self.state.get("trains") or {}).get(str(k))  # decided when the round was entered
+            ops = listed if listed is not None else [op for op in self.run.operators
+                                                     if self.skills[op]["status"] == "pending"]
+            return [Job("train", seed, k, op) for op in ops]
         if self.stage == "record":
             return [Job("record", seed, k + 1)]
         if self.stage == "measure":
@@ -597,6 +603,9 @@ class SeedRun:
                 self._save()
                 self._stamp_manifests()
                 return
+            # the round's trainees are kept with it: a run killed while the next round's measurements change
+            # statuses resumes training exactly these
+            self.state.setdefault("trains", {})[str(k + 1)] = pending
             self.state["round"] = k + 1
             self._save()
             self.stage = "train"

@@ -201,7 +201,7 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
     from sicdsl.learning.checkpoint import CHECKPOINT_NAME
     from sicdsl.learning.ddpg_her import DDPGHERConfig
     from sicdsl.learning.runlog import RunLock, trained_run_files
-    from sicdsl.learning.schedule import RecipeConfig
+    from sicdsl.learning.schedule import RECIPE_FIELDS, RecipeConfig
     from sicdsl.learning.skillset import (
         matching_skills,
         parse_overrides,
@@ -267,8 +267,14 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
             locks.append(RunLock(seed_dir))
             print(f"seed {seed}: training {', '.join(names)} into {seed_dir}"
                   + (f" (chained with {', '.join(f'{op} from {p}' for op, p in library.items())})" if library else ""))
+            seed_cfg = cfg
+            state_file = seed_dir / STATE_NAME
+            if resume and state_file.exists():  # a resumed run keeps its settings; only the flags given change them
+                stored = json.loads(state_file.read_text()).get("config") or {}
+                base = RecipeConfig(**{k: v for k, v in stored.items() if k in RECIPE_FIELDS})
+                seed_cfg = dataclasses.replace(parse_overrides(recipe, base), **changes)
             run = RunSpec(str(spec), seed, str(seed_dir), tuple(names), tuple((op, str(p)) for op, p in library.items()),
-                          tuple(dataclasses.asdict(cfg).items()), tuple(overrides), progress and jobs == 1 and
+                          tuple(dataclasses.asdict(seed_cfg).items()), tuple(overrides), progress and jobs == 1 and
                           backend == "local", overwrite)
             runs.append(SeedRun(checked, run))
         if not runs:
@@ -310,12 +316,12 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
     if missed:
         raise UserError(f"{len(missed)} skill(s) missed the target: {', '.join(missed)}; they are kept with their measured "
                         "success in their manifests; continue with a larger --budget or --rounds and --resume")
-    short = [f"{task} {100 * rate:.0f}% (seed {sr.run.seed})" for sr in runs if sr.failed is None
-             for task, rate in sr.short_chains().items()]
+    short = [f"{task} {100 * rate:.0f}% under {100 * sr.cfg.chain_target:.0f}% (seed {sr.run.seed})"
+             for sr in runs if sr.failed is None for task, rate in sr.short_chains().items()]
     if short:
-        raise UserError(f"every skill is at its target, but the chains fall short of --chain-target "
-                        f"{100 * cfg.chain_target:.0f}%: {', '.join(short)}; the skills are kept; continue with a "
-                        "larger --rounds or --budget and --resume")
+        raise UserError(f"every skill is at its target, but the chains fall short of theirs: {', '.join(short)}; "
+                        "the skills are kept; `sicdsl eval` shows what fails them, and a larger --rounds with --resume "
+                        "goes on where a blamed skill's target can still rise (the summary's target column)")
     return 0
 
 

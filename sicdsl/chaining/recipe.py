@@ -175,7 +175,8 @@ class SkillWork:
         self.per_skill = {op: spec_recipe_config(checked, op, self.cfg) for op in run.operators}
         self.log = log or print
         self._envs: dict = {}
-        # a pool's states (whole, and per operator) and its hash, read once per job
+        # a pool's header, its states (whole, and per operator) and its hash, read once per job
+        self._pool_headers: dict[Path, dict] = {}
         self._pool_cache: dict[tuple[Path, str | None], list[HandoffState]] = {}
         self._pool_ids: dict[Path, str] = {}
 
@@ -292,10 +293,15 @@ class SkillWork:
     # ---- hand-off pools
     def _states(self, path: Path, op: str | None = None) -> list[HandoffState]:
         if (path, None) not in self._pool_cache:
-            self._pool_cache[path, None] = load_pool(path)[1]
+            self._pool_headers[path], self._pool_cache[path, None] = load_pool(path)
         if (path, op) not in self._pool_cache:
             self._pool_cache[path, op] = [h for h in self._pool_cache[path, None] if h.operator == op]
         return self._pool_cache[path, op]
+
+    def _pool_info(self, path: Path) -> dict:
+        """The `info` of a pool's header (read with its states, once per job)."""
+        self._states(path)
+        return self._pool_headers[path].get("info") or {}
 
     def _chained_skills(self) -> dict:
         from sicdsl.learning.skillset import load_skills
@@ -355,8 +361,8 @@ class SkillWork:
         """How the skills chained in the episodes that recorded round k's hand-offs, training and held-back
         together: {"success": {task: rate}, "episodes": {task: n}, "failed_by": {task: {operator: episodes}}}."""
         train_path, held_path = pool_paths(self.out, k)
-        train = load_pool(train_path)[0].get("info") or {}
-        held = (load_pool(held_path)[0].get("info") or {}).get("chains") or {}
+        train = self._pool_info(train_path)
+        held = self._pool_info(held_path).get("chains") or {}
         total = _add_chains(_add_chains({"episodes": {}, "wins": {}, "failed_by": {}}, train), held)
         return {"success": {t: round(total["wins"][t] / n, 4) for t, n in sorted(total["episodes"].items()) if n},
                 "episodes": dict(sorted(total["episodes"].items())), "failed_by": total["failed_by"]}
@@ -435,8 +441,9 @@ class SkillWork:
         raised = self._raise(op, rec, k, samples, held)
         rec["raised"] = [e for e in rec.get("raised") or [] if e["round"] < k] + ([raised] if raised else [])
         rec["met_base"] = meets(c.target)
-        rec["judged_by_chains"] = bool(held is not None and chains_met and not held.meets(self.target(op, rec)))
-        if meets(self.target(op, rec)):
+        target = self.target(op, rec)
+        rec["judged_by_chains"] = bool(held is not None and chains_met and not held.meets(target))
+        if meets(target):
             rec["status"] = "met"
         elif self._steps(op, rec) >= c.budget:
             rec["status"] = "met" if rec["met_base"] else "missed"
@@ -523,9 +530,8 @@ class SeedRun:
             self.log(f"note: {self.run.spec_path} changed since {self.out} was started; the skills' own checks "
                      "decide whether their runs continue")
             state["spec_hash"] = self.checked.spec_hash()
-        now = dict(self.run.config)
-        changed = [f"{k} {state.get('config', {}).get(k)} -> {v}" for k, v in now.items()
-                   if state.get("config", {}).get(k) != v]
+        now, before = dict(self.run.config), state.get("config") or {}
+        changed = [f"{k} {before.get(k)} -> {v}" for k, v in now.items() if before.get(k) != v]
         if changed:  # a resumed run decides with the settings it was resumed with (--rounds 8, --chain-target 99%)
             self.log(f"note: the recipe's settings changed since {self.out} was started: {', '.join(changed)}")
             state.setdefault("config_changes", []).append(changed)
@@ -622,16 +628,19 @@ class SeedRun:
     def results(self) -> dict[str, SkillResult]:
         return {op: SkillResult(**self.skills[op]) for op in self.run.operators}
 
+    def _last_recorded(self, key: str) -> dict:
+        """The entry of the last recorded round in state[key] (rounds are its keys), sorted by task."""
+        recorded = self.state.get(key) or {}
+        return dict(sorted(recorded[max(recorded, key=int)].items())) if recorded else {}
+
     def chains(self) -> dict[str, float]:
         """The training tasks' closed-loop success when the hand-offs were last recorded: with the final skills
         once the run is done (what the skills' own measurements do not show: their failures compound)."""
-        recorded = self.state.get("chains") or {}
-        return dict(sorted(recorded[max(recorded, key=int)].items())) if recorded else {}
+        return self._last_recorded("chains")
 
     def chain_episodes(self) -> dict[str, int]:
         """Episodes per task behind `chains()`."""
-        recorded = self.state.get("chain_episodes") or {}
-        return dict(recorded[max(recorded, key=int)]) if recorded else {}
+        return self._last_recorded("chain_episodes")
 
     def short_chains(self) -> dict[str, float]:
         """The training tasks whose last chains lie under the chain target (none when it is 0)."""

@@ -235,8 +235,16 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
         state = seed_dir / STATE_NAME
         if state.exists() and not (resume or overwrite):
             raise UserError(f"{seed_dir} holds a staged run; pass --resume to continue it or --overwrite to start it again")
-        if resume and state.exists():
-            names = json.loads(state.read_text()).get("operators") or asked
+        seed_cfg = cfg
+        if resume and state.exists():  # a resumed run keeps its operators and settings; only flags given change them
+            try:
+                stored = json.loads(state.read_text())
+            except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+                raise UserError(f"{state} is not a readable recipe state; pass --overwrite to start the set again "
+                                "(the skills' runs are replaced)") from None
+            names = stored.get("operators") or asked
+            base = RecipeConfig(**{k: v for k, v in (stored.get("config") or {}).items() if k in RECIPE_FIELDS})
+            seed_cfg = dataclasses.replace(parse_overrides(recipe, base), **changes)
         elif skills or retrain:
             names = asked
         else:
@@ -256,10 +264,10 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
                     raise UserError(f"`{op}` is not trained by this command and no shipped skill of seed {seed} serves it; "
                                     "the chains that record hand-offs need one: leave out --skills, or add it")
                 library[op] = found[0]
-        plans[seed] = (seed_dir, names, library)
+        plans[seed] = (seed_dir, names, library, seed_cfg)
     runs, locks = [], []
     try:
-        for seed, (seed_dir, names, library) in plans.items():
+        for seed, (seed_dir, names, library, seed_cfg) in plans.items():
             if not names:
                 print(f"seed {seed}: nothing to train: every operator has a trained skill of this seed")
                 continue
@@ -267,12 +275,6 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
             locks.append(RunLock(seed_dir))
             print(f"seed {seed}: training {', '.join(names)} into {seed_dir}"
                   + (f" (chained with {', '.join(f'{op} from {p}' for op, p in library.items())})" if library else ""))
-            seed_cfg = cfg
-            state_file = seed_dir / STATE_NAME
-            if resume and state_file.exists():  # a resumed run keeps its settings; only the flags given change them
-                stored = json.loads(state_file.read_text()).get("config") or {}
-                base = RecipeConfig(**{k: v for k, v in stored.items() if k in RECIPE_FIELDS})
-                seed_cfg = dataclasses.replace(parse_overrides(recipe, base), **changes)
             run = RunSpec(str(spec), seed, str(seed_dir), tuple(names), tuple((op, str(p)) for op, p in library.items()),
                           tuple(dataclasses.asdict(seed_cfg).items()), tuple(overrides), progress and jobs == 1 and
                           backend == "local", overwrite)

@@ -1,6 +1,6 @@
 """The staged recipe of `sicdsl train SPEC` on a tiny budget: rounds are entered, hand-offs recorded, a skill at
 its target stops while the others train on, a missed target exits 1 with the skills kept, and a run killed
-(-9) mid-round resumes to exactly the result of one never interrupted. (Each trains for real, so these run
+(-9) mid-round (while it trains or while it measures) resumes to exactly the result of one never interrupted. (Each trains for real, so these run
 through the console script only; tests/test_train_cli.py covers both entry points.)"""
 
 from __future__ import annotations
@@ -145,6 +145,31 @@ def test_chains_at_their_target_judge_the_hand_offs_but_not_the_samples(tmp_path
 
 
 # ---- the command ----------------------------------------------------------------------------------------------
+def test_a_resumed_round_trains_the_skills_it_was_entered_with_whatever_the_statuses_say_now(tmp_path):
+    """A run killed while the measurements after round 1 change statuses (LiftUp, met when round 1 was entered,
+    dropped to pending) resumes round 1 with its own trainees: LiftUp trains in round 2, on round 2's hand-offs,
+    as in the run never interrupted."""
+    import dataclasses
+
+    from sicdsl.chaining.recipe import RunSpec, SeedRun
+    from sicdsl.language.checker import check_spec
+    from sicdsl.learning.schedule import RecipeConfig
+
+    spec = ROOT / "specs" / "blocks.sic"
+    checked = check_spec(str(spec))
+    run = RunSpec(str(spec), 0, str(tmp_path), ("Reach", "LiftUp", "StackOn"), (),
+                  tuple(dataclasses.asdict(RecipeConfig()).items()))
+    first = SeedRun(checked, run, log=lambda line: None)
+    assert [j.operator for j in first.ready()] == ["Reach", "LiftUp", "StackOn"]  # round 0: every skill
+    for op, status in (("Reach", "met"), ("LiftUp", "pending"), ("StackOn", "pending")):
+        first.skills[op]["status"] = status
+        first.work._save_skill(first.skills[op])
+    first.state.update(round=1, trains={"0": ["Reach", "LiftUp", "StackOn"], "1": ["StackOn"]})
+    first._save()
+    resumed = SeedRun(checked, run, log=lambda line: None)
+    assert [(j.kind, j.round, j.operator) for j in resumed.ready()] == [("train", 1, "StackOn")]
+
+
 def test_a_skill_at_its_target_stops_while_the_others_enter_the_next_round(tmp_path):
     spec = _spec(tmp_path, "target = 0")  # Reach's own target: met by any skill at its first check
     r = sicdsl("train", str(spec), "--retrain", "--chain-target", "0", *TINY, cwd=tmp_path)  # the skills alone
@@ -256,36 +281,69 @@ def _weights(run: Path) -> dict:
             if (run / op / "policy.pt").exists()}
 
 
-def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(tmp_path):
+def _recipe_args(spec: Path) -> list[str]:
+    return [*command(), "train", str(spec), "--retrain", *TINY]
+
+
+def _env() -> dict:
+    return {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
+
+
+@pytest.fixture(scope="module")
+def uninterrupted(tmp_path_factory) -> tuple[Path, Path]:
+    """The tiny recipe run once, never interrupted: (its spec, its seed folder)."""
+    tmp = tmp_path_factory.mktemp("whole")
+    spec = _spec(tmp)
+    (tmp / "a").mkdir()
+    whole = subprocess.run(_recipe_args(spec), cwd=tmp / "a", capture_output=True, text=True, env=_env(), timeout=600)
+    assert whole.returncode == 1, whole.stderr
+    return spec, tmp / "a" / "runs" / "blocks" / "seed0"
+
+
+def _round_1_began(state: dict) -> bool:
+    return any(e["round"] == 1 for s in state.get("skills", {}).values() for e in s["rounds"])
+
+
+def _measuring_after_round_0(run: Path) -> bool:
+    """A skill has been measured from round 1's held-back hand-offs (and may have had its status changed) while
+    round 1's training has not been entered: the run is in the measure stage after round 0."""
+    try:
+        state = _state(run)
+        held = [key for f in (run / "recipe").glob("*.json")
+                for key in json.loads(f.read_text()).get("measurements", {}) if key.split("|")[1]]
+    except (OSError, json.JSONDecodeError):
+        return False
+    return bool(held) and not _round_1_began(state)
+
+
+def _training_round_1(run: Path) -> bool:
+    try:
+        return _round_1_began(_state(run))
+    except (OSError, json.JSONDecodeError):
+        return False
+
+
+@pytest.mark.parametrize("stage", ["measuring", "training"])
+def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(uninterrupted, tmp_path, stage):
+    """Killed (-9) while round 0's skills are measured (statuses half changed), or once round 1 trains."""
     import torch
 
-    spec = _spec(tmp_path)
-    args = [*command(), "train", str(spec), "--retrain", *TINY]
-    env = {**os.environ, "MUJOCO_GL": os.environ.get("MUJOCO_GL", "egl")}
-    (tmp_path / "a").mkdir()
-    (tmp_path / "b").mkdir()
-    whole = subprocess.run(args, cwd=tmp_path / "a", capture_output=True, text=True, env=env, timeout=600)
-    assert whole.returncode == 1, whole.stderr
-    run_a, run_b = (tmp_path / p / "runs" / "blocks" / "seed0" for p in ("a", "b"))
-    proc = subprocess.Popen(args, cwd=tmp_path / "b", stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=env)
-    def round_1_began() -> bool:
-        try:
-            state = _state(run_b)
-        except (OSError, json.JSONDecodeError):
-            return False
-        return any(e["round"] == 1 for s in state.get("skills", {}).values() for e in s["rounds"])
-
+    spec, run_a = uninterrupted
+    args = _recipe_args(spec)
+    run_b = tmp_path / "runs" / "blocks" / "seed0"
+    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_env())
+    moment = {"measuring": _measuring_after_round_0, "training": _training_round_1}[stage]
     try:
-        if poll_until(proc, round_1_began):  # kill it once round 1 has begun training
+        if poll_until(proc, lambda: moment(run_b)):
             os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(timeout=60)
-    assert proc.returncode == -signal.SIGKILL, "the run ended before round 1 began"
-    resumed = subprocess.run(args + ["--resume"], cwd=tmp_path / "b", capture_output=True, text=True, env=env,
+    assert proc.returncode == -signal.SIGKILL, f"the run ended before it was {stage} in round 1"
+    resumed = subprocess.run(args + ["--resume"], cwd=tmp_path, capture_output=True, text=True, env=_env(),
                              timeout=600)
     assert resumed.returncode == 1, resumed.stderr
     sa, sb = _state(run_a), _state(run_b)
-    assert sa["skills"] == sb["skills"] and sa["chains"] == sb["chains"]
+    assert sa["skills"] == sb["skills"] and sa["chains"] == sb["chains"] and sa["trains"] == sb["trains"]
     for op in ("Reach", "LiftUp", "StackOn"):  # the measurements too, cached per skill
         assert json.loads((run_a / "recipe" / f"{op}.json").read_text()) == json.loads((run_b / "recipe" / f"{op}.json").read_text())
     wa, wb = _weights(run_a), _weights(run_b)

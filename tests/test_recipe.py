@@ -1,7 +1,8 @@
 """The staged recipe of `sicdsl train SPEC` on a tiny budget: rounds are entered, hand-offs recorded, a skill at
 its target stops while the others train on, a missed target exits 1 with the skills kept, and a run killed
-(-9) mid-round (while it trains or while it measures) resumes to exactly the result of one never interrupted. (Each trains for real, so these run
-through the console script only; tests/test_train_cli.py covers both entry points.)"""
+(-9) mid-round, while it trains or while it measures, resumes to exactly the result of one never interrupted.
+(Each trains for real, so these run through the console script only; tests/test_train_cli.py covers both entry
+points.)"""
 
 from __future__ import annotations
 

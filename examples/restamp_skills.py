@@ -82,18 +82,24 @@ def main() -> int:
         for path in sorted(set_dir.glob("seed*/*/manifest.json")):
             op = path.parent.name
             m = json.loads(path.read_text())
-            recorded = m.get("legacy_skill_hash") if m.get("skill_format") else m.get("skill_hash")
-            origins = [name for (name, o), h in legacy.items() if o == op and h == recorded]
+            current = m.get("skill_format") == CONTENT_FORMAT and m.get("skill_content")
+            native = current and "legacy_skill_hash" not in m  # trained under this definition (sicdsl train)
+            if native:  # its content names the specs it serves
+                origins = [name for name, c in specs.items() if op in c.domain.operators
+                           and content_hash(skill_content(c, op)) == m["skill_hash"]]
+            else:
+                recorded = m.get("legacy_skill_hash") if m.get("skill_format") else m.get("skill_hash")
+                origins = [name for (name, o), h in legacy.items() if o == op and h == recorded]
             named = Path(m.get("spec") or "").stem  # the spec its training command named
             origin = next((o for o in (set_dir.name, named) if o in origins), origins[0] if origins else set_dir.name)
             # a skill stamped with this definition keeps what it was stamped for (a later spec edit must not
             # re-stamp a stale skill as serving the edited spec); otherwise its content is its origin spec's
-            current = m.get("skill_format") == CONTENT_FORMAT and m.get("skill_content")
             content = m["skill_content"] if current else skill_content(specs[origin], op)
             content_here = skill_content(here, op)
             new = {k: v for k, v in m.items() if k not in ("skill_content", "shipped_for", "trained_for")}
-            new.update(skill_hash=content_hash(content), skill_format=CONTENT_FORMAT, legacy_skill_hash=recorded,
-                       skill_content=content)
+            new.update(skill_hash=content_hash(content), skill_format=CONTENT_FORMAT, skill_content=content)
+            if not native:
+                new["legacy_skill_hash"] = recorded
             if origin != set_dir.name:
                 new["trained_for"] = f"{origin}.sic"  # the spec whose MDP it was trained in (specs/)
             if not origins:

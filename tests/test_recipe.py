@@ -375,3 +375,31 @@ def test_a_skill_with_no_success_from_its_samples_switches_on_the_start_curricul
     assert manifest["config"]["start_curriculum"] == "reverse" and "curriculum" in manifest
     first = json.loads((run / "LiftUp" / "manifest.json").read_text())["history"][0]
     assert first["leg"] == "round 0"
+
+
+def test_a_finished_run_ships_into_a_skill_set_naming_its_spec_from_the_repository(uninterrupted, tmp_path):
+    """examples/ship_skills.py --from copies a finished run's skills into a shipped set: the spec named as the
+    package names it (not relative to the training machine's run folder), no absolute path, loadable; a skill
+    shipped already is replaced only with --replace."""
+    import sys
+
+    from sicdsl.language.checker import check_spec
+    from sicdsl.learning.skillset import default_seed_dir, load_skill_set
+
+    _, run_a = uninterrupted
+    root = tmp_path / "blocks"
+    ship = [sys.executable, str(ROOT / "examples" / "ship_skills.py"), str(root), "--from", str(run_a.parent),
+            "--spec", str(ROOT / "specs" / "blocks.sic"), "--seeds", "0"]
+    r = subprocess.run(ship, capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    for op in ("Reach", "LiftUp", "StackOn"):
+        m = json.loads((root / "seed0" / op / "manifest.json").read_text())
+        assert m["spec"] == "specs/blocks.sic" and "specs/blocks.sic" in m["command"].split(), m["command"]
+        assert absolute_paths(m) == [] and m["measured"]["status"] in ("met", "missed")
+        assert (root / "seed0" / op / "policy.pt").read_bytes() == (run_a / op / "policy.pt").read_bytes()
+    assert json.loads((root / "manifest.json").read_text())["default_seed"] == "seed0"
+    assert set(load_skill_set(default_seed_dir(root), check_spec(ROOT / "specs" / "blocks.sic"))) == {
+        "Reach", "LiftUp", "StackOn"}
+    again = subprocess.run(ship, capture_output=True, text=True, timeout=120)
+    assert again.returncode == 1 and "pass --replace" in again.stderr
+    assert subprocess.run(ship + ["--replace"], capture_output=True, text=True, timeout=120).returncode == 0

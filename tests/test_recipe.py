@@ -360,13 +360,17 @@ def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(un
             assert ha == hb and len(pa) == len(pb) and all((x.state == y.state).all() for x, y in zip(pa, pb))
 
 
-def test_a_skill_with_no_success_from_its_samples_switches_on_the_start_curriculum(tmp_path):
+@pytest.mark.parametrize("jobs", ["1", "2"])
+def test_a_skill_with_no_success_from_its_samples_switches_on_the_start_curriculum(tmp_path, jobs):
+    """The switch resumes the skill's training with another config: said on stdout, and in a worker process
+    (--jobs 2) too the trainer's note of it goes to train.log alone (stderr holds the one error line)."""
     spec = _spec(tmp_path)
     args = list(TINY)
     args.insert(args.index("--recipe") + 1, "curriculum_after=200")
     args[args.index("--config") + 1:args.index("--config") + 1] = ["curriculum_check_every=100", "curriculum_window=1"]
-    r = sicdsl("train", str(spec), "--retrain", "--skills", "LiftUp", *args, cwd=tmp_path)
+    r = sicdsl("train", str(spec), "--retrain", "--skills", "LiftUp", "--jobs", jobs, *args, cwd=tmp_path)
     assert "missed the target" in one_error_line(r)
+    assert "changed config fields" not in r.stderr and "WARNING" not in r.stderr, r.stderr
     run = tmp_path / "runs" / "blocks" / "seed0"
     lift = json.loads((run / "recipe" / "LiftUp.json").read_text())
     assert lift["curriculum"] == {"at": 200, "why": "no success from its samples"}

@@ -21,6 +21,7 @@ versions named.
 
 from __future__ import annotations
 
+import logging
 import multiprocessing
 import os
 import signal
@@ -108,6 +109,12 @@ def _die_with_parent() -> None:
             os._exit(1)
 
 
+def _library_log_to_train_logs() -> None:
+    """As in the CLI's own process: the library's log records go to each run's train.log, not to the worker's
+    stderr (where another library's logging set-up would print them with its prefix to the user's terminal)."""
+    logging.getLogger("sicdsl").propagate = False
+
+
 def _outcome(run: RunSpec, job: Job) -> tuple:
     """("ok", result) or ("error", message, is_bug) of one job."""
     try:
@@ -122,6 +129,7 @@ def _worker(conn, threads: int) -> None:
     """A pool worker: runs the jobs it receives one at a time until it receives None."""
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the workers (SIGTERM) on Ctrl-C
+    _library_log_to_train_logs()
     import torch
 
     torch.set_num_threads(threads)
@@ -346,6 +354,7 @@ class RayScheduler(Scheduler):
 
 
 def _ray_job(run: RunSpec, job: Job, threads: int) -> tuple:
+    _library_log_to_train_logs()
     import torch
 
     torch.set_num_threads(threads)

@@ -102,7 +102,9 @@ def main() -> int:
                 new["legacy_skill_hash"] = recorded
             if origin != set_dir.name:
                 new["trained_for"] = f"{origin}.sic"  # the spec whose MDP it was trained in (specs/)
-            if not origins:
+            if not origins and native:  # its content is recorded: the spec it names, as it stood then
+                new["trained_for"] = f"{named or set_dir.name}.sic as it was when trained (no spec has its content now)"
+            elif not origins:
                 new["trained_for"] = "unknown: its recorded hash matches no spec's; taken as this spec's"
             if content != content_here:
                 new["shipped_for"] = {"spec": f"specs/{set_dir.name}.sic", "skill_hash": content_hash(content_here),

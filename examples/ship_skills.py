@@ -7,14 +7,15 @@
 With `--from`, every operator's skill of each seed of a finished `sicdsl train SPEC` run (RUN/seed<N>/<Op>/:
 its policy, manifest, progress.csv and learning curve) replaces the shipped one of that seed; `--replace` is
 required where a shipped skill is there already (git keeps the old one). The run's manifests name the spec by
-its path relative to the run folder, which means nothing once the skill is in the package: every such word (in
-`spec` and `command`) that names a file with the spec's bytes becomes the spec's path relative to the
-repository, as the other shipped manifests record it. A run that has not finished, or a skill without the
-recipe's measurement, is refused.
+its path relative to the run folder, which means nothing once the skill is in the package: `spec` becomes
+`specs/<name>.sic`, as the other shipped manifests record it, and so does every word of the recorded commands
+that names a file with the spec's bytes. Everything is checked before anything is copied: a run that has not
+finished or still trains, a skill without the recipe's measurement or trained for another spec (its skill
+hash), a set folder not named after the spec, are refused.
 
 Then the set manifest: every seed's skills, their success and t80, the default seed. The default seed is the one
-with the best mean success over its skills (the recipe's measurement from samples where the skill has one, else
-its final evaluation; ties: lowest mean t80); its rank among the seeds is stated, so Table III's spread can be
+with the best mean success over its skills (the recipe's measurement from samples where every skill has one,
+else their final evaluation; ties: lowest mean t80); its rank among the seeds is stated, so Table III's spread can be
 recomputed from all of them.
 """
 
@@ -30,57 +31,96 @@ import sys
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT))
+
+from sicdsl.learning.runlog import RunError, RunLock  # noqa: E402
+
 FILES = ("policy.pt", "manifest.json", "progress.csv", "learning_curve.png")
 
 
-def _spec_words(value: str, run_dir: Path, spec_bytes: bytes, spec_rel: str) -> str:
-    """`value` (a path, or a command line) with every word that names the spec (relative to `run_dir`) replaced."""
+def _spec_words(command: str, run_dir: Path, spec_bytes: bytes, spec_rel: str) -> str:
+    """`command` with every word that names the spec (relative to `run_dir`) replaced by `spec_rel`."""
     def fix(word: str) -> str:
         if not word.endswith(".sic"):
             return word
         path = Path(word) if os.path.isabs(word) else run_dir / word
         return spec_rel if path.is_file() and path.read_bytes() == spec_bytes else word
 
-    if " " in value:
-        return " ".join(shlex.quote(fix(w)) for w in shlex.split(value))
-    return fix(value)
+    return " ".join(shlex.quote(fix(w)) for w in shlex.split(command))
+
+
+def _fail(message: str) -> None:
+    raise SystemExit(f"error: {message}")
+
+
+def _read(path: Path, what: str) -> dict:
+    try:
+        return json.loads(path.read_text())
+    except (OSError, json.JSONDecodeError) as e:
+        _fail(f"cannot read {what} {path} ({e.__class__.__name__}); is it a finished `sicdsl train SPEC` run?")
 
 
 def copy_run(root: Path, run: Path, spec: Path, seeds: list[int], replace: bool) -> None:
-    """Copy seeds of a finished staged run into the shipped set `root` (see the module docstring)."""
-    spec = Path(os.path.abspath(spec))  # the path as given: specs/ is a link into the package
-    spec_rel, spec_bytes = os.path.relpath(spec, ROOT), spec.read_bytes()
-    for seed in seeds:
-        src = run / f"seed{seed}"
-        state = json.loads((src / "recipe.json").read_text())
-        if not state.get("finished"):
-            raise SystemExit(f"{src} has not finished its staged run; finish it with `sicdsl train ... --resume`")
-        for op in state["operators"]:
-            manifest = json.loads((src / op / "manifest.json").read_text())
-            if "measured" not in manifest:
-                raise SystemExit(f"{src / op} has no measurement of the recipe in its manifest")
-            dst = root / f"seed{seed}" / op
-            if dst.exists() and not replace:
-                raise SystemExit(f"{dst} is shipped already; pass --replace to ship the run's skill in its place")
-            for key in ("spec", "command"):
-                if isinstance(manifest.get(key), str):
-                    manifest[key] = _spec_words(manifest[key], src / op, spec_bytes, spec_rel)
+    """Copy seeds of a finished staged run into the shipped set `root` (see the module docstring). Everything is
+    checked before anything is copied; each seed's folder is locked meanwhile, as a training locks it."""
+    from sicdsl.language.checker import check_spec
+    from sicdsl.learning.identity import content_hash, skill_content
+
+    spec = Path(os.path.abspath(spec))
+    if spec.parent != ROOT / "specs" or not spec.is_file():
+        _fail(f"--spec {spec} is not a spec of the package's specs/ folder (the shipped sets are named after them)")
+    if root.name != spec.stem:
+        _fail(f"{root} is not the shipped set of {spec.name}: its folder is sicdsl/skills/{spec.stem}")
+    if len(set(seeds)) != len(seeds):
+        _fail("--seeds names a seed twice")
+    checked = check_spec(spec)
+    spec_rel, spec_bytes = f"specs/{spec.name}", spec.read_bytes()
+    locks, plan = [], []
+    try:
+        for seed in seeds:
+            src = run / f"seed{seed}"
+            if not src.is_dir():
+                _fail(f"{run} has no seed{seed}/ (train it with `sicdsl train {spec_rel} --seeds {seed} --out {run}`)")
+            locks.append(RunLock(src))  # refused while a training still writes it
+            state = _read(src / "recipe.json", "the recipe state")
+            if not state.get("finished"):
+                _fail(f"{src} has not finished its staged run; finish it with `sicdsl train ... --resume`")
+            for op in state["operators"]:
+                manifest = _read(src / op / "manifest.json", "the skill manifest")
+                if "measured" not in manifest or not (src / op / "policy.pt").is_file():
+                    _fail(f"{src / op} holds no policy measured by the recipe")
+                if op not in checked.domain.operators or \
+                        manifest.get("skill_hash") != content_hash(skill_content(checked, op)):
+                    _fail(f"{src / op} was not trained for {spec_rel}'s {op} (its skill hash differs)")
+                dst = root / f"seed{seed}" / op
+                if dst.exists() and not replace:
+                    _fail(f"{dst} is shipped already; pass --replace to ship the run's skill in its place")
+                manifest["spec"] = spec_rel
+                for entry in [manifest, *(manifest.get("history") or [])]:
+                    if isinstance(entry.get("command"), str):
+                        entry["command"] = _spec_words(entry["command"], src / op, spec_bytes, spec_rel)
+                plan.append((src / op, dst, manifest))
+        for src, dst, manifest in plan:
             if dst.exists():
                 shutil.rmtree(dst)
             dst.mkdir(parents=True)
             for name in FILES:
                 if name == "manifest.json":
                     (dst / name).write_text(json.dumps(manifest, indent=1) + "\n")
-                elif (src / op / name).exists():
-                    shutil.copyfile(src / op / name, dst / name)
-            print(f"{dst.relative_to(ROOT) if dst.is_relative_to(ROOT) else dst}: {manifest['steps']} env steps, "
-                  f"{manifest['measured']['status']}")
+                elif (src / name).exists():
+                    shutil.copyfile(src / name, dst / name)
+            print(f"{dst}: {manifest['steps']} env steps, {manifest['measured']['status']}")
+    except RunError as e:
+        _fail(str(e))
+    finally:
+        for lock in locks:
+            lock.release()
 
 
-def success(entry: dict) -> float:
-    measured = (entry.get("measured") or {}).get("samples")
+def success(entry: dict, measured: bool) -> float:
+    """A skill's success: the recipe's measurement from samples (`measured`), else its final evaluation."""
     if measured:
-        return float(measured["rate"])
+        return float(entry["measured"]["samples"]["rate"])
     return float(entry.get("final_success") or 0.0)
 
 
@@ -99,15 +139,18 @@ def write_set_manifest(root: Path) -> None:
     if not seeds:
         raise SystemExit(f"no seed<N>/<Operator>/manifest.json under {root}")
 
+    # the recipe's measurement where every skill of every seed has one: the seeds are ranked on one measure
+    measured = all((v.get("measured") or {}).get("samples") for s in seeds.values() for v in s.values())
+
     def score(name):
         s = seeds[name]
         t80 = statistics.mean(v["t80"] if v["t80"] is not None else 1e12 for v in s.values())
-        return (-statistics.mean(success(v) for v in s.values()), t80)
+        return (-statistics.mean(success(v, measured) for v in s.values()), t80)
 
     ranked = sorted(seeds, key=score)
     out = {"default_seed": ranked[0], "ranking": ranked,
-           "rule": "best mean success over the skills (measured by the recipe from samples where it was, else the "
-                   "final evaluation), then lowest mean t80",
+           "rule": "best mean success over the skills (" + ("measured by the recipe from samples" if measured else
+                                                           "final evaluation") + "), then lowest mean t80",
            "seeds": seeds}
     (root / "manifest.json").write_text(json.dumps(out, indent=1))
     print(f"{root}/manifest.json: default {ranked[0]} (rank 1 of {len(ranked)})")

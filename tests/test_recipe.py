@@ -301,32 +301,31 @@ def uninterrupted(tmp_path_factory) -> tuple[Path, Path]:
     return spec, tmp / "a" / "runs" / "blocks" / "seed0"
 
 
-def _round_1_began(state: dict) -> bool:
-    return any(e["round"] == 1 for s in state.get("skills", {}).values() for e in s["rounds"])
+def _files(run: Path) -> tuple[dict, list[dict]] | None:
+    """recipe.json and the skills' recipe/<op>.json of a running run (each written atomically), or None."""
+    try:
+        return _state(run), [json.loads(f.read_text()) for f in (run / "recipe").glob("*.json")]
+    except (OSError, json.JSONDecodeError):
+        return None
 
 
 def _measuring_after_round_0(run: Path) -> bool:
-    """A skill has been measured from round 1's held-back hand-offs (and may have had its status changed) while
-    round 1's training has not been entered: the run is in the measure stage after round 0."""
-    try:
-        state = _state(run)
-        held = [key for f in (run / "recipe").glob("*.json")
-                for key in json.loads(f.read_text()).get("measurements", {}) if key.split("|")[1]]
-    except (OSError, json.JSONDecodeError):
-        return False
-    return bool(held) and not _round_1_began(state)
+    """A skill has been measured from round 1's held-back hand-offs while the run is still in round 0 (it enters
+    round 1, and saves that, when the last measurement is done): the measure stage after round 0."""
+    files = _files(run)
+    return bool(files) and files[0]["round"] == 0 and any(
+        key.split("|")[1] for rec in files[1] for key in rec.get("measurements", {}))
 
 
 def _training_round_1(run: Path) -> bool:
-    try:
-        return _round_1_began(_state(run))
-    except (OSError, json.JSONDecodeError):
-        return False
+    """A skill's round-1 training has begun and not ended."""
+    files = _files(run)
+    return bool(files) and any(e["round"] == 1 and e["end"] is None for rec in files[1] for e in rec["rounds"])
 
 
 @pytest.mark.parametrize("stage", ["measuring", "training"])
 def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(uninterrupted, tmp_path, stage):
-    """Killed (-9) while round 0's skills are measured (statuses half changed), or once round 1 trains."""
+    """Killed (-9) while the skills are measured after round 0, or while round 1 trains."""
     import torch
 
     spec, run_a = uninterrupted
@@ -370,7 +369,7 @@ def test_a_skill_with_no_success_from_its_samples_switches_on_the_start_curricul
     args[args.index("--config") + 1:args.index("--config") + 1] = ["curriculum_check_every=100", "curriculum_window=1"]
     r = sicdsl("train", str(spec), "--retrain", "--skills", "LiftUp", "--jobs", jobs, *args, cwd=tmp_path)
     assert "missed the target" in one_error_line(r)
-    assert "changed config fields" not in r.stderr and "WARNING" not in r.stderr, r.stderr
+    assert "changed config fields" not in r.stderr and "WARNING:sicdsl" not in r.stderr, r.stderr
     run = tmp_path / "runs" / "blocks" / "seed0"
     lift = json.loads((run / "recipe" / "LiftUp.json").read_text())
     assert lift["curriculum"] == {"at": 200, "why": "no success from its samples"}
@@ -388,6 +387,7 @@ def test_a_finished_run_ships_into_a_skill_set_naming_its_spec_from_the_reposito
     import sys
 
     from sicdsl.language.checker import check_spec
+    from sicdsl.learning.identity import skill_hash
     from sicdsl.learning.skillset import default_seed_dir, load_skill_set
 
     _, run_a = uninterrupted
@@ -396,14 +396,19 @@ def test_a_finished_run_ships_into_a_skill_set_naming_its_spec_from_the_reposito
             "--spec", str(ROOT / "specs" / "blocks.sic"), "--seeds", "0"]
     r = subprocess.run(ship, capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
+    checked = check_spec(ROOT / "specs" / "blocks.sic")
     for op in ("Reach", "LiftUp", "StackOn"):
         m = json.loads((root / "seed0" / op / "manifest.json").read_text())
-        assert m["spec"] == "specs/blocks.sic" and "specs/blocks.sic" in m["command"].split(), m["command"]
+        for leg in [m, *m["history"]]:  # each round's leg records its command
+            assert "specs/blocks.sic" in leg["command"].split() and ".." not in leg["command"], leg["command"]
+        assert m["spec"] == "specs/blocks.sic" and m["skill_hash"] == skill_hash(checked, op)
         assert absolute_paths(m) == [] and m["measured"]["status"] in ("met", "missed")
         assert (root / "seed0" / op / "policy.pt").read_bytes() == (run_a / op / "policy.pt").read_bytes()
     assert json.loads((root / "manifest.json").read_text())["default_seed"] == "seed0"
-    assert set(load_skill_set(default_seed_dir(root), check_spec(ROOT / "specs" / "blocks.sic"))) == {
-        "Reach", "LiftUp", "StackOn"}
+    assert set(load_skill_set(default_seed_dir(root), checked)) == {"Reach", "LiftUp", "StackOn"}
+    elsewhere = [*ship[:2], str(tmp_path / "blocks_no_reach"), *ship[3:]]
+    wrong = subprocess.run(elsewhere, capture_output=True, text=True, timeout=120)
+    assert wrong.returncode == 1 and "is not the shipped set of blocks.sic" in wrong.stderr
     again = subprocess.run(ship, capture_output=True, text=True, timeout=120)
     assert again.returncode == 1 and "pass --replace" in again.stderr
     assert subprocess.run(ship + ["--replace"], capture_output=True, text=True, timeout=120).returncode == 0

@@ -508,6 +508,7 @@ class SeedRun:
                     p.unlink()
         fresh = not (self.out / STATE_NAME).exists()
         self.state = self._load_state()
+        self.state.pop("finished", None)  # a resumed run is finished again when it ends (--rounds 8 goes on)
         self.skills = {op: self.work.skill(op) for op in run.operators}
         if fresh:
             self.state["trains"] = {"0": [op for op in run.operators if self.skills[op]["status"] == "pending"]}

@@ -104,10 +104,13 @@ class GoalEncoding:
             return GoalSlice(text, c, "rel_shell", start, 3, tol, lo=r.lo + tol, hi=r.lo + tol + span, rows=(row(a), row(b)))
         if isinstance(c, (groundings.Height, groundings.Scalar)):
             rows = (row(c.p),) if isinstance(c, groundings.Height) else ()
-            # a body's point cannot go below where it rests on the table: never ask for that (the floor only
-            # ever raises lo up to hi, so an interval is empty with it exactly when it is without)
+            # a body's point cannot go below where it rests on the table: never ask for that (and an interval
+            # wholly under it is empty: no desired height there is reachable)
             body = isinstance(c, groundings.Height) and c.p.var in self.idx.entity
             lo, hi = groundings.desired_range(c, tol, span_o, float(self.idx.half[self.idx.entity[c.p.var]]) if body else None)
+            if lo > hi and groundings.desired_range(c, tol, span_o)[0] <= hi:
+                raise EncodingError(f"effect `{text}`: its goal set, {r} less its tolerance {tol:g}, lies under "
+                                    f"{lo:g}, where the body rests on the table; lower its tol")
             if lo > hi:
                 raise EncodingError(f"effect `{text}`: the interval {r} is narrower than twice its tolerance {tol:g}")
             if ask_o is not None and not lo - 1e-9 <= ask_o <= hi + 1e-9:

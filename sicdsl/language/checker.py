@@ -399,6 +399,37 @@ class Checker:
             self.err(f"`ask` {v:g} m is outside the goal set `{p.name}`'s skills are trained on, [{lo:g} m, {hi:g} m] "
                      "(the condition shrunk by its tol, with its span above a threshold)", e.span)
 
+    def _encoding_value(self, p: ir.Predicate, name: str) -> float | None:
+        return next((groundings.const_value(q.value) for q in p.encoding if q.name == name and not isinstance(q.value, str)),
+                    None)
+
+    def _rest_half(self, p: ir.Predicate, c: groundings.Height) -> float | None:
+        """The half size of the body whose point a height condition reads (where it rests on the table), if given."""
+        t = self.d.types.get(next((q.type for q in p.params if q.name == c.p.var), ""))
+        return next((groundings.const_value(q.value) for q in (t.props if t else []) if q.name == "half_size"), None)
+
+    def check_goal_set(self, lit: ir.Literal) -> None:
+        """An effect's height condition leaves its skill goals a body can reach: the condition shrunk by its tol,
+        no lower than where the body's point rests on the table (as the encoding draws them)."""
+        p = self.d.predicates[lit.atom.pred]
+        if p.grounding is None:
+            return
+        tol, span = self._encoding_value(p, "tol"), self._encoding_value(p, "span")
+        for c in groundings.constraints(p.grounding) or []:
+            half = self._rest_half(p, c) if isinstance(c, groundings.Height) else None
+            if half is None:
+                continue
+            lo, hi = groundings.desired_range(c, tol, span, half)
+            free_lo, free_hi = groundings.desired_range(c, tol, span)
+            if lo <= hi + 1e-12 or free_lo > free_hi or c.range.hi == groundings.INF:
+                continue
+            floor = {"pos": half, "top": 2 * half}.get(c.p.attr, 0.0)
+            used = tol or groundings.DEFAULT_TOL["height"]
+            self.err(f"effect `{lit}`: `{p.name}`'s goal set is out of reach: its skill would be asked for heights of "
+                     f"{c.p} up to {100 * free_hi:.3g} cm ({100 * c.range.hi:.3g} cm less its tol, {100 * used:.3g} cm), "
+                     f"under the {100 * floor:.3g} cm where it rests on the table",
+                     lit.span, f"give `{p.name}` `with {{ tol = {100 * (c.range.hi - floor):.3g} cm }}` or less")
+
     def body_attrs(self, typ: str) -> dict[str, str]:
         """The attributes of an object of `typ`: the common ones, and its shape's properties (`o.half_size` of a
         box, `o.radius` of a cylinder or sphere, `o.half_height` of a cylinder)."""
@@ -475,6 +506,8 @@ class Checker:
                 if self.d.predicates[lit.atom.pred].symbolic:
                     self.err(f"operator `{op.name}` changes symbolic predicate `{lit.atom.pred}`; symbolic predicates are static "
                              "(given by tasks) because re-planning from a labelled state could never rebuild them", lit.span)
+                elif lit.positive and any(lit is e for e in op.eff):
+                    self.check_goal_set(lit)
             for t in op.train_on:
                 if t not in self.d.tasks:
                     self.err(f"`{op.name}` trains on unknown task `{t}`{did_you_mean(t, self.d.tasks)}", op.clause_spans.get("train_on", op.span))

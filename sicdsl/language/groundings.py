@@ -154,7 +154,9 @@ def desired_range(c: Height | Scalar, tol: float | None = None, span: float | No
     """The interval a height or scalar condition's desired goals are drawn from: the condition shrunk by its
     tolerance (a one-sided threshold extends `span` beyond it). Empty (lo > hi) when the interval is narrower
     than twice the tolerance. With `half`, the half size of the body whose `pos` or `top` a height reads, the
-    interval starts no lower than where that point is with the body resting on the table."""
+    interval starts no lower than where that point is with the body resting on the table: empty too when the
+    condition shrunk by its tolerance lies wholly under that (no desired height the body can reach within the
+    tolerance then implies the condition)."""
     tol = tol or DEFAULT_TOL["height" if isinstance(c, Height) else "scalar"]
     span = span or DEFAULT_SPAN
     r = c.range
@@ -166,8 +168,7 @@ def desired_range(c: Height | Scalar, tol: float | None = None, span: float | No
         lo, hi = r.lo + tol, r.hi - tol
     if half is not None and isinstance(c, Height):
         floor = {"pos": half, "top": 2 * half}.get(c.p.attr, 0.0)
-        if lo < floor <= hi:
-            lo = floor
+        lo = max(lo, floor)
     return lo, hi
 
 # Natural lower bounds of terms: a distance is never negative.

@@ -387,14 +387,10 @@ class Checker:
             self.err(f"`ask` needs a grounding with exactly one height or scalar condition; `{p.name}`'s has "
                      f"{len(ones)}", e.span)
             return
-        num = lambda name: next((groundings.const_value(q.value) for q in p.encoding  # noqa: E731
-                                 if q.name == name and not isinstance(q.value, str)), None)
         c = ones[0]
-        half = None  # as the encoding does: never ask a body's point below where it rests on the table
-        if isinstance(c, groundings.Height):
-            t = self.d.types.get(next((q.type for q in p.params if q.name == c.p.var), ""))
-            half = next((groundings.const_value(q.value) for q in (t.props if t else []) if q.name == "half_size"), None)
-        lo, hi = groundings.desired_range(c, num("tol"), num("span"), half)
+        # as the encoding does: never ask a body's point below where it rests on the table
+        half = self._rest_half(p, c) if isinstance(c, groundings.Height) else None
+        lo, hi = groundings.desired_range(c, self._encoding_value(p, "tol"), self._encoding_value(p, "span"), half)
         if not lo - 1e-9 <= v <= hi + 1e-9:
             self.err(f"`ask` {v:g} m is outside the goal set `{p.name}`'s skills are trained on, [{lo:g} m, {hi:g} m] "
                      "(the condition shrunk by its tol, with its span above a threshold)", e.span)
@@ -423,7 +419,7 @@ class Checker:
             free_lo, free_hi = groundings.desired_range(c, tol, span)
             if lo <= hi + 1e-12 or free_lo > free_hi or c.range.hi == groundings.INF:
                 continue
-            floor = {"pos": half, "top": 2 * half}.get(c.p.attr, 0.0)
+            floor = groundings.rest_height(c, half)
             used = tol or groundings.DEFAULT_TOL["height"]
             self.err(f"effect `{lit}`: `{p.name}`'s goal set is out of reach: its skill would be asked for heights of "
                      f"{c.p} up to {100 * free_hi:.3g} cm ({100 * c.range.hi:.3g} cm less its tol, {100 * used:.3g} cm), "

@@ -167,9 +167,13 @@ def desired_range(c: Height | Scalar, tol: float | None = None, span: float | No
     else:
         lo, hi = r.lo + tol, r.hi - tol
     if half is not None and isinstance(c, Height):
-        floor = {"pos": half, "top": 2 * half}.get(c.p.attr, 0.0)
-        lo = max(lo, floor)
+        lo = max(lo, rest_height(c, half))
     return lo, hi
+
+
+def rest_height(c: Height, half: float) -> float:
+    """Where the point a height condition reads (a body's `pos` or `top`) is with the body resting on the table."""
+    return {"pos": half, "top": 2 * half}.get(c.p.attr, 0.0)
 
 # Natural lower bounds of terms: a distance is never negative.
 FLOOR = {"distance": 0.0}

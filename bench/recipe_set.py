@@ -76,7 +76,7 @@ def summarize(run: Path) -> dict:
             "seconds_by_kind": {k: round(v, 1) for k, v in sorted(by_kind.items())},
             "env_steps": sum(s.get("steps", 0) for s in skills.values()),
             "chains": state.get("chains"), "chain_episodes": state.get("chain_episodes"),
-            "chain_failures": state.get("chain_failures"),
+            "chain_failures": state.get("chain_failures"), "chain_rates": state.get("chain_rates"),
             "skills": skills, "jobs": per_job, "recipe_config": state.get("config"),
         }
     return {"run": run.name, "seeds": seeds}

@@ -83,15 +83,41 @@ def test_a_failed_episode_is_blamed_on_the_skills_that_missed_or_else_on_the_las
     assert failed_by(episode(False)) == []  # no plan: no skill ran
 
 
-def test_chain_statistics_add_up_over_the_training_and_held_back_episodes():
-    from sicdsl.chaining.recipe import _add_chains
+def test_an_episode_not_solved_at_the_first_try_is_blamed_on_every_skill_that_missed_also_when_recovered():
+    from sicdsl.chaining.executor import EpisodeResult, SkillOutcome
+    from sicdsl.chaining.handoff import first_try_failed_by, solved_first_try
 
-    empty = {"episodes": {}, "wins": {}, "failed_by": {}}
-    train = {"episodes": {"T": 100}, "wins": {"T": 90}, "success": {"T": 0.9}, "failed_by": {"T": {"B": 6, "A": 4}}}
-    old_pool = {"episodes": {"T": 50}, "success": {"T": 0.96}}  # recorded before wins and blame were kept
-    total = _add_chains(_add_chains(empty, train), old_pool)
-    assert total == {"episodes": {"T": 150}, "wins": {"T": 138}, "failed_by": {"T": {"A": 4, "B": 6}}}
-    assert empty == {"episodes": {}, "wins": {}, "failed_by": {}}  # not changed in place
+    def episode(success: bool, *outcomes: tuple[str, bool], replans: int = 0) -> EpisodeResult:
+        return EpisodeResult("T", 0, success, [], [SkillOutcome([op, "g", "a"], ok, 10) for op, ok in outcomes],
+                             [{"why": "re-planned"}] * replans, None if success else "why", 10, 0)
+
+    recovered = episode(True, ("LiftUp", True), ("StackOn", False), ("LiftUp", True), ("StackOn", True), replans=1)
+    assert not solved_first_try(recovered) and first_try_failed_by(recovered) == ["StackOn"]
+    clean = episode(True, ("LiftUp", True), ("StackOn", True))
+    assert solved_first_try(clean) and first_try_failed_by(clean) == []
+    undone = episode(True, ("LiftUp", True), ("StackOn", True), ("LiftUp", True), replans=1)  # a goal undone
+    assert not solved_first_try(undone) and first_try_failed_by(undone) == ["LiftUp"]
+    assert first_try_failed_by(episode(False, ("Reach", False), ("StackOn", False))) == ["Reach", "StackOn"]
+    assert first_try_failed_by(episode(False)) == [] and not solved_first_try(episode(False))
+
+
+def test_chain_statistics_add_up_over_the_training_and_held_back_episodes():
+    from sicdsl.chaining.recipe import _add_chains, _no_chains
+
+    empty = _no_chains()
+    train = {"episodes": {"T": 100}, "wins": {"T": 90}, "success": {"T": 0.9}, "failed_by": {"T": {"B": 6, "A": 4}},
+             "first_try_wins": {"T": 80}, "first_try_failed_by": {"T": {"B": 15, "A": 5}}}
+    held = {"episodes": {"T": 50}, "wins": {"T": 49}, "failed_by": {"T": {"B": 1}},
+            "first_try_wins": {"T": 45}, "first_try_failed_by": {"T": {"B": 5}}}
+    total = _add_chains(_add_chains(empty, train), held)
+    assert total == {"episodes": {"T": 150}, "wins": {"T": 139}, "failed_by": {"T": {"A": 4, "B": 7}},
+                     "first_try_wins": {"T": 125}, "first_try_failed_by": {"T": {"A": 5, "B": 20}}}
+    assert empty == _no_chains()  # not changed in place
+    # a pool recorded before wins and blame were kept: the wins from its rate, and no first tries for the task
+    old_pool = {"episodes": {"T": 50}, "success": {"T": 0.96}}
+    for total in (_add_chains(_add_chains(empty, train), old_pool), _add_chains(_add_chains(empty, old_pool), train)):
+        assert total["episodes"] == {"T": 150} and total["wins"] == {"T": 138}
+        assert total["first_try_wins"] == {} and total["first_try_failed_by"] == {}
 
 
 def _decide(tmp_path, monkeypatch, chains: dict, failed_by: dict, samples: float, handoffs: float):
@@ -146,6 +172,42 @@ def test_chains_at_their_target_judge_the_hand_offs_but_not_the_samples(tmp_path
 
 
 # ---- the command ----------------------------------------------------------------------------------------------
+def test_a_resumed_run_records_again_the_last_pools_that_lack_the_first_tries_and_gets_the_same_states(tmp_path):
+    """A run recorded before the chains' first tries were counted, resumed under the first-try measure, records
+    its last round's hand-offs again: the same skills record the same states, now with the first tries."""
+    import numpy as np
+
+    from compilers.dmc.handoff import load_pool, save_pool
+
+    spec = _spec(tmp_path)
+    args = ("train", str(spec), "--retrain", "--chain-target", "0", *TINY)
+    one_error_line(sicdsl(*args, cwd=tmp_path))  # the tiny skills miss their targets: exit 1, run finished
+    run = tmp_path / "runs" / "blocks" / "seed0"
+    last = max(_state(run)["chains"], key=int)
+    before = {}
+    for name in (f"round{last}.npz", f"round{last}_heldback.npz"):
+        header, states = load_pool(run / "pools" / name)
+        info = header["info"]
+        for stats in (info, info.get("chains") or {}):  # as a pool of an older release reads
+            stats.pop("first_try_wins", None)
+            stats.pop("first_try_failed_by", None)
+        save_pool(run / "pools" / name, states, header["spec_hash"], info)
+        before[name] = states
+    state = _state(run)
+    state["chain_rates"].pop(last)
+    (run / "recipe.json").write_text(json.dumps(state))
+    r = sicdsl(*args, "--resume", cwd=tmp_path)
+    one_error_line(r)
+    assert f"round {last}'s hand-offs were recorded without counting the chains' first tries" in r.stdout
+    for name, states in before.items():
+        header, again = load_pool(run / "pools" / name)
+        info = header["info"] if "heldback" not in name else header["info"]["chains"]
+        assert set(info["first_try_wins"]) == {"InTowerOfTwo"}
+        assert [h.action for h in again] == [h.action for h in states]
+        assert all(np.array_equal(a.state, b.state) for a, b in zip(again, states))
+    assert set(_state(run)["chain_rates"][last]["first_try"]) == {"InTowerOfTwo"}
+
+
 def test_a_resumed_round_trains_the_skills_it_was_entered_with_whatever_the_statuses_say_now(tmp_path):
     """A run killed while the measurements after round 1 change statuses (LiftUp, met when round 1 was entered,
     dropped to pending) resumes round 1 with its own trainees: LiftUp trains in round 2, on round 2's hand-offs,
@@ -196,8 +258,12 @@ def test_a_skill_at_its_target_stops_while_the_others_enter_the_next_round(tmp_p
     last = max(state["chains"], key=int)
     chains, episodes = state["chains"][last], state["chain_episodes"][last]
     assert episodes["InTowerOfTwo"] >= 4  # the training episodes and the held-back ones
+    rates = state["chain_rates"][last]
+    solved, first = rates["solved"]["InTowerOfTwo"], rates["first_try"]["InTowerOfTwo"]
+    assert first <= solved and chains["InTowerOfTwo"] == first  # the chains' measure: the first try by default
     assert (f"seed 0: the training tasks chained with the final skills, closed loop: "
-            f"InTowerOfTwo {100 * chains['InTowerOfTwo']:.0f}% solved of {episodes['InTowerOfTwo']}") in r.stdout
+            f"InTowerOfTwo {100 * solved:.0f}% solved, {100 * first:.0f}% at the first try "
+            f"of {episodes['InTowerOfTwo']}") in r.stdout
     for op in ("Reach", "LiftUp", "StackOn"):
         manifest = json.loads((run / op / "manifest.json").read_text())
         assert manifest["measured"]["status"] == state["skills"][op]["status"]

@@ -7,7 +7,9 @@ so a pool never holds the scenes Table III is measured on.
 
 The same episodes say how well the skills chain: each task's successes, and for every failed episode the
 operators that failed it (`failed_by`), which the staged recipe uses to decide which skill trains on when the
-chains fall short of their target although every skill meets its own.
+chains fall short of their target although every skill meets its own. They are closed-loop episodes, and they
+also count the ones solved at the first try, with every skill achieving its effects and no re-plan: the
+episodes an open-loop chain of the same skills solves too (`first_try_failed_by` blames the others).
 """
 
 from __future__ import annotations
@@ -34,17 +36,34 @@ def failed_by(result: EpisodeResult) -> list[str]:
     return missed or [result.outcomes[-1].action[0]]
 
 
+def solved_first_try(result: EpisodeResult) -> bool:
+    """Whether the episode was solved with no re-plan, every skill achieving its effects when first asked: the
+    closed-loop episode then is the open-loop one, so it counts what a chain solves without re-planning."""
+    return result.success and not result.replans and all(o.success for o in result.outcomes)
+
+
+def first_try_failed_by(result: EpisodeResult) -> list[str]:
+    """The operators an episode not solved at the first try is blamed on: those whose skill missed its effects
+    in it (a miss the executor re-planned around too); where none did, `failed_by`'s last skill run."""
+    if solved_first_try(result) or not result.outcomes:
+        return []
+    missed = sorted({o.action[0] for o in result.outcomes if not o.success})
+    return missed or [result.outcomes[-1].action[0]]
+
+
 def collect_handoffs(checked: CheckedSpec, skills: dict, tasks: list[str], episodes: int, mode: Literal["open", "closed"] = "closed",
                      first_seed: int = DEFAULT_FIRST_SEED, operators: list[str] | None = None,
                      log: Callable[[str], None] | None = None, on_episode: Callable[[], None] | None = None,
                      **executor_kw) -> tuple[list[HandoffState], dict]:
     """(states, stats): the hand-off states of `episodes` chained episodes of each task; `on_episode` is called
     after each episode (a progress bar's update). stats per task: `episodes`, `wins`, `success` and
-    `failed_by` (failed episodes per operator blamed, `failed_by()`)."""
+    `failed_by` (failed episodes per operator blamed, `failed_by()`), `first_try_wins` and `first_try_failed_by`
+    (episodes solved with no skill failing and no re-plan, and the others' blame: `first_try_failed_by()`)."""
     d = checked.domain
     wanted = set(operators or d.operators)
     states: list[HandoffState] = []
-    stats = {"episodes": {}, "wins": {}, "success": {}, "failed_by": {}, "recorded": Counter(),
+    stats = {"episodes": {}, "wins": {}, "success": {}, "failed_by": {}, "first_try_wins": {},
+             "first_try_failed_by": {}, "recorded": Counter(),
              "skipped_preconditions": Counter(), "skipped_effects_hold": Counter()}
     for task in tasks:
         ex: Executor | None = None
@@ -67,23 +86,27 @@ def collect_handoffs(checked: CheckedSpec, skills: dict, tasks: list[str], episo
             stats["recorded"][op.name] += 1
 
         ex = Executor(checked, task, skills, mode=mode, start_hook=hook, **executor_kw)
-        wins, blamed = 0, Counter()
+        wins, blamed, first_wins, first_blamed = 0, Counter(), 0, Counter()
         for k in range(episodes):
             where["episode"] = first_seed + k
             result = ex.run(first_seed + k)
             wins += result.success
             blamed.update(failed_by(result))
+            first_wins += solved_first_try(result)
+            first_blamed.update(first_try_failed_by(result))
             if on_episode is not None:
                 on_episode()
         stats["episodes"][task] = episodes
         stats["wins"][task] = wins
         stats["failed_by"][task] = dict(sorted(blamed.items()))
         stats["success"][task] = wins / max(1, episodes)
+        stats["first_try_wins"][task] = first_wins
+        stats["first_try_failed_by"][task] = dict(sorted(first_blamed.items()))
         if log:
             log(f"{task}: {episodes} {mode}-loop episodes, {wins / max(1, episodes) * 100:.0f}% solved, "
-                f"{len(states)} hand-off states so far")
+                f"{first_wins / max(1, episodes) * 100:.0f}% at the first try, {len(states)} hand-off states so far")
     stats = {k: dict(v) if isinstance(v, Counter) else v for k, v in stats.items()}
     return states, stats
 
 
-__all__ = ["collect_handoffs", "failed_by", "DEFAULT_FIRST_SEED"]
+__all__ = ["collect_handoffs", "failed_by", "solved_first_try", "first_try_failed_by", "DEFAULT_FIRST_SEED"]

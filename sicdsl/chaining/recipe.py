@@ -11,7 +11,8 @@ A skill that is done is measured again after every later round (its hand-offs ch
 it do) and trains on if it dropped under the target.
 
 Skills at their own target can still chain worse than it: their failures compound along a plan. The episodes
-that record the hand-offs also measure the chains, so the set has a target of its own (`chain_target`): when a
+that record the hand-offs also measure the chains, so the set has a target of its own (`chain_target`, counted
+by default at the first try: an episode solved with no skill failing and no re-plan): when a
 training task's chains fall short of it, the skills blamed for a large share of its failed episodes have their
 targets raised (their measured failure rate halved, up to `max_target`) and train on in the next round. Once
 every training task's chains meet it, they judge the hand-offs: a skill is then done when it meets its target
@@ -324,7 +325,16 @@ class SkillWork:
         returns how the skills chained in them (`chain_stats`)."""
         train_path, held_path = pool_paths(self.out, k)
         if train_path.exists() and held_path.exists():
-            return self.chain_stats(k)
+            if self._measured(k):
+                return self.chain_stats(k)
+            # pools recorded before the first try was counted: the same skills record the same states again
+            self.log(f"[seed {self.run.seed}] round {k}'s hand-offs were recorded without counting the chains' "
+                     "first tries; recording them again")
+            for path in (train_path, held_path):
+                path.unlink()
+                for cache in (self._pool_headers, self._pool_ids):
+                    cache.pop(path, None)
+                self._pool_cache = {key: v for key, v in self._pool_cache.items() if key[0] != path}
         cfg, tasks = self.cfg, self._tasks()
         if not tasks:
             raise RecipeError("the spec marks no task `training`: the skills cannot be chained to record hand-offs")
@@ -339,7 +349,7 @@ class SkillWork:
         held: list[HandoffState] = []
         done = 0
         need = episodes_needed(max(0.5, min(cfg.target, 0.99)), cfg.half_width)
-        chains: dict = {"episodes": {}, "wins": {}, "failed_by": {}}
+        chains: dict = _no_chains()
         while True:
             batch = cfg.heldback_episodes if done == 0 else min(HELDBACK_BATCH, cfg.max_heldback_episodes - done)
             states, stats = collect_handoffs(self.checked, skills, tasks, batch, "closed",
@@ -357,15 +367,29 @@ class SkillWork:
             f"{op} {len(self._states(train_path, op))} to train, {counts[op]} held back" for op in self.run.operators))
         return self.chain_stats(k)
 
+    def _measured(self, k: int) -> bool:
+        """Whether round k's pools count what `chain_measure` needs (pools of older runs lack the first tries)."""
+        if self.cfg.chain_measure != "first_try":
+            return True
+        train_path, held_path = pool_paths(self.out, k)
+        held = self._pool_info(held_path).get("chains") or {}
+        return "first_try_wins" in self._pool_info(train_path) and "first_try_wins" in held
+
     def chain_stats(self, k: int) -> dict:
         """How the skills chained in the episodes that recorded round k's hand-offs, training and held-back
-        together: {"success": {task: rate}, "episodes": {task: n}, "failed_by": {task: {operator: episodes}}}."""
+        together, as `chain_measure` counts them: {"success": {task: rate}, "episodes": {task: n},
+        "failed_by": {task: {operator: episodes}}}, and both measures' rates ("solved", "first_try"; the first
+        try's rates are missing from pools recorded before they were counted)."""
         train_path, held_path = pool_paths(self.out, k)
         train = self._pool_info(train_path)
         held = self._pool_info(held_path).get("chains") or {}
-        total = _add_chains(_add_chains({"episodes": {}, "wins": {}, "failed_by": {}}, train), held)
-        return {"success": {t: round(total["wins"][t] / n, 4) for t, n in sorted(total["episodes"].items()) if n},
-                "episodes": dict(sorted(total["episodes"].items())), "failed_by": total["failed_by"]}
+        total = _add_chains(_add_chains(_no_chains(), train), held)
+        episodes = dict(sorted(total["episodes"].items()))
+        rates = {m: {t: round(total[w][t] / n, 4) for t, n in episodes.items() if n and t in total[w]}
+                 for m, w in (("solved", "wins"), ("first_try", "first_try_wins"))}
+        first = self.cfg.chain_measure == "first_try" and len(rates["first_try"]) == len(rates["solved"])
+        return {"success": rates["first_try" if first else "solved"], "episodes": episodes,
+                "failed_by": total["first_try_failed_by" if first else "failed_by"], **rates}
 
     def chains_met(self, k: int) -> bool:
         """Whether every training task's chains in round k's recording meet `chain_target` (never when it is 0,
@@ -390,7 +414,8 @@ class SkillWork:
             if rate >= cfg.chain_target - 1e-12 or not blamed.get(op):
                 continue
             if blamed[op] >= max(1.0, 0.5 * max(blamed.values())):
-                why = (f"{task} chained {100 * rate:.0f}% (target {100 * cfg.chain_target:.0f}%), {op} failing "
+                how = "at the first try " if cfg.chain_measure == "first_try" else ""
+                why = (f"{task} chained {100 * rate:.0f}% {how}(target {100 * cfg.chain_target:.0f}%), {op} failing "
                        f"{blamed[op]} of its {sum(blamed.values())} blamed failures in "
                        f"{chains['episodes'][task]} episodes")
                 break
@@ -456,20 +481,34 @@ class SkillWork:
         return rec
 
 
+def _no_chains() -> dict:
+    return {"episodes": {}, "wins": {}, "failed_by": {}, "first_try_wins": {}, "first_try_failed_by": {}}
+
+
 def _add_chains(total: dict, stats: dict) -> dict:
-    """`total` with the chain statistics of `stats` (collect_handoffs' or a pool's) added, task by task."""
-    out = {"episodes": dict(total["episodes"]), "wins": dict(total["wins"]),
-           "failed_by": {t: dict(v) for t, v in total["failed_by"].items()}}
+    """`total` with the chain statistics of `stats` (collect_handoffs' or a pool's) added, task by task. A task
+    whose first tries one of them lacks (a pool recorded before they were counted) has none in the sum."""
+    out = {k: {t: dict(v) if isinstance(v, dict) else v for t, v in total.get(k, {}).items()} for k in _no_chains()}
     for task, n in (stats.get("episodes") or {}).items():
         wins = (stats.get("wins") or {}).get(task)
         if wins is None:  # a pool recorded before wins were kept
             wins = round((stats.get("success") or {}).get(task, 0.0) * n)
+        first = (stats.get("first_try_wins") or {}).get(task)
+        if first is None or (out["episodes"].get(task) and task not in out["first_try_wins"]):
+            out["first_try_wins"].pop(task, None)
+            out["first_try_failed_by"].pop(task, None)
+        else:
+            out["first_try_wins"][task] = out["first_try_wins"].get(task, 0) + first
+            blamed = out["first_try_failed_by"].setdefault(task, {})
+            for op, m in ((stats.get("first_try_failed_by") or {}).get(task) or {}).items():
+                blamed[op] = blamed.get(op, 0) + m
         out["episodes"][task] = out["episodes"].get(task, 0) + n
         out["wins"][task] = out["wins"].get(task, 0) + wins
         blamed = out["failed_by"].setdefault(task, {})
         for op, m in ((stats.get("failed_by") or {}).get(task) or {}).items():
             blamed[op] = blamed.get(op, 0) + m
-    out["failed_by"] = {t: dict(sorted(v.items())) for t, v in sorted(out["failed_by"].items())}
+    for k in ("failed_by", "first_try_failed_by"):
+        out[k] = {t: dict(sorted(v.items())) for t, v in sorted(out[k].items())}
     return out
 
 
@@ -580,6 +619,8 @@ class SeedRun:
             self.state["chains"][str(job.round)] = result["success"]
             self.state.setdefault("chain_episodes", {})[str(job.round)] = result["episodes"]
             self.state.setdefault("chain_failures", {})[str(job.round)] = result["failed_by"]
+            self.state.setdefault("chain_rates", {})[str(job.round)] = {m: result.get(m) or {}
+                                                                        for m in ("solved", "first_try")}
         else:
             self.skills[job.operator] = result
         self._save()
@@ -638,6 +679,11 @@ class SeedRun:
         """The training tasks' closed-loop success when the hand-offs were last recorded: with the final skills
         once the run is done (what the skills' own measurements do not show: their failures compound)."""
         return self._last_recorded("chains")
+
+    def chain_rates(self) -> dict[str, dict[str, float]]:
+        """Both measures of the chains when the hand-offs were last recorded: {"solved": {task: rate},
+        "first_try": {task: rate}} (empty for a run recorded before they were kept)."""
+        return self._last_recorded("chain_rates")
 
     def chain_episodes(self) -> dict[str, int]:
         """Episodes per task behind `chains()`."""

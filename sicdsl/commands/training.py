@@ -22,7 +22,7 @@ from sicdsl.errors import UserError
 
 def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = None, seed: int | None = None,
           seeds: list[int] | None = None, out: Path | None = None, target: str | None = None,
-          chain_target: str | None = None, budget: int | None = None, rounds: int | None = None, resume: bool = False, overwrite: bool = False,
+          chain_target: str | None = None, chain_measure: Literal["first_try", "solved"] | None = None, budget: int | None = None, rounds: int | None = None, resume: bool = False, overwrite: bool = False,
           retrain: bool = False, config: list[str] | None = None, recipe: list[str] | None = None,
           progress: bool = True, handoff: Path | None = None, handoff_fraction: float | None = None,
           jobs: int = 1, threads_per_job: int | None = None, retries: int = 0,
@@ -47,9 +47,12 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         target: Success each skill must reach from samples and from hand-offs (default 95%; `90%` or `0.9`).
         chain_target: Success the skills' chains must reach on every training task (default 99%; 0 judges the
             skills alone): when they fall short, the skills that fail them most train on to a raised target.
+        chain_measure: What counts for --chain-target: `first_try` (default), an episode solved with every skill
+            achieving its effects when first asked and no re-plan, as an open-loop chain solves it; `solved`,
+            solved at all, re-planning included.
         budget: Most env steps per skill in all rounds (default 800000); a skill that misses the target within it
             is kept with its measured success and the command exits 1.
-        rounds: Most rounds of the recipe (default 6).
+        rounds: Most rounds of the recipe (default 10).
         resume: Continue an interrupted run (after kill -9 too): the recipe where it stopped, or each skill from
             its last checkpoint.
         overwrite: Replace a trained run in OUT instead of refusing to touch it.
@@ -91,7 +94,7 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
     if method != "sic":
         return _train_baselines(spec, method, task, steps, seeds or [seed or 0], out, resume, overwrite,
                                 config or [], progress,
-                                [f for f, v in (("--target", target), ("--chain-target", chain_target),
+                                [f for f, v in (("--target", target), ("--chain-target", chain_target), ("--chain-measure", chain_measure),
                                                 ("--budget", budget), ("--rounds", rounds), ("--recipe", recipe), ("--handoff", handoff), ("--skills", skills),
                                                 ("--jobs", jobs > 1), ("--backend", backend != "local")) if v])
     if task is not None:
@@ -104,7 +107,7 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
     if ray_address and backend != "ray":
         raise UserError("--ray-address is for --backend ray")
     if manual:
-        recipe_flags = [f for f, v in (("--target", target), ("--chain-target", chain_target),
+        recipe_flags = [f for f, v in (("--target", target), ("--chain-target", chain_target), ("--chain-measure", chain_measure),
                                        ("--budget", budget), ("--rounds", rounds),
                                        ("--seeds", seeds), ("--recipe", recipe), ("--jobs", jobs > 1),
                                        ("--backend", backend != "local"), ("--retries", retries)) if v]
@@ -118,7 +121,8 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         raise UserError(f"--out {out} is a file; give a directory for the run")
     checked = load_checked(spec)
     if not manual:
-        return _train_recipe(spec, checked, skills, seeds or [seed or 0], out, target, chain_target, budget, rounds,
+        return _train_recipe(spec, checked, skills, seeds or [seed or 0], out, target, chain_target, chain_measure,
+                             budget, rounds,
                              resume, overwrite, retrain, config or [], recipe or [], progress, handoff_fraction,
                              jobs, threads_per_job, retries, backend, ray_address)
     seed = seed or 0
@@ -181,7 +185,7 @@ def parse_target(text: str | None, flag: str = "--target") -> float | None:
 
 
 def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int], out: Path, target: str | None,
-                  chain_target: str | None, budget: int | None, rounds: int | None, resume: bool, overwrite: bool,
+                  chain_target: str | None, chain_measure: str | None, budget: int | None, rounds: int | None, resume: bool, overwrite: bool,
                   retrain: bool,                  config: list[str], recipe: list[str], progress: bool, handoff_fraction: float | None,
                   jobs: int = 1, threads_per_job: int | None = None, retries: int = 0, backend: str = "local",
                   ray_address: str | None = None) -> int:
@@ -213,6 +217,7 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
     cfg = parse_overrides(recipe, RecipeConfig())
     changes = {k: v for k, v in (("target", parse_target(target)),
                                  ("chain_target", parse_target(chain_target, "--chain-target")),
+                                 ("chain_measure", chain_measure),
                                  ("budget", budget), ("max_rounds", rounds),
                                  ("handoff_fraction", handoff_fraction)) if v is not None}
     cfg = dataclasses.replace(cfg, **changes)
@@ -303,11 +308,19 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
         for sr in runs:
             chains = sr.chains() if sr.failed is None else {}
             if chains:
-                episodes = sr.chain_episodes()
-                goal = f" (target {100 * sr.cfg.chain_target:.0f}%)" if sr.cfg.chain_target else ""
+                episodes, rates = sr.chain_episodes(), sr.chain_rates()
+                measure = "at the first try" if sr.cfg.chain_measure == "first_try" else "solved"
+                goal = f" (target {100 * sr.cfg.chain_target:.0f}% {measure})" if sr.cfg.chain_target else ""
+
+                def said(task: str, rate: float) -> str:
+                    first = (rates.get("first_try") or {}).get(task)
+                    solved = (rates.get("solved") or {}).get(task, rate)
+                    return (f"{task} {100 * solved:.0f}% solved" + (f", {100 * first:.0f}% at the first try"
+                                                                    if first is not None else "")
+                            + f" of {episodes.get(task, sr.cfg.handoff_episodes)}")
+
                 print(f"seed {sr.run.seed}: the training tasks chained with the final skills{goal}, closed loop: "
-                      + ", ".join(f"{task} {100 * rate:.0f}% solved of {episodes.get(task, sr.cfg.handoff_episodes)}"
-                                  for task, rate in chains.items()))
+                      + ", ".join(said(task, rate) for task, rate in chains.items()))
     if failures:
         lines = "; ".join(f"{f.job}: {f.error.splitlines()[0]}" + (f" (log: {f.log})" if f.log else "") for f in failures)
         if any(f.bug for f in failures):
@@ -318,7 +331,8 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
     if missed:
         raise UserError(f"{len(missed)} skill(s) missed the target: {', '.join(missed)}; they are kept with their measured "
                         "success in their manifests; continue with a larger --budget or --rounds and --resume")
-    short = [f"{task} {100 * rate:.0f}% under {100 * sr.cfg.chain_target:.0f}% (seed {sr.run.seed})"
+    short = [f"{task} {100 * rate:.0f}% under {100 * sr.cfg.chain_target:.0f}% "
+             f"{'at the first try' if sr.cfg.chain_measure == 'first_try' else 'solved'} (seed {sr.run.seed})"
              for sr in runs if sr.failed is None for task, rate in sr.short_chains().items()]
     if short:
         raise UserError(f"every skill is at its target, but the chains fall short of theirs: {', '.join(short)}; "

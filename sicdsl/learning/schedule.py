@@ -56,20 +56,35 @@ class RecipeConfig:
     half_width: float = 0.05
     """Precision of every success measurement: episodes run until the Wilson 95 % interval is at most ± this."""
     chain_target: float = 0.99
-    """Success the chains of every training task must reach (closed loop, over the episodes that record a round's
-    hand-offs and the held-back ones). Skills at their own target can still chain worse: their failures
+    """Success the chains of every training task must reach (as `chain_measure` counts it, over the closed-loop
+    episodes that record a round's hand-offs and the held-back ones). Skills at their own target can still chain worse: their failures
     compound along a plan, and a longer task than the training one compounds them more (the best spec's set at
     96 % on its two-cube training task chained 84-86 % on the four-cube tasks; at 100 %, 92-98 %). When a task's chains fall short, each skill blamed for a large share of its failed
-    episodes (at least half as many as the most blamed one: `sicdsl.chaining.handoff.failed_by`) has its
+    episodes (at least half as many as the most blamed one: `sicdsl.chaining.handoff.first_try_failed_by`) has its
     target raised so as to halve its measured failure rate, up to `max_target`, and trains on in the next
     round. Once they meet it, they judge the hand-offs (`sicdsl/chaining/recipe.py`). A set whose chains end
     under this target exits non-zero, like a skill that misses its target. 0 judges the skills alone."""
+    chain_measure: str = "first_try"
+    """What counts as a chained episode solved for `chain_target`: `first_try`, solved with every skill achieving
+    its effects when first asked and no re-plan (what an open-loop chain of the same skills solves; a failed
+    invocation is blamed on its skill even where re-planning recovered the episode), or `solved`, solved at all,
+    re-planning included. Re-planning hides a skill that fails in chains: a failure that a re-plan recovers on
+    the short training task is one that a longer task, invoking the skill more often, meets more often."""
     max_target: float = 0.99
     """The highest target the chains' rule raises a skill's to."""
-    max_rounds: int = 6
-    """Most rounds (round 0 from L⁻¹ samples, then rounds with hand-off states)."""
+    max_rounds: int = 10
+    """Most rounds (round 0 from L⁻¹ samples, then rounds with hand-off states). A round after the first few
+    trains only the skills the chains still blame, so it costs little; the per-skill `budget` is what bounds a run."""
     max_measure_episodes: int = 600
     """Most episodes of one measurement (enough for ±5 points at any success rate)."""
+
+    def __post_init__(self) -> None:
+        if self.chain_measure not in CHAIN_MEASURES:
+            raise ValueError(f"chain_measure must be one of {', '.join(CHAIN_MEASURES)}, not `{self.chain_measure}`")
+
+
+CHAIN_MEASURES = ("first_try", "solved")
+"""The values of `RecipeConfig.chain_measure`."""
 
 
 PER_SKILL = ("target", "budget", "round_steps", "check_every", "stall_steps", "stall_gain", "curriculum_after",
@@ -78,4 +93,4 @@ PER_SKILL = ("target", "budget", "round_steps", "check_every", "stall_steps", "s
 
 RECIPE_FIELDS = frozenset(f.name for f in fields(RecipeConfig))
 
-__all__ = ["RecipeConfig", "PER_SKILL", "RECIPE_FIELDS"]
+__all__ = ["RecipeConfig", "PER_SKILL", "RECIPE_FIELDS", "CHAIN_MEASURES"]

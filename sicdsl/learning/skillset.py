@@ -129,7 +129,10 @@ def apply_config(base, changes: dict, where: str, elsewhere: frozenset[str] = fr
         except (ValueError, SyntaxError):
             raise SkillSetError(f"bad value `{v}` for training config field `{k}` in {where}") from None
         out[k] = val
-    return dataclasses.replace(base, **out)
+    try:
+        return dataclasses.replace(base, **out)
+    except ValueError as e:  # a value the config itself refuses (RecipeConfig.chain_measure)
+        raise SkillSetError(f"{e} (in {where})") from None
 
 
 def _config_block(checked: CheckedSpec, op_name: str) -> dict:

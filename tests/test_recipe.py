@@ -88,14 +88,19 @@ def test_an_episode_not_solved_at_the_first_try_is_blamed_on_every_skill_that_mi
     from sicdsl.chaining.handoff import first_try_failed_by, solved_first_try
 
     def episode(success: bool, *outcomes: tuple[str, bool], replans: int = 0) -> EpisodeResult:
-        return EpisodeResult("T", 0, success, [], [SkillOutcome([op, "g", "a"], ok, 10) for op, ok in outcomes],
-                             [{"why": "re-planned"}] * replans, None if success else "why", 10, 0)
+        ran = [SkillOutcome([op, "g", "a"], ok, 10) for op, ok in outcomes]
+        after = [o.action for o in ran if not o.success] or [ran[-1].action if ran else []]
+        return EpisodeResult("T", 0, success, [], ran, [{"after": after[0], "reason": "why"}] * replans,
+                             None if success else "why", 10, 0)
 
     recovered = episode(True, ("LiftUp", True), ("StackOn", False), ("LiftUp", True), ("StackOn", True), replans=1)
     assert not solved_first_try(recovered) and first_try_failed_by(recovered) == ["StackOn"]
     clean = episode(True, ("LiftUp", True), ("StackOn", True))
     assert solved_first_try(clean) and first_try_failed_by(clean) == []
-    undone = episode(True, ("LiftUp", True), ("StackOn", True), ("LiftUp", True), replans=1)  # a goal undone
+    # LiftUp knocked a placed cube off (a goal undone, no skill missing its effects): the executor re-planned
+    # after it, and the recovery that followed succeeded
+    undone = episode(True, ("LiftUp", True), ("StackOn", True), ("LiftUp", True), ("StackOn", True), ("Retreat", True))
+    undone.replans = [{"after": ["LiftUp", "g", "b"], "reason": "goal undone: in_goal(a)"}]
     assert not solved_first_try(undone) and first_try_failed_by(undone) == ["LiftUp"]
     assert first_try_failed_by(episode(False, ("Reach", False), ("StackOn", False))) == ["Reach", "StackOn"]
     assert first_try_failed_by(episode(False)) == [] and not solved_first_try(episode(False))
@@ -118,6 +123,45 @@ def test_chain_statistics_add_up_over_the_training_and_held_back_episodes():
     for total in (_add_chains(_add_chains(empty, train), old_pool), _add_chains(_add_chains(empty, old_pool), train)):
         assert total["episodes"] == {"T": 150} and total["wins"] == {"T": 138}
         assert total["first_try_wins"] == {} and total["first_try_failed_by"] == {}
+
+
+@pytest.mark.parametrize("measure", ["first_try", "solved"])
+def test_the_chains_are_counted_and_blamed_by_the_chosen_measure_and_old_pools_by_the_one_they_have(
+        tmp_path, monkeypatch, measure):
+    import dataclasses
+
+    from sicdsl.chaining.recipe import RunSpec, SkillWork, pool_paths
+    from sicdsl.language.checker import check_spec
+    from sicdsl.learning.schedule import RecipeConfig
+
+    spec = ROOT / "specs" / "blocks.sic"
+    run = RunSpec(str(spec), 0, str(tmp_path), ("Reach", "LiftUp", "StackOn"), (),
+                  tuple(dataclasses.asdict(RecipeConfig(chain_measure=measure)).items()))
+    work = SkillWork(check_spec(str(spec)), run, log=lambda line: None)
+    train = {"episodes": {"T": 100}, "wins": {"T": 99}, "failed_by": {"T": {"LiftUp": 1}},
+             "first_try_wins": {"T": 80}, "first_try_failed_by": {"T": {"StackOn": 19, "LiftUp": 1}}}
+    held = {"held_back": True, "chains": {"episodes": {"T": 100}, "wins": {"T": 100}, "failed_by": {"T": {}},
+                                          "first_try_wins": {"T": 90}, "first_try_failed_by": {"T": {"StackOn": 10}}}}
+    infos = dict(zip(pool_paths(tmp_path, 3), (train, held)))
+    monkeypatch.setattr(SkillWork, "_pool_info", lambda self, path: infos[path])
+    stats = work.chain_stats(3)
+    assert stats["solved"] == {"T": 0.995} and stats["first_try"] == {"T": 0.85} and stats["measure"] == measure
+    if measure == "first_try":
+        assert stats["success"] == {"T": 0.85} and stats["failed_by"] == {"T": {"LiftUp": 1, "StackOn": 29}}
+    else:
+        assert stats["success"] == {"T": 0.995} and stats["failed_by"] == {"T": {"LiftUp": 1}}
+    assert all(work._counts_first_tries(p) for p in infos)
+    # a held-back pool of an older release: the first tries of neither count, the solved episodes decide
+    held["chains"] = {k: held["chains"][k] for k in ("episodes", "wins", "failed_by")}
+    stats = work.chain_stats(3)
+    assert stats["measure"] == "solved" and stats["success"] == {"T": 0.995} and stats["first_try"] == {}
+    assert work._counts_first_tries(pool_paths(tmp_path, 3)[1]) == (measure == "solved")
+
+
+def test_a_chain_measure_that_does_not_exist_is_refused_with_the_ones_that_do(tmp_path):
+    err = one_error_line(sicdsl("train", str(ROOT / "specs" / "blocks.sic"), "--recipe", "chain_measure=open",
+                                "--out", "run", cwd=tmp_path))
+    assert "chain_measure must be one of first_try, solved, not `open`" in err and not (tmp_path / "run").exists()
 
 
 def _decide(tmp_path, monkeypatch, chains: dict, failed_by: dict, samples: float, handoffs: float):
@@ -180,7 +224,7 @@ def test_a_resumed_run_records_again_the_last_pools_that_lack_the_first_tries_an
     from compilers.dmc.handoff import load_pool, save_pool
 
     spec = _spec(tmp_path)
-    args = ("train", str(spec), "--retrain", "--chain-target", "0", *TINY)
+    args = ("train", str(spec), "--retrain", *TINY)  # the default chain target, counted at the first try
     one_error_line(sicdsl(*args, cwd=tmp_path))  # the tiny skills miss their targets: exit 1, run finished
     run = tmp_path / "runs" / "blocks" / "seed0"
     last = max(_state(run)["chains"], key=int)

@@ -6,10 +6,11 @@ training episodes from them. Episode seeds start at 100000 by default, away from
 so a pool never holds the scenes Table III is measured on.
 
 The same episodes say how well the skills chain: each task's successes, and for every failed episode the
-operators that failed it (`failed_by`), which the staged recipe uses to decide which skill trains on when the
-chains fall short of their target although every skill meets its own. They are closed-loop episodes, and they
-also count the ones solved at the first try, with every skill achieving its effects and no re-plan: the
-episodes an open-loop chain of the same skills solves too (`first_try_failed_by` blames the others).
+operators that failed it (`failed_by`). They are closed-loop episodes, and they also count the ones solved at
+the first try, with every skill achieving its effects and no re-plan: the episodes an open-loop chain of the
+same skills solves too (`first_try_failed_by` blames the others). The staged recipe uses one of the two
+counts and its blame (`RecipeConfig.chain_measure`) to decide which skill trains on when the chains fall short
+of their target although every skill meets its own.
 """
 
 from __future__ import annotations
@@ -44,11 +45,15 @@ def solved_first_try(result: EpisodeResult) -> bool:
 
 def first_try_failed_by(result: EpisodeResult) -> list[str]:
     """The operators an episode not solved at the first try is blamed on: those whose skill missed its effects
-    in it (a miss the executor re-planned around too); where none did, `failed_by`'s last skill run."""
+    in it (a miss the executor re-planned around too); where none did, the skill after which the executor first
+    re-planned (its motion undid a goal or left the plan invalid), else `failed_by`'s last skill run."""
     if solved_first_try(result) or not result.outcomes:
         return []
     missed = sorted({o.action[0] for o in result.outcomes if not o.success})
-    return missed or [result.outcomes[-1].action[0]]
+    if missed:
+        return missed
+    after = result.replans[0].get("after") if result.replans else None
+    return [after[0]] if after else [result.outcomes[-1].action[0]]
 
 
 def collect_handoffs(checked: CheckedSpec, skills: dict, tasks: list[str], episodes: int, mode: Literal["open", "closed"] = "closed",

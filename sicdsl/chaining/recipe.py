@@ -321,31 +321,29 @@ class SkillWork:
         return sorted({t for op in d.operators for t in d.training_tasks_of(op)})
 
     def record_pools(self, k: int) -> dict:
-        """Record round k's hand-off states with the skills as they stand (skipped when both pools exist);
-        returns how the skills chained in them (`chain_stats`)."""
+        """Record round k's hand-off states with the skills as they stand (skipped when both pools exist and
+        count what the chains' measure needs); returns how the skills chained in them (`chain_stats`)."""
         train_path, held_path = pool_paths(self.out, k)
-        if train_path.exists() and held_path.exists():
-            if self._measured(k):
-                return self.chain_stats(k)
-            # pools recorded before the first try was counted: the same skills record the same states again
-            self.log(f"[seed {self.run.seed}] round {k}'s hand-offs were recorded without counting the chains' "
-                     "first tries; recording them again")
-            for path in (train_path, held_path):
-                path.unlink()
-                for cache in (self._pool_headers, self._pool_ids):
-                    cache.pop(path, None)
-                self._pool_cache = {key: v for key, v in self._pool_cache.items() if key[0] != path}
+        stale = [p for p in (train_path, held_path) if p.exists() and not self._counts_first_tries(p)]
+        if train_path.exists() and held_path.exists() and not stale:
+            return self.chain_stats(k)
         cfg, tasks = self.cfg, self._tasks()
         if not tasks:
             raise RecipeError("the spec marks no task `training`: the skills cannot be chained to record hand-offs")
         skills = self._chained_skills()
+        if stale:  # round k has not trained yet: pools recorded again now serve it as the old ones would have
+            self.log(f"[seed {self.run.seed}] round {k}'s hand-offs were recorded without counting the chains' "
+                     "first tries; recording them again")
         self.log(f"[seed {self.run.seed}] recording the hand-offs of round {k}: {cfg.handoff_episodes} + "
                  f"{cfg.heldback_episodes} held-back closed-loop episodes per task ({', '.join(tasks)})")
-        if not train_path.exists():
+        if not train_path.exists() or train_path in stale:
             states, stats = collect_handoffs(self.checked, skills, tasks, cfg.handoff_episodes, "closed",
                                              first_seed=_round_seed(k),
                                              log=lambda line: self.log(f"[seed {self.run.seed}] {line}"))
             save_pool(train_path, states, self.checked.spec_hash(), {"round": k, **stats})
+            self._forget(train_path)
+        if held_path.exists() and held_path not in stale:
+            return self.chain_stats(k)
         held: list[HandoffState] = []
         done = 0
         need = episodes_needed(max(0.5, min(cfg.target, 0.99)), cfg.half_width)
@@ -363,17 +361,24 @@ class SkillWork:
                 break
         save_pool(held_path, held, self.checked.spec_hash(),
                   {"round": k, "held_back": True, "episodes": done, "chains": chains})
+        self._forget(held_path)
         self.log(f"[seed {self.run.seed}] round {k} hand-offs: " + ", ".join(
             f"{op} {len(self._states(train_path, op))} to train, {counts[op]} held back" for op in self.run.operators))
         return self.chain_stats(k)
 
-    def _measured(self, k: int) -> bool:
-        """Whether round k's pools count what `chain_measure` needs (pools of older runs lack the first tries)."""
-        if self.cfg.chain_measure != "first_try":
+    def _forget(self, path: Path) -> None:
+        """Drop what was read of the pool at `path`: it was written again."""
+        self._pool_headers.pop(path, None)
+        self._pool_ids.pop(path, None)
+        self._pool_cache = {key: v for key, v in self._pool_cache.items() if key[0] != path}
+
+    def _counts_first_tries(self, path: Path) -> bool:
+        """Whether the pool at `path` counts what the chains' measure needs: pools of older releases lack the
+        first tries, which only a chain target counted at the first try uses."""
+        if not self.cfg.chain_target or self.cfg.chain_measure != "first_try":
             return True
-        train_path, held_path = pool_paths(self.out, k)
-        held = self._pool_info(held_path).get("chains") or {}
-        return "first_try_wins" in self._pool_info(train_path) and "first_try_wins" in held
+        info = self._pool_info(path)
+        return "first_try_wins" in ((info.get("chains") or {}) if info.get("held_back") else info)
 
     def chain_stats(self, k: int) -> dict:
         """How the skills chained in the episodes that recorded round k's hand-offs, training and held-back
@@ -389,7 +394,8 @@ class SkillWork:
                  for m, w in (("solved", "wins"), ("first_try", "first_try_wins"))}
         first = self.cfg.chain_measure == "first_try" and len(rates["first_try"]) == len(rates["solved"])
         return {"success": rates["first_try" if first else "solved"], "episodes": episodes,
-                "failed_by": total["first_try_failed_by" if first else "failed_by"], **rates}
+                "failed_by": total["first_try_failed_by" if first else "failed_by"],
+                "measure": "first_try" if first else "solved", **rates}
 
     def chains_met(self, k: int) -> bool:
         """Whether every training task's chains in round k's recording meet `chain_target` (never when it is 0,
@@ -414,7 +420,7 @@ class SkillWork:
             if rate >= cfg.chain_target - 1e-12 or not blamed.get(op):
                 continue
             if blamed[op] >= max(1.0, 0.5 * max(blamed.values())):
-                how = "at the first try " if cfg.chain_measure == "first_try" else ""
+                how = "at the first try " if chains.get("measure") == "first_try" else ""
                 why = (f"{task} chained {100 * rate:.0f}% {how}(target {100 * cfg.chain_target:.0f}%), {op} failing "
                        f"{blamed[op]} of its {sum(blamed.values())} blamed failures in "
                        f"{chains['episodes'][task]} episodes")
@@ -571,7 +577,7 @@ class SeedRun:
                      "decide whether their runs continue")
             state["spec_hash"] = self.checked.spec_hash()
         now, before = dict(self.run.config), state.get("config") or {}
-        changed = [f"{k} {before.get(k)} -> {v}" for k, v in now.items() if before.get(k) != v]
+        changed = [f"{k} {before.get(k, '(not set)')} -> {v}" for k, v in now.items() if before.get(k) != v]
         if changed:  # a resumed run decides with the settings it was resumed with (--rounds 8, --chain-target 99%)
             self.log(f"note: the recipe's settings changed since {self.out} was started: {', '.join(changed)}")
             state.setdefault("config_changes", []).append(changed)
@@ -676,8 +682,9 @@ class SeedRun:
         return dict(sorted(recorded[max(recorded, key=int)].items())) if recorded else {}
 
     def chains(self) -> dict[str, float]:
-        """The training tasks' closed-loop success when the hand-offs were last recorded: with the final skills
-        once the run is done (what the skills' own measurements do not show: their failures compound)."""
+        """The training tasks' success as the chains' measure counts it (`chain_measure`; `chain_rates` has both),
+        when the hand-offs were last recorded: with the final skills once the run is done (what the skills' own
+        measurements do not show: their failures compound)."""
         return self._last_recorded("chains")
 
     def chain_rates(self) -> dict[str, dict[str, float]]:

@@ -73,8 +73,9 @@ class RecipeConfig:
     max_target: float = 0.99
     """The highest target the chains' rule raises a skill's to."""
     max_rounds: int = 10
-    """Most rounds (round 0 from L⁻¹ samples, then rounds with hand-off states). A round after the first few
-    trains only the skills the chains still blame, so it costs little; the per-skill `budget` is what bounds a run."""
+    """Most rounds (round 0 from L⁻¹ samples, then rounds with hand-off states). A late round trains only the
+    skills still under their targets, and records and measures as every round does (a few minutes for the blocks
+    specs); the per-skill `budget` is what bounds the training."""
     max_measure_episodes: int = 600
     """Most episodes of one measurement (enough for ±5 points at any success rate)."""
 

@@ -92,20 +92,25 @@ def test_a_failing_job_is_isolated_and_the_other_seeds_go_on(tmp_path, reference
     assert len({w.split("worker pid ")[1] for _, e, w in rows if e == "start" and "worker pid" in w}) <= 2
 
 
-def test_killing_the_parent_stops_its_workers_and_resume_finishes_the_run(tmp_path, reference):
+@pytest.mark.parametrize("sig", [signal.SIGKILL, signal.SIGTERM], ids=["kill-9", "sigterm"])
+def test_killing_the_parent_stops_its_workers_and_resume_finishes_the_run(tmp_path, reference, sig):
     run = tmp_path / "runs" / "blocks"
     proc = subprocess.Popen([*command(), *TINY, "--jobs", "2"], cwd=tmp_path, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.DEVNULL, env=_env())
+                            stderr=subprocess.PIPE, text=True, env=_env())
     def round_1_trains() -> bool:
         log = run / "jobs.log"
         return log.exists() and bool(re.search(r"start seed 0: training \w+ in round 1", log.read_text()))
 
     try:
         if poll_until(proc, round_1_trains):  # kill it once round 1 trains
-            os.kill(proc.pid, signal.SIGKILL)
+            os.kill(proc.pid, sig)
     finally:
-        proc.wait(timeout=60)
-    assert proc.returncode == -signal.SIGKILL, "the run ended before round 1 trained"
+        _, err = proc.communicate(timeout=180)
+    if sig == signal.SIGKILL:
+        assert proc.returncode == -signal.SIGKILL, "the run ended before round 1 trained"
+    else:  # the workers are stopped as on Ctrl-C: one line, no library's warning about what it leaked
+        assert proc.returncode == 130, (proc.returncode, err)
+        assert err.strip().splitlines()[-1] == "interrupted" and "Warning" not in err and "Traceback" not in err, err
     pids = {int(w.split("worker pid ")[1].rstrip(")")) for _, e, w in _journal(run) if "worker pid" in w}
     end = time.time() + 120
     while time.time() < end and any(_alive(p) for p in pids):

@@ -26,6 +26,7 @@ import multiprocessing
 import os
 import signal
 import sys
+import threading
 import traceback
 from dataclasses import dataclass
 from multiprocessing.connection import wait
@@ -125,10 +126,17 @@ def _outcome(run: RunSpec, job: Job) -> tuple:
         return ("error", f"{type(e).__name__}: {e}\n{traceback.format_exc()}", True)
 
 
+def _exit_on_sigterm(signum: int, frame) -> None:
+    raise SystemExit(128 + signum)
+
+
 def _worker(conn, threads: int) -> None:
     """A pool worker: runs the jobs it receives one at a time until it receives None."""
     _die_with_parent()
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent stops the workers (SIGTERM) on Ctrl-C
+    # SIGTERM ends the worker through the interpreter's exit (a training checkpoints first and then delivers it
+    # here), so that what its libraries hold is released, not reported as leaked by the resource tracker
+    signal.signal(signal.SIGTERM, _exit_on_sigterm)
     _library_log_to_train_logs()
     import torch
 
@@ -260,6 +268,11 @@ class LocalPool(Scheduler):
 
     def _run(self) -> None:
         queue: list[tuple[SeedRun, Job]] = []
+        # SIGTERM stops the workers as Ctrl-C does (each training checkpoints first) instead of ending this
+        # process at once, which would leave its workers to their death signal and its pipes to the resource
+        # tracker's warnings
+        previous = (signal.signal(signal.SIGTERM, _interrupt)
+                    if threading.current_thread() is threading.main_thread() else None)
         try:
             while True:
                 queue += self.ready()
@@ -297,6 +310,13 @@ class LocalPool(Scheduler):
         except BaseException:
             self.stop()
             raise
+        finally:
+            if previous is not None:
+                signal.signal(signal.SIGTERM, previous)
+
+
+def _interrupt(signum: int, frame) -> None:
+    raise KeyboardInterrupt
 
 
 class RayScheduler(Scheduler):

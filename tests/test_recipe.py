@@ -224,7 +224,7 @@ def test_a_resumed_run_records_again_the_last_pools_that_lack_the_first_tries_an
     from compilers.dmc.handoff import load_pool, save_pool
 
     spec = _spec(tmp_path)
-    args = ("train", str(spec), "--retrain", *TINY)  # the default chain target, counted at the first try
+    args = ("train", str(spec), "--retrain", "--chain-measure", "first_try", *TINY)  # the default chain target
     one_error_line(sicdsl(*args, cwd=tmp_path))  # the tiny skills miss their targets: exit 1, run finished
     run = tmp_path / "runs" / "blocks" / "seed0"
     last = max(_state(run)["chains"], key=int)
@@ -304,7 +304,7 @@ def test_a_skill_at_its_target_stops_while_the_others_enter_the_next_round(tmp_p
     assert episodes["InTowerOfTwo"] >= 4  # the training episodes and the held-back ones
     rates = state["chain_rates"][last]
     solved, first = rates["solved"]["InTowerOfTwo"], rates["first_try"]["InTowerOfTwo"]
-    assert first <= solved and chains["InTowerOfTwo"] == first  # the chains' measure: the first try by default
+    assert first <= solved and chains["InTowerOfTwo"] == solved  # the chains' measure: solved by default
     assert (f"seed 0: the training tasks chained with the final skills, closed loop: "
             f"InTowerOfTwo {100 * solved:.0f}% solved, {100 * first:.0f}% at the first try "
             f"of {episodes['InTowerOfTwo']}") in r.stdout

@@ -11,8 +11,8 @@ A skill that is done is measured again after every later round (its hand-offs ch
 it do) and trains on if it dropped under the target.
 
 Skills at their own target can still chain worse than it: their failures compound along a plan. The episodes
-that record the hand-offs also measure the chains, so the set has a target of its own (`chain_target`, counted
-by default at the first try: an episode solved with no skill failing and no re-plan): when a
+that record the hand-offs also measure the chains, so the set has a target of its own (`chain_target`, over
+the episodes solved, or those solved at the first try: `chain_measure`): when a
 training task's chains fall short of it, the skills blamed for a large share of its failed episodes have their
 targets raised (their measured failure rate halved, up to `max_target`) and train on in the next round. Once
 every training task's chains meet it, they judge the hand-offs: a skill is then done when it meets its target

@@ -47,12 +47,12 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         target: Success each skill must reach from samples and from hand-offs (default 95%; `90%` or `0.9`).
         chain_target: Success the skills' chains must reach on every training task (default 99%; 0 judges the
             skills alone): when they fall short, the skills that fail them most train on to a raised target.
-        chain_measure: What counts for --chain-target: `first_try` (default), an episode solved with every skill
-            achieving its effects when first asked and no re-plan, as an open-loop chain solves it; `solved`,
-            solved at all, re-planning included.
+        chain_measure: What counts for --chain-target: `solved` (default), an episode solved, re-planning
+            included; `first_try`, solved with every skill achieving its effects when first asked and no
+            re-plan, as an open-loop chain solves it (the summary prints both).
         budget: Most env steps per skill in all rounds (default 800000); a skill that misses the target within it
             is kept with its measured success and the command exits 1.
-        rounds: Most rounds of the recipe (default 10).
+        rounds: Most rounds of the recipe (default 6).
         resume: Continue an interrupted run (after kill -9 too): the recipe where it stopped, or each skill from
             its last checkpoint.
         overwrite: Replace a trained run in OUT instead of refusing to touch it.

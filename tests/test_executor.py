@@ -245,7 +245,7 @@ def test_knocked_off_after_release_is_no_success(checked, mode):
         assert "StackOn(grip, b)" in r.failure and "in_goal(b)" in r.failure
         assert r.completed_subtasks == 5
     else:
-        assert r.replans and "in_goal(b)" in r.replans[0]["reason"]
+        assert r.replans and "in_goal(b)" in r.replans[0]["reason"] and r.replans[0]["kind"] == "missed"
         assert r.replans[0]["after"] == ["StackOn", "grip", "b"]
 
 
@@ -274,7 +274,7 @@ def test_closed_loop_replans_after_lower_cube_knocked_off(checked):
     assert r.replans, r.failure
     rp = r.replans[0]
     assert rp["after"] == ["StackOn", "grip", "a"]
-    assert "in_goal(a)" in rp["reason"] and "undone" in rp["reason"]
+    assert "in_goal(a)" in rp["reason"] and "undone" in rp["reason"] and rp["kind"] == "undone"
     assert rp["new_plan"][0] == ["Reach", "grip", "a"]
     assert rp["env_steps"] <= r.env_steps
     assert r.success, r.failure
@@ -314,6 +314,7 @@ def test_task_goal_judged_after_settling(checked):
     assert r.replans
     assert r.replans[0]["after"] == ["StackOn", "grip", "b"]
     assert r.replans[0]["reason"] == "task goal not held after settling: in_goal(b)"
+    assert r.replans[0]["kind"] == "not held"
     assert r.replans[0]["new_plan"][0] == ["Reach", "grip", "b"]
     assert r.success, r.failure
 
@@ -464,7 +465,7 @@ def _check_type(value, spec, where):
 
 ACTION = [str]
 OUTCOME = {"action": ACTION, "success": bool, "steps": int, "missing": [str]}
-REPLAN = {"after": ACTION, "reason": str, "env_steps": int, "new_plan": [ACTION]}
+REPLAN = {"after": ACTION, "reason": str, "kind": str, "env_steps": int, "new_plan": [ACTION]}
 EPISODE = {"task": str, "seed": int, "success": bool, "plan": [ACTION], "outcomes": [OUTCOME], "replans": [REPLAN],
            "failure": (str, type(None)), "env_steps": int, "completed_subtasks": int}
 
@@ -481,7 +482,8 @@ def test_episode_json_schema(closed_runs, checked):
         assert j["task"] == TASK and j["seed"] == r.seed
         assert all(len(a) == 3 for a in j["plan"])
         assert (j["failure"] is None) == j["success"]
-    assert knocked.to_json()["replans"]
+        assert all(rp["kind"] in ("missed", "undone", "not held", "invalid") for rp in j["replans"])
+    assert knocked.to_json()["replans"][0]["kind"] == "undone"
     assert dead.to_json()["failure"]
 
 

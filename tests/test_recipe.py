@@ -90,7 +90,8 @@ def test_an_episode_not_solved_at_the_first_try_is_blamed_on_every_skill_that_mi
     def episode(success: bool, *outcomes: tuple[str, bool], replans: int = 0) -> EpisodeResult:
         ran = [SkillOutcome([op, "g", "a"], ok, 10) for op, ok in outcomes]
         after = [o.action for o in ran if not o.success] or [ran[-1].action if ran else []]
-        return EpisodeResult("T", 0, success, [], ran, [{"after": after[0], "reason": "why"}] * replans,
+        kind = "missed" if any(not o.success for o in ran) else "undone"
+        return EpisodeResult("T", 0, success, [], ran, [{"after": after[0], "reason": "why", "kind": kind}] * replans,
                              None if success else "why", 10, 0)
 
     recovered = episode(True, ("LiftUp", True), ("StackOn", False), ("LiftUp", True), ("StackOn", True), replans=1)
@@ -100,8 +101,16 @@ def test_an_episode_not_solved_at_the_first_try_is_blamed_on_every_skill_that_mi
     # LiftUp knocked a placed cube off (a goal undone, no skill missing its effects): the executor re-planned
     # after it, and the recovery that followed succeeded
     undone = episode(True, ("LiftUp", True), ("StackOn", True), ("LiftUp", True), ("StackOn", True), ("Retreat", True))
-    undone.replans = [{"after": ["LiftUp", "g", "b"], "reason": "goal undone: in_goal(a)"}]
+    undone.replans = [{"after": ["LiftUp", "g", "b"], "reason": "goal undone: in_goal(a)", "kind": "undone"}]
     assert not solved_first_try(undone) and first_try_failed_by(undone) == ["LiftUp"]
+    # StackOn left the gripper away from its cube, so the planned Retreat no longer applied: no skill failed
+    # (an open-loop chain runs the Retreat anyway), and the episode counts as solved at the first try
+    dropped = episode(True, ("LiftUp", True), ("StackOn", True), ("LiftUp", True), ("StackOn", True))
+    dropped.replans = [{"after": ["StackOn", "g", "a"], "reason": "Retreat(g, a) no longer applies", "kind": "invalid"}]
+    assert solved_first_try(dropped) and first_try_failed_by(dropped) == []
+    unknown = episode(True, ("LiftUp", True), ("StackOn", True))  # recorded before re-plans had a kind
+    unknown.replans = [{"after": ["LiftUp", "g", "a"], "reason": "goal undone: in_goal(a)"}]
+    assert not solved_first_try(unknown) and first_try_failed_by(unknown) == ["LiftUp"]
     assert first_try_failed_by(episode(False, ("Reach", False), ("StackOn", False))) == ["Reach", "StackOn"]
     assert first_try_failed_by(episode(False)) == [] and not solved_first_try(episode(False))
 

@@ -328,11 +328,11 @@ class Executor:
                                    if pos and (p, x) in goal_facts}
             undone = sorted(achieved_goals - state)
             achieved_goals |= goal_facts & state
-            why = None
+            why, kind = None, "invalid"
             if not out.success:
-                why = f"{action_str(a)} missed {', '.join(out.missing)}"
+                why, kind = f"{action_str(a)} missed {', '.join(out.missing)}", "missed"
             elif undone:
-                why = "goal undone: " + ", ".join(formulas.fact_str(f) for f in undone)
+                why, kind = "goal undone: " + ", ".join(formulas.fact_str(f) for f in undone), "undone"
             rest = plan[i + 1:]
             invalid = self._still_valid(rest, state)
             if not rest and self.rt.goal_holds(state):
@@ -342,7 +342,7 @@ class Executor:
                     goal_settled = True
                     break
                 state = self.rt.state()
-                why, invalid = "task goal not held after settling: " + ", ".join(missing), None
+                why, invalid, kind = "task goal not held after settling: " + ", ".join(missing), None, "not held"
             elif why is None and invalid is None:
                 i += 1
                 continue
@@ -368,7 +368,7 @@ class Executor:
                 failure = (f"no plan from the observed state after {action_str(a)}"
                            f" ({why or invalid}); observed: {', '.join(observed)}")
                 break
-            replans.append({"after": list(a), "reason": why or invalid, "env_steps": self.env_steps,
+            replans.append({"after": list(a), "reason": why or invalid, "kind": kind, "env_steps": self.env_steps,
                             "new_plan": [list(x) for x in plan]})
             self.log(f"  re-plan ({why or invalid}): " + ", ".join(map(action_str, plan)))
             achieved_goals = goal_facts & state  # the new plan starts from what is observed

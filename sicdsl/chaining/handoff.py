@@ -37,22 +37,35 @@ def failed_by(result: EpisodeResult) -> list[str]:
     return missed or [result.outcomes[-1].action[0]]
 
 
+FAILED_REPLANS = frozenset({"missed", "undone", "not held"})
+"""Re-plan kinds (`EpisodeResult.replans[i]["kind"]`) that a failure caused: a skill missed its effects, its
+motion undid a goal, the goal did not last. The other kind, `invalid` (the rest of the plan no longer applies,
+say a side effect the planner expected did not occur), is the monitor's bookkeeping: an open-loop chain runs
+the planned skill anyway."""
+
+
+def _failed_replans(result: EpisodeResult) -> list[dict]:
+    return [r for r in result.replans if r.get("kind", "missed") in FAILED_REPLANS]  # no kind: recorded before
+
+
 def solved_first_try(result: EpisodeResult) -> bool:
-    """Whether the episode was solved with no re-plan, every skill achieving its effects when first asked: the
-    closed-loop episode then is the open-loop one, so it counts what a chain solves without re-planning."""
-    return result.success and not result.replans and all(o.success for o in result.outcomes)
+    """Whether the episode was solved with every skill achieving its effects when first asked and no re-plan
+    that a failure caused (`FAILED_REPLANS`): what an open-loop chain of the same skills solves."""
+    return result.success and all(o.success for o in result.outcomes) and not _failed_replans(result)
 
 
 def first_try_failed_by(result: EpisodeResult) -> list[str]:
     """The operators an episode not solved at the first try is blamed on: those whose skill missed its effects
-    in it (a miss the executor re-planned around too); where none did, the skill after which the executor first
-    re-planned (its motion undid a goal or left the plan invalid), else `failed_by`'s last skill run."""
+    in it (a miss the executor re-planned around too); where none did, the skill after which a failure first
+    made the executor re-plan (its motion undid a goal, or the goal did not last), else `failed_by`'s last
+    skill run."""
     if solved_first_try(result) or not result.outcomes:
         return []
     missed = sorted({o.action[0] for o in result.outcomes if not o.success})
     if missed:
         return missed
-    after = result.replans[0].get("after") if result.replans else None
+    failed = _failed_replans(result)
+    after = failed[0].get("after") if failed else None
     return [after[0]] if after else [result.outcomes[-1].action[0]]
 
 
@@ -114,4 +127,5 @@ def collect_handoffs(checked: CheckedSpec, skills: dict, tasks: list[str], episo
     return states, stats
 
 
-__all__ = ["collect_handoffs", "failed_by", "solved_first_try", "first_try_failed_by", "DEFAULT_FIRST_SEED"]
+__all__ = ["collect_handoffs", "failed_by", "solved_first_try", "first_try_failed_by", "FAILED_REPLANS",
+           "DEFAULT_FIRST_SEED"]

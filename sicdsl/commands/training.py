@@ -331,8 +331,8 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
     if missed:
         raise UserError(f"{len(missed)} skill(s) missed the target: {', '.join(missed)}; they are kept with their measured "
                         "success in their manifests; continue with a larger --budget or --rounds and --resume")
-    short = [f"{task} {100 * rate:.0f}% under {100 * sr.cfg.chain_target:.0f}% "
-             f"{'at the first try' if sr.cfg.chain_measure == 'first_try' else 'solved'} (seed {sr.run.seed})"
+    short = [f"{task} {100 * rate:.0f}% {'at the first try' if sr.cfg.chain_measure == 'first_try' else 'solved'}, "
+             f"under {100 * sr.cfg.chain_target:.0f}% (seed {sr.run.seed})"
              for sr in runs if sr.failed is None for task, rate in sr.short_chains().items()]
     if short:
         raise UserError(f"every skill is at its target, but the chains fall short of theirs: {', '.join(short)}; "

@@ -21,7 +21,7 @@ import tyro
 
 from sicdsl.commands import evaluate, language, library, simulate, spectests, training
 from sicdsl.diagnostics import SpecError
-from sicdsl.errors import SicError, UserError
+from sicdsl.errors import SicError, Terminated, UserError
 
 SUBCOMMANDS: dict[str, Callable[..., int]] = {
     "check": language.check,
@@ -54,6 +54,8 @@ def exit_code(e: BaseException) -> tuple[int, str]:
     if isinstance(e, OSError) and e.errno in DISK_FULL:
         where = f" writing {e.filename}" if e.filename else ""
         return 1, f"error: no space left on the device{where}; make room and run the command again"
+    if isinstance(e, Terminated):
+        return 143, "stopped (SIGTERM)"
     if isinstance(e, KeyboardInterrupt):
         return 130, "interrupted"
     if isinstance(e, BrokenPipeError):  # the reader of our output went away (`sicdsl ... | head`)

@@ -29,3 +29,8 @@ class InvalidArgumentError(UserError, ValueError):
 
 
 __all__ = ["InvalidArgumentError", "SicError", "UnknownNameError", "UserError"]
+
+
+class Terminated(KeyboardInterrupt):
+    """The command received SIGTERM (a batch scheduler's stop, `kill`): it stops as on Ctrl-C, exit status 143."""
+

@@ -482,7 +482,7 @@ def test_episode_json_schema(closed_runs, checked):
         assert j["task"] == TASK and j["seed"] == r.seed
         assert all(len(a) == 3 for a in j["plan"])
         assert (j["failure"] is None) == j["success"]
-        assert all(rp["kind"] in ("missed", "undone", "not held", "invalid") for rp in j["replans"])
+        assert all(rp["kind"] in ("missed", "undone", "not held", "invalid", "dropped") for rp in j["replans"])
     assert knocked.to_json()["replans"][0]["kind"] == "undone"
     assert dead.to_json()["failure"]
 

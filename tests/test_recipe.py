@@ -106,8 +106,12 @@ def test_an_episode_not_solved_at_the_first_try_is_blamed_on_every_skill_that_mi
     # StackOn left the gripper away from its cube, so the planned Retreat no longer applied: no skill failed
     # (an open-loop chain runs the Retreat anyway), and the episode counts as solved at the first try
     dropped = episode(True, ("LiftUp", True), ("StackOn", True), ("LiftUp", True), ("StackOn", True))
-    dropped.replans = [{"after": ["StackOn", "g", "a"], "reason": "Retreat(g, a) no longer applies", "kind": "invalid"}]
+    dropped.replans = [{"after": ["StackOn", "g", "a"], "reason": "Retreat(g, a) no longer applies", "kind": "dropped"}]
     assert solved_first_try(dropped) and first_try_failed_by(dropped) == []
+    # a skill's motion broke what the next one needs: the new plan is not the rest with steps left out
+    broke = episode(True, ("LiftUp", True), ("StackOn", True), ("PutDown", True), ("LiftUp", True), ("StackOn", True))
+    broke.replans = [{"after": ["StackOn", "g", "a"], "reason": "LiftUp(g, b) no longer applies", "kind": "invalid"}]
+    assert not solved_first_try(broke) and first_try_failed_by(broke) == ["StackOn"]
     unknown = episode(True, ("LiftUp", True), ("StackOn", True))  # recorded before re-plans had a kind
     unknown.replans = [{"after": ["LiftUp", "g", "a"], "reason": "goal undone: in_goal(a)"}]
     assert not solved_first_try(unknown) and first_try_failed_by(unknown) == ["LiftUp"]

@@ -109,8 +109,9 @@ def test_killing_the_parent_stops_its_workers_and_resume_finishes_the_run(tmp_pa
     if sig == signal.SIGKILL:
         assert proc.returncode == -signal.SIGKILL, "the run ended before round 1 trained"
     else:  # the workers are stopped as on Ctrl-C: one line, no library's warning about what it leaked
-        assert proc.returncode == 130, (proc.returncode, err)
-        assert err.strip().splitlines()[-1] == "interrupted" and "Warning" not in err and "Traceback" not in err, err
+        assert proc.returncode == 143 and err.strip(), (proc.returncode, err)
+        assert err.strip().splitlines()[-1] == "stopped (SIGTERM)", err
+        assert "Warning" not in err and "Traceback" not in err, err
     pids = {int(w.split("worker pid ")[1].rstrip(")")) for _, e, w in _journal(run) if "worker pid" in w}
     end = time.time() + 120
     while time.time() < end and any(_alive(p) for p in pids):

@@ -180,6 +180,12 @@ class SkillRunner:
         return SkillOutcome(list(action), False, steps, [formulas.literal_str(m) for m in missing])
 
 
+def _drops_steps_only(new: list, rest: list) -> bool:
+    """Whether plan `new` is `rest` with some of its steps left out (in the same order)."""
+    it = iter(tuple(x) for x in rest)
+    return len(new) < len(rest) and all(tuple(x) in it for x in new)
+
+
 class Executor:
     """Runs one task with a skill per operator."""
 
@@ -368,6 +374,8 @@ class Executor:
                 failure = (f"no plan from the observed state after {action_str(a)}"
                            f" ({why or invalid}); observed: {', '.join(observed)}")
                 break
+            if kind == "invalid" and _drops_steps_only(plan, rest):
+                kind = "dropped"  # e.g. a Retreat the skill before made unneeded: the plan goes on as it was
             replans.append({"after": list(a), "reason": why or invalid, "kind": kind, "env_steps": self.env_steps,
                             "new_plan": [list(x) for x in plan]})
             self.log(f"  re-plan ({why or invalid}): " + ", ".join(map(action_str, plan)))

@@ -7,10 +7,10 @@ so a pool never holds the scenes Table III is measured on.
 
 The same episodes say how well the skills chain: each task's successes, and for every failed episode the
 operators that failed it (`failed_by`). They are closed-loop episodes, and they also count the ones solved at
-the first try, with every skill achieving its effects and no re-plan: the episodes an open-loop chain of the
-same skills solves too (`first_try_failed_by` blames the others). The staged recipe uses one of the two
-counts and its blame (`RecipeConfig.chain_measure`) to decide which skill trains on when the chains fall short
-of their target although every skill meets its own.
+the first try, with every skill achieving its effects and no re-plan that a failure caused: the episodes an
+open-loop chain of the same skills solves too (`first_try_failed_by` blames the others). The staged recipe
+uses one of the two counts and its blame (`RecipeConfig.chain_measure`) to decide which skill trains on when
+the chains fall short of their target although every skill meets its own.
 """
 
 from __future__ import annotations
@@ -37,11 +37,12 @@ def failed_by(result: EpisodeResult) -> list[str]:
     return missed or [result.outcomes[-1].action[0]]
 
 
-FAILED_REPLANS = frozenset({"missed", "undone", "not held"})
+FAILED_REPLANS = frozenset({"missed", "undone", "not held", "invalid"})
 """Re-plan kinds (`EpisodeResult.replans[i]["kind"]`) that a failure caused: a skill missed its effects, its
-motion undid a goal, the goal did not last. The other kind, `invalid` (the rest of the plan no longer applies,
-say a side effect the planner expected did not occur), is the monitor's bookkeeping: an open-loop chain runs
-the planned skill anyway."""
+motion undid a goal, the goal did not last, or the rest of the plan no longer applies and the new plan is not
+just the rest with steps left out (a skill's motion broke what the next one needs). The other kind, `dropped`,
+is the monitor's bookkeeping: a skill did more than the plan expected (StackOn left the gripper far enough that
+the planned Retreat is not needed), and an open-loop chain, running that step anyway, fares as well."""
 
 
 def _failed_replans(result: EpisodeResult) -> list[dict]:
@@ -76,7 +77,7 @@ def collect_handoffs(checked: CheckedSpec, skills: dict, tasks: list[str], episo
     """(states, stats): the hand-off states of `episodes` chained episodes of each task; `on_episode` is called
     after each episode (a progress bar's update). stats per task: `episodes`, `wins`, `success` and
     `failed_by` (failed episodes per operator blamed, `failed_by()`), `first_try_wins` and `first_try_failed_by`
-    (episodes solved with no skill failing and no re-plan, and the others' blame: `first_try_failed_by()`)."""
+    (episodes solved at the first try, `solved_first_try()`, and the others' blame: `first_try_failed_by()`)."""
     d = checked.domain
     wanted = set(operators or d.operators)
     states: list[HandoffState] = []

@@ -34,7 +34,7 @@ from pathlib import Path
 from typing import Callable
 
 from sicdsl.chaining.recipe import Job, RunSpec, SeedRun, run_job
-from sicdsl.errors import SicError
+from sicdsl.errors import SicError, Terminated
 
 JOB_MEMORY_BASE = 600 * 2**20
 """Memory of a job besides its replay buffer: Python, torch, MuJoCo, the networks and one scene (measured
@@ -137,6 +137,8 @@ def _worker(conn, threads: int) -> None:
     # SIGTERM ends the worker through the interpreter's exit (a training checkpoints first and then delivers it
     # here), so that what its libraries hold is released, not reported as leaked by the resource tracker
     signal.signal(signal.SIGTERM, _exit_on_sigterm)
+    os.setpgrp()  # a stop sent to the command's process group (`timeout`, a batch system) reaches the parent alone,
+    # which stops each worker once: a second SIGTERM would make a training skip its checkpoint
     _library_log_to_train_logs()
     import torch
 
@@ -249,8 +251,8 @@ class LocalPool(Scheduler):
     def _start(self, sr: SeedRun, job: Job) -> None:
         p, conn = self._worker()
         self.note("start", job, f"worker pid {p.pid}")
+        self.busy[conn.fileno()] = (p, conn, sr, job)  # known to stop() before the job is sent
         conn.send((sr.run, job))
-        self.busy[conn.fileno()] = (p, conn, sr, job)
 
     def stop(self) -> None:
         """SIGTERM every worker (a training checkpoints first) and wait for them."""
@@ -270,18 +272,22 @@ class LocalPool(Scheduler):
         queue: list[tuple[SeedRun, Job]] = []
         # SIGTERM stops the workers as Ctrl-C does (each training checkpoints first) instead of ending this
         # process at once, which would leave its workers to their death signal and its pipes to the resource
-        # tracker's warnings
-        previous = (signal.signal(signal.SIGTERM, _interrupt)
-                    if threading.current_thread() is threading.main_thread() else None)
+        # tracker's warnings. The handler only takes note; the loop raises at its next turn (at least once a
+        # second), where no worker is half registered.
+        terminated: list[int] = []
+        main = threading.current_thread() is threading.main_thread()
+        previous = signal.signal(signal.SIGTERM, lambda signum, frame: terminated.append(signum)) if main else None
         try:
             while True:
+                if terminated:
+                    raise Terminated()
                 queue += self.ready()
                 while queue and len(self.busy) < self.jobs:
                     self._start(*queue.pop(0))
                 if not self.busy:
                     break
                 waiting = {w[1]: key for key, w in self.busy.items()} | {w[0].sentinel: key for key, w in self.busy.items()}
-                for ready in wait(list(waiting)):
+                for ready in wait(list(waiting), timeout=1.0):
                     key = waiting[ready]
                     if key not in self.busy:
                         continue  # its pipe and its sentinel were both ready
@@ -295,7 +301,8 @@ class LocalPool(Scheduler):
                     if outcome is None:  # the worker died with the job
                         p.join(timeout=10)
                         conn.close()
-                        how = "was killed" if p.exitcode and p.exitcode < 0 else f"exited with status {p.exitcode}"
+                        how = ("was killed" if p.exitcode and p.exitcode < 0 else "was stopped (SIGTERM)"
+                               if p.exitcode == 128 + signal.SIGTERM else f"exited with status {p.exitcode}")
                         outcome = ("error", f"its worker process {how} before it finished (out of memory?)", False)
                     else:
                         self.idle.append((p, conn))
@@ -308,15 +315,14 @@ class LocalPool(Scheduler):
                 conn.close()
             self.idle.clear()
         except BaseException:
+            if main:  # a second Ctrl-C or SIGTERM must not cut the stop short
+                signal.signal(signal.SIGINT, signal.SIG_IGN)
+                signal.signal(signal.SIGTERM, signal.SIG_IGN)
             self.stop()
             raise
         finally:
             if previous is not None:
                 signal.signal(signal.SIGTERM, previous)
-
-
-def _interrupt(signum: int, frame) -> None:
-    raise KeyboardInterrupt
 
 
 class RayScheduler(Scheduler):

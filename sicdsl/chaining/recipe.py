@@ -577,7 +577,9 @@ class SeedRun:
                      "decide whether their runs continue")
             state["spec_hash"] = self.checked.spec_hash()
         now, before = dict(self.run.config), state.get("config") or {}
-        changed = [f"{k} {before.get(k, '(not set)')} -> {v}" for k, v in now.items() if before.get(k) != v]
+        defaults = dataclasses.asdict(RecipeConfig())  # a field the run predates had its default
+        changed = [f"{k} {before.get(k, defaults.get(k))} -> {v}" for k, v in now.items()
+                   if before.get(k, defaults.get(k)) != v]
         if changed:  # a resumed run decides with the settings it was resumed with (--rounds 8, --chain-target 99%)
             self.log(f"note: the recipe's settings changed since {self.out} was started: {', '.join(changed)}")
             state.setdefault("config_changes", []).append(changed)
@@ -627,6 +629,7 @@ class SeedRun:
             self.state.setdefault("chain_failures", {})[str(job.round)] = result["failed_by"]
             self.state.setdefault("chain_rates", {})[str(job.round)] = {m: result.get(m) or {}
                                                                         for m in ("solved", "first_try")}
+            self.state.setdefault("chain_measures", {})[str(job.round)] = result.get("measure", "solved")
         else:
             self.skills[job.operator] = result
         self._save()
@@ -691,6 +694,12 @@ class SeedRun:
         """Both measures of the chains when the hand-offs were last recorded: {"solved": {task: rate},
         "first_try": {task: rate}} (empty for a run recorded before they were kept)."""
         return self._last_recorded("chain_rates")
+
+    def chain_measure(self) -> str:
+        """The measure `chains()` counts by: the configured one, or `solved` where the last recording's pools
+        predate the first tries."""
+        recorded = self.state.get("chain_measures") or {}
+        return recorded[max(recorded, key=int)] if recorded else self.cfg.chain_measure
 
     def chain_episodes(self) -> dict[str, int]:
         """Episodes per task behind `chains()`."""

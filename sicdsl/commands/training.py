@@ -22,7 +22,8 @@ from sicdsl.errors import UserError
 
 def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = None, seed: int | None = None,
           seeds: list[int] | None = None, out: Path | None = None, target: str | None = None,
-          chain_target: str | None = None, chain_measure: Literal["first_try", "solved"] | None = None, budget: int | None = None, rounds: int | None = None, resume: bool = False, overwrite: bool = False,
+          chain_target: str | None = None, chain_measure: Literal["first_try", "solved"] | None = None,
+          budget: int | None = None, rounds: int | None = None, resume: bool = False, overwrite: bool = False,
           retrain: bool = False, config: list[str] | None = None, recipe: list[str] | None = None,
           progress: bool = True, handoff: Path | None = None, handoff_fraction: float | None = None,
           jobs: int = 1, threads_per_job: int | None = None, retries: int = 0,
@@ -49,7 +50,7 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
             skills alone): when they fall short, the skills that fail them most train on to a raised target.
         chain_measure: What counts for --chain-target: `solved` (default), an episode solved, re-planning
             included; `first_try`, solved with every skill achieving its effects when first asked and no
-            re-plan, as an open-loop chain solves it (the summary prints both).
+            re-plan that a failure caused, as an open-loop chain solves it (the summary prints both).
         budget: Most env steps per skill in all rounds (default 800000); a skill that misses the target within it
             is kept with its measured success and the command exits 1.
         rounds: Most rounds of the recipe (default 6).
@@ -94,7 +95,8 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
     if method != "sic":
         return _train_baselines(spec, method, task, steps, seeds or [seed or 0], out, resume, overwrite,
                                 config or [], progress,
-                                [f for f, v in (("--target", target), ("--chain-target", chain_target), ("--chain-measure", chain_measure),
+                                [f for f, v in (("--target", target), ("--chain-target", chain_target),
+                                                ("--chain-measure", chain_measure),
                                                 ("--budget", budget), ("--rounds", rounds), ("--recipe", recipe), ("--handoff", handoff), ("--skills", skills),
                                                 ("--jobs", jobs > 1), ("--backend", backend != "local")) if v])
     if task is not None:
@@ -107,7 +109,8 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
     if ray_address and backend != "ray":
         raise UserError("--ray-address is for --backend ray")
     if manual:
-        recipe_flags = [f for f, v in (("--target", target), ("--chain-target", chain_target), ("--chain-measure", chain_measure),
+        recipe_flags = [f for f, v in (("--target", target), ("--chain-target", chain_target),
+                                       ("--chain-measure", chain_measure),
                                        ("--budget", budget), ("--rounds", rounds),
                                        ("--seeds", seeds), ("--recipe", recipe), ("--jobs", jobs > 1),
                                        ("--backend", backend != "local"), ("--retries", retries)) if v]
@@ -185,7 +188,8 @@ def parse_target(text: str | None, flag: str = "--target") -> float | None:
 
 
 def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int], out: Path, target: str | None,
-                  chain_target: str | None, chain_measure: str | None, budget: int | None, rounds: int | None, resume: bool, overwrite: bool,
+                  chain_target: str | None, chain_measure: str | None, budget: int | None, rounds: int | None,
+                  resume: bool, overwrite: bool,
                   retrain: bool,                  config: list[str], recipe: list[str], progress: bool, handoff_fraction: float | None,
                   jobs: int = 1, threads_per_job: int | None = None, retries: int = 0, backend: str = "local",
                   ray_address: str | None = None) -> int:
@@ -309,7 +313,7 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
             chains = sr.chains() if sr.failed is None else {}
             if chains:
                 episodes, rates = sr.chain_episodes(), sr.chain_rates()
-                measure = "at the first try" if sr.cfg.chain_measure == "first_try" else "solved"
+                measure = "at the first try" if sr.chain_measure() == "first_try" else "solved"
                 goal = f" (target {100 * sr.cfg.chain_target:.0f}% {measure})" if sr.cfg.chain_target else ""
 
                 def said(task: str, rate: float) -> str:
@@ -331,7 +335,7 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
     if missed:
         raise UserError(f"{len(missed)} skill(s) missed the target: {', '.join(missed)}; they are kept with their measured "
                         "success in their manifests; continue with a larger --budget or --rounds and --resume")
-    short = [f"{task} {100 * rate:.0f}% {'at the first try' if sr.cfg.chain_measure == 'first_try' else 'solved'}, "
+    short = [f"{task} {100 * rate:.0f}% {'at the first try' if sr.chain_measure() == 'first_try' else 'solved'}, "
              f"under {100 * sr.cfg.chain_target:.0f}% (seed {sr.run.seed})"
              for sr in runs if sr.failed is None for task, rate in sr.short_chains().items()]
     if short:

@@ -57,8 +57,8 @@ class RecipeConfig:
     """Precision of every success measurement: episodes run until the Wilson 95 % interval is at most ± this."""
     chain_target: float = 0.99
     """Success the chains of every training task must reach (as `chain_measure` counts it, over the closed-loop
-    episodes that record a round's hand-offs and the held-back ones). Skills at their own target can still chain worse: their failures
-    compound along a plan, and a longer task than the training one compounds them more (the best spec's set at
+    episodes that record a round's hand-offs and the held-back ones). Skills at their own target can still chain
+    worse: their failures compound along a plan, and a longer task than the training one compounds them more (the best spec's set at
     96 % on its two-cube training task chained 84-86 % on the four-cube tasks; at 100 %, 92-98 %). When a task's chains fall short, each skill blamed for a large share of its failed
     episodes (at least half as many as the most blamed one: `sicdsl.chaining.handoff.failed_by`, or
     `first_try_failed_by` under the first-try measure) has its
@@ -67,12 +67,13 @@ class RecipeConfig:
     under this target exits non-zero, like a skill that misses its target. 0 judges the skills alone."""
     chain_measure: str = "solved"
     """What counts as a chained episode solved for `chain_target`: `solved`, solved at all, re-planning included,
-    or `first_try`, solved with every skill achieving its effects when first asked and no re-plan (what an
-    open-loop chain of the same skills solves; a failed invocation is blamed on its skill even where re-planning
-    recovered the episode). Re-planning hides a skill that fails in chains, and a longer task meets its failures
-    more often; but the first try is not the default: raising the blamed skill's target has not lifted it (the
-    best spec's sets stayed at 84-92 % at the first try over five more rounds, BENCHMARKS), so a run under it
-    trains longer and ends short of a 99 % chain target. Both are recorded and printed whichever decides."""
+    or `first_try`, solved with every skill achieving its effects when first asked and no re-plan that a failure
+    caused (`sicdsl.chaining.handoff.solved_first_try`: what an open-loop chain of the same skills solves; a failed
+    invocation is blamed on its skill even where re-planning recovered the episode). Re-planning hides a skill
+    that fails in chains, and a longer task meets its failures more often; but the first try is not the default:
+    raising the blamed skill's target has not lifted it to 99 % (the best spec's three seeds ended at 84-92 % at
+    the first try after one to four more rounds, BENCHMARKS), so a run under it trains longer and ends short of
+    its chain target. Both counts are recorded and printed whichever decides."""
     max_target: float = 0.99
     """The highest target the chains' rule raises a skill's to."""
     max_rounds: int = 6

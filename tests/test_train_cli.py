@@ -122,3 +122,20 @@ def test_a_recorded_command_rewrites_paths_only(tmp_path, monkeypatch):
     cmd = portable_command(["/x/bin/sicdsl", "train", "--steps", "5", "myspec", "--out=runs/paper"],
                            tmp_path / "runs" / "paper" / "Reach")
     assert cmd == "sicdsl train --steps 5 ../../../myspec --out=.."
+
+
+def test_a_run_stopped_between_its_checkpoint_and_its_manifest_is_recorded_by_the_resume(tmp_path):
+    """A stop that lands after the last checkpoint but before the manifest (a signal delivered as training ends)
+    leaves a manifest naming fewer steps than the run has: the resume, with nothing left to train, records it.
+    The staged recipe reads a skill's steps from its manifest, so a stale one made it train the chunk forever."""
+    assert sicdsl(*TRAIN, "--steps", "100", "--out", "run", cwd=tmp_path).returncode == 0
+    manifest = tmp_path / "run" / "Reach" / "manifest.json"
+    before = manifest.read_text()
+    assert sicdsl(*TRAIN, "--steps", "200", "--out", "run", "--resume", cwd=tmp_path).returncode == 0
+    assert json.loads(manifest.read_text())["steps"] == 200
+    manifest.write_text(before)  # as if the stop came before the manifest was written
+    r = sicdsl(*TRAIN, "--steps", "200", "--out", "run", "--resume", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(manifest.read_text())["steps"] == 200
+    r = sicdsl(*TRAIN, "--steps", "200", "--out", "run", "--resume", cwd=tmp_path)  # now nothing to do: it stands
+    assert r.returncode == 0 and json.loads(manifest.read_text())["steps"] == 200

@@ -272,7 +272,10 @@ class SkillWork:
                         handoff=train_pool if train_states else None, handoff_fraction=c.handoff_fraction,
                         overwrite=self.run.overwrite and not started, leg=f"round {k}",
                         curriculum="reverse" if rec.get("curriculum") else None)
-            steps = self._steps(op, rec)
+            before, steps = steps, self._steps(op, rec)
+            if steps <= before:  # its manifest did not move: training it again would loop
+                raise RecipeError(f"training {op} in round {k} did not advance its manifest past {before} env steps "
+                                  f"({self.out / op / 'manifest.json'}); check its train.log")
         entry.update(end=steps, stopped=stopped)
         rec["steps"] = steps
         self._save_skill(rec)

@@ -220,8 +220,10 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
                  decided=("start_curriculum",) if curriculum is not None else ()) as trainer:
         summary = train_with_notices(trainer, steps)
     prev = run_dir / "manifest.json"
-    if summary.get("nothing_to_do"):  # a resume past its steps trains nothing, so its record stays as it was
-        return {**(read_manifest(prev) or {"operator": op_name, "steps": summary.get("env_steps")}), "nothing_to_do": True}
+    recorded = read_manifest(prev) if summary.get("nothing_to_do") else None
+    if recorded is not None and recorded.get("steps") == summary.get("env_steps"):
+        return {**recorded, "nothing_to_do": True}  # a resume past its steps trains nothing: its record stands
+    # (a run stopped between its last checkpoint and its manifest, which still names fewer steps, is recorded now)
     if handoff_info is not None:
         handoff_info["pool"] = portable_path(handoff, run_dir)
     manifest = {

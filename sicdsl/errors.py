@@ -28,9 +28,8 @@ class InvalidArgumentError(UserError, ValueError):
     """An argument out of its range or of the wrong kind; a ValueError for code that checks arguments."""
 
 
-__all__ = ["InvalidArgumentError", "SicError", "UnknownNameError", "UserError"]
-
-
 class Terminated(KeyboardInterrupt):
     """The command received SIGTERM (a batch scheduler's stop, `kill`): it stops as on Ctrl-C, exit status 143."""
 
+
+__all__ = ["InvalidArgumentError", "SicError", "Terminated", "UnknownNameError", "UserError"]

@@ -33,8 +33,12 @@ def failed_by(result: EpisodeResult) -> list[str]:
     left the scene so. A successful episode, or one with no skill run (no plan), blames none."""
     if result.success or not result.outcomes:
         return []
-    missed = sorted({o.action[0] for o in result.outcomes if not o.success})
-    return missed or [result.outcomes[-1].action[0]]
+    return _missed(result) or [result.outcomes[-1].action[0]]
+
+
+def _missed(result: EpisodeResult) -> list[str]:
+    """The operators whose skill missed its effects in the episode, sorted."""
+    return sorted({o.action[0] for o in result.outcomes if not o.success})
 
 
 FAILED_REPLANS = frozenset({"missed", "undone", "not held", "invalid"})
@@ -62,7 +66,7 @@ def first_try_failed_by(result: EpisodeResult) -> list[str]:
     skill run."""
     if solved_first_try(result) or not result.outcomes:
         return []
-    missed = sorted({o.action[0] for o in result.outcomes if not o.success})
+    missed = _missed(result)
     if missed:
         return missed
     failed = _failed_replans(result)

@@ -494,6 +494,12 @@ def _no_chains() -> dict:
     return {"episodes": {}, "wins": {}, "failed_by": {}, "first_try_wins": {}, "first_try_failed_by": {}}
 
 
+def _add_blame(blamed: dict, stats: dict, key: str, task: str) -> None:
+    """Add the episodes `stats[key][task]` blames on each operator to `blamed`."""
+    for op, m in ((stats.get(key) or {}).get(task) or {}).items():
+        blamed[op] = blamed.get(op, 0) + m
+
+
 def _add_chains(total: dict, stats: dict) -> dict:
     """`total` with the chain statistics of `stats` (collect_handoffs' or a pool's) added, task by task. A task
     whose first tries one of them lacks (a pool recorded before they were counted) has none in the sum."""
@@ -508,14 +514,10 @@ def _add_chains(total: dict, stats: dict) -> dict:
             out["first_try_failed_by"].pop(task, None)
         else:
             out["first_try_wins"][task] = out["first_try_wins"].get(task, 0) + first
-            blamed = out["first_try_failed_by"].setdefault(task, {})
-            for op, m in ((stats.get("first_try_failed_by") or {}).get(task) or {}).items():
-                blamed[op] = blamed.get(op, 0) + m
+            _add_blame(out["first_try_failed_by"].setdefault(task, {}), stats, "first_try_failed_by", task)
         out["episodes"][task] = out["episodes"].get(task, 0) + n
         out["wins"][task] = out["wins"].get(task, 0) + wins
-        blamed = out["failed_by"].setdefault(task, {})
-        for op, m in ((stats.get("failed_by") or {}).get(task) or {}).items():
-            blamed[op] = blamed.get(op, 0) + m
+        _add_blame(out["failed_by"].setdefault(task, {}), stats, "failed_by", task)
     for k in ("failed_by", "first_try_failed_by"):
         out[k] = {t: dict(sorted(v.items())) for t, v in sorted(out[k].items())}
     return out

@@ -216,6 +216,39 @@ def test_short_chains_raise_the_target_of_the_skill_blamed_most_and_only_once_pe
     assert [e["round"] for e in stack["raised"]] == [2] and stack["status"] == "pending"
 
 
+def test_a_target_is_measured_to_the_failure_rate_it_allows_and_a_raise_measures_again(tmp_path, monkeypatch):
+    from sicdsl.chaining import recipe
+    from sicdsl.chaining.recipe import SkillWork
+    from sicdsl.learning.schedule import RecipeConfig
+
+    measure_as_it_is = SkillWork._measure
+    cfg = RecipeConfig()
+    assert cfg.precision(0.95) == 0.05 and cfg.precision(0.99) == pytest.approx(0.01)
+    assert cfg.precision(0.98) == pytest.approx(0.02) and cfg.precision(1.0) == 0.01  # never finer than ±1
+    assert RecipeConfig(half_width=0.02).precision(0.9) == 0.02
+    work = _decide(tmp_path, monkeypatch, {"InTowerOfTwo": 0.90}, {"InTowerOfTwo": {"StackOn": 8}},
+                   samples=0.98, handoffs=0.98)
+    asked = []
+    monkeypatch.setattr(SkillWork, "_measure", lambda self, op, rec, pool, target, give_up: (
+        asked.append((pool is None, target)) or Measurement(98, 100, "samples" if pool is None else "handoffs")))
+    stack = work.measure_after("StackOn", 2)
+    assert stack["raised"][0]["target"] == 0.99  # 2 % failures halved
+    assert asked == [(True, 0.95), (False, 0.95), (True, 0.99), (False, 0.99)]  # again, to ±1 point
+    assert stack["status"] == "pending"
+    # the measurement itself runs to that precision, and is cached apart from the coarser one
+    monkeypatch.undo()
+    work = _decide(tmp_path, monkeypatch, {}, {}, 1.0, 1.0)
+    monkeypatch.setattr(SkillWork, "_measure", measure_as_it_is)
+    monkeypatch.setattr("sicdsl.learning.skillset.load_skills", lambda paths, checked: {"StackOn": None})
+    ran = []
+    monkeypatch.setattr(recipe, "measure_skill", lambda *a, half_width, **kw: (
+        ran.append(half_width) or Measurement(200, 200, "samples", "precise")))
+    rec = work.skill("StackOn")
+    for target in (0.95, 0.99, 0.99):
+        work._measure("StackOn", rec, None, target, give_up=False)
+    assert ran == [0.05, 0.01] and len(rec["measurements"]) == 2
+
+
 def test_chains_at_their_target_judge_the_hand_offs_but_not_the_samples(tmp_path, monkeypatch):
     work = _decide(tmp_path, monkeypatch, {"InTowerOfTwo": 0.96}, {"InTowerOfTwo": {"StackOn": 12}},
                    samples=0.97, handoffs=0.83)
@@ -263,6 +296,17 @@ def test_a_resumed_run_records_again_the_last_pools_that_lack_the_first_tries_an
         assert [h.action for h in again] == [h.action for h in states]
         assert all(np.array_equal(a.state, b.state) for a, b in zip(again, states))
     assert set(_state(run)["chain_rates"][last]["first_try"]) == {"InTowerOfTwo"}
+    # only the held-back pool lacking them: only it is recorded again, and the log says so
+    name = f"round{last}_heldback.npz"
+    header, states = load_pool(run / "pools" / name)
+    header["info"]["chains"].pop("first_try_wins")
+    save_pool(run / "pools" / name, states, header["spec_hash"], header["info"])
+    train_bytes = (run / "pools" / f"round{last}.npz").read_bytes()
+    r = sicdsl(*args, "--resume", cwd=tmp_path)
+    one_error_line(r)
+    assert f"recording the hand-offs of round {last}: 2 held-back closed-loop episodes per task" in r.stdout
+    assert (run / "pools" / f"round{last}.npz").read_bytes() == train_bytes
+    assert "first_try_wins" in load_pool(run / "pools" / name)[0]["info"]["chains"]
 
 
 def test_a_resumed_round_trains_the_skills_it_was_entered_with_whatever_the_statuses_say_now(tmp_path):

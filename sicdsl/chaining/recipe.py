@@ -3,7 +3,8 @@
 Round 0 trains every skill from L⁻¹ samples of its initial set. Each round ends by chaining the skills as
 they stand on the training tasks (closed loop) and recording where each operator is invoked: the hand-off
 states. Part of them trains the next round, the rest is held back. Every skill is then measured, from fresh
-L⁻¹ samples and from the held-back hand-off states, each to a Wilson 95 % interval of ± `half_width`; a skill
+L⁻¹ samples and from the held-back hand-off states, each to a Wilson 95 % interval of ± `half_width` (no wider
+than the failure rate its target allows: ±1 point for 99 %, `RecipeConfig.precision`); a skill
 at the target on both is done, the others train on in the next round with `handoff_fraction` of their
 episodes starting from the hand-off states. Round k of a skill thus uses hand-offs recorded with the round
 k−1 skills of every operator (plans repeat operators: the dependencies are between (operator, round)).
@@ -337,15 +338,18 @@ class SkillWork:
         if stale:  # round k has not trained yet: pools recorded again now serve it as the old ones would have
             self.log(f"[seed {self.run.seed}] round {k}'s hand-offs were recorded without counting the chains' "
                      "first tries; recording them again")
-        self.log(f"[seed {self.run.seed}] recording the hand-offs of round {k}: {cfg.handoff_episodes} + "
-                 f"{cfg.heldback_episodes} held-back closed-loop episodes per task ({', '.join(tasks)})")
-        if not train_path.exists() or train_path in stale:
+        record_train = not train_path.exists() or train_path in stale
+        record_held = not held_path.exists() or held_path in stale
+        what = " + ".join([f"{cfg.handoff_episodes}"] * record_train + [f"{cfg.heldback_episodes} held-back"] * record_held)
+        self.log(f"[seed {self.run.seed}] recording the hand-offs of round {k}: {what} closed-loop episodes per task "
+                 f"({', '.join(tasks)})")
+        if record_train:
             states, stats = collect_handoffs(self.checked, skills, tasks, cfg.handoff_episodes, "closed",
                                              first_seed=_round_seed(k),
                                              log=lambda line: self.log(f"[seed {self.run.seed}] {line}"))
             save_pool(train_path, states, self.checked.spec_hash(), {"round": k, **stats})
             self._forget(train_path)
-        if held_path.exists() and held_path not in stale:
+        if not record_held:
             return self.chain_stats(k)
         held: list[HandoffState] = []
         done = 0
@@ -438,21 +442,23 @@ class SkillWork:
 
     # ---- measurements
     def _measure(self, op: str, rec: dict, pool: Path | None, target: float, give_up: bool) -> Measurement:
-        """A cached measurement of `op`'s skill as it stands, from samples (no pool) or held-back states; one that
-        gives up does so once the interval lies under `target`."""
+        """A cached measurement of `op`'s skill as it stands, from samples (no pool) or held-back states, to the
+        precision `target` asks for (`RecipeConfig.precision`); one that gives up does so once the interval lies
+        under `target`."""
         from sicdsl.learning.skillset import load_skills
 
         steps = self._steps(op, rec)
         if pool is not None and pool not in self._pool_ids:
             self._pool_ids[pool] = hashlib.sha256(pool.read_bytes()).hexdigest()[:16]
         pool_id = "" if pool is None else self._pool_ids[pool]
-        key = f"{steps}|{pool_id}|{self.cfg.half_width}|{target if give_up else 'full'}"
+        half = round(self.per_skill[op].precision(target), 4)
+        key = f"{steps}|{pool_id}|{half}|{target if give_up else 'full'}"
         cached = rec["measurements"].get(key)
         if cached is not None:
             return Measurement.from_json(cached)
         policy = load_skills({op: self.out / op}, self.checked)[op]
         states = self._states(pool, op) if pool is not None else None
-        m = measure_skill(self.checked, op, policy, handoff=states, half_width=self.cfg.half_width, target=target,
+        m = measure_skill(self.checked, op, policy, handoff=states, half_width=half, target=target,
                           give_up=give_up, max_episodes=self.cfg.max_measure_episodes, env_cache=self._envs)
         rec["measurements"][key] = m.to_json()
         self._save_skill(rec)
@@ -462,8 +468,21 @@ class SkillWork:
         """Measure `op` after round k − 1 from samples and from round k's held-back hand-offs; set its status."""
         _, held_path = pool_paths(self.out, k)
         c, rec = self.per_skill[op], self.skill(op)
-        samples = self._measure(op, rec, None, c.target, give_up=False)
-        held = self._measure(op, rec, held_path, c.target, give_up=False) if self._states(held_path, op) else None
+        has_held = bool(self._states(held_path, op))
+
+        def measured(t: float) -> tuple[Measurement, Measurement | None]:
+            return (self._measure(op, rec, None, t, give_up=False),
+                    self._measure(op, rec, held_path, t, give_up=False) if has_held else None)
+
+        # measured to the precision of the target it trained to; a target raised now may ask for more
+        # decided afresh from this round's files when the job runs again (after a kill), never raised twice
+        rec["raised"] = [e for e in rec.get("raised") or [] if e["round"] < k]
+        samples, held = measured(self.target(op, rec))
+        raised = self._raise(op, rec, k, samples, held)
+        rec["raised"] += [raised] if raised else []
+        target = self.target(op, rec)
+        if c.precision(target) < c.precision(self.target(op, rec, before=k)) - 1e-12:
+            samples, held = measured(target)
         rec["samples"], rec["handoffs"] = samples.to_json(), held.to_json() if held else None
 
         chains_met = self.chains_met(k)
@@ -471,11 +490,7 @@ class SkillWork:
         def meets(t: float) -> bool:
             return samples.meets(t) and (held is None or held.meets(t) or chains_met)
 
-        # decided afresh from this round's files when the job runs again (after a kill), never raised twice
-        raised = self._raise(op, rec, k, samples, held)
-        rec["raised"] = [e for e in rec.get("raised") or [] if e["round"] < k] + ([raised] if raised else [])
         rec["met_base"] = meets(c.target)
-        target = self.target(op, rec)
         rec["judged_by_chains"] = bool(held is not None and chains_met and not held.meets(target))
         if meets(target):
             rec["status"] = "met"

@@ -54,7 +54,8 @@ class RecipeConfig:
     """Most held-back episodes per training task: an operator with fewer held-back states than its measurement
     needs gets more episodes recorded, up to this many."""
     half_width: float = 0.05
-    """Precision of every success measurement: episodes run until the Wilson 95 % interval is at most ± this."""
+    """Precision of every success measurement: episodes run until the Wilson 95 % interval is at most ± this, and
+    at most ± the failure rate its target allows (`precision`): a target of 99 % is measured to ±1 point."""
     chain_target: float = 0.99
     """Success the chains of every training task must reach (as `chain_measure` counts it, over the closed-loop
     episodes that record a round's hand-offs and the held-back ones). Skills at their own target can still chain
@@ -79,12 +80,22 @@ class RecipeConfig:
     max_rounds: int = 6
     """Most rounds (round 0 from L⁻¹ samples, then rounds with hand-off states)."""
     max_measure_episodes: int = 600
-    """Most episodes of one measurement (enough for ±5 points at any success rate)."""
+    """Most episodes of one measurement (enough for ±5 points at any success rate, ±1 at 99 % and over)."""
 
     def __post_init__(self) -> None:
         if self.chain_measure not in CHAIN_MEASURES:
             raise ValueError(f"chain_measure must be one of {', '.join(CHAIN_MEASURES)}, not `{self.chain_measure}`")
 
+    def precision(self, target: float) -> float:
+        """The half-width a measurement against `target` runs to: `half_width`, and at most 1 − `target` (not
+        under `MIN_HALF_WIDTH`). At ±5 points a target of 99 % is met by 35 of 35 episodes, which a skill failing
+        3 % of its episodes passes a third of the time; at ±1 it takes about 200 of 200, and a skill at 97 %
+        falls under the target's interval within about 100 episodes."""
+        return min(self.half_width, max(1.0 - target, MIN_HALF_WIDTH))
+
+
+MIN_HALF_WIDTH = 0.01
+"""The finest precision a target asks for (`RecipeConfig.precision`): ±1 point, some 200-450 episodes."""
 
 CHAIN_MEASURES = ("first_try", "solved")
 """The values of `RecipeConfig.chain_measure`."""
@@ -96,4 +107,4 @@ PER_SKILL = ("target", "budget", "round_steps", "check_every", "stall_steps", "s
 
 RECIPE_FIELDS = frozenset(f.name for f in fields(RecipeConfig))
 
-__all__ = ["RecipeConfig", "PER_SKILL", "RECIPE_FIELDS", "CHAIN_MEASURES"]
+__all__ = ["RecipeConfig", "PER_SKILL", "RECIPE_FIELDS", "CHAIN_MEASURES", "MIN_HALF_WIDTH"]

@@ -6,8 +6,9 @@ which (a cube resting on another cube, the gripper pressed against a cube) and h
         [--closed-loop] [--label NAME] --out FILE
 
 Episodes use seeds 0..N-1, the scenes `sicdsl eval` and bench/table3.py evaluate on, so the failures are
-those of Table III's rows. The summary counts, per failed action (the operator and its bound objects as the
-task names them), how often its object was left touching another movable body, tilted by more than
+those of Table III's rows. The summary counts, per last action of a failed episode (the operator and its bound
+objects as the task names them: the skill that failed, or the one after which the episode failed), how often its
+effects held, how often its object was left touching another movable body, tilted by more than
 `--tilt` degrees, and touched by the gripper, and how often another body ended off the table or out of the
 gripper's reach.
 """
@@ -51,7 +52,8 @@ def tilt_degrees(physics, body: str) -> float:
 
 
 def failure_scene(ex: Executor, result) -> dict:
-    """The failed action of `result` (its last outcome) and the scene it left."""
+    """The last action `result` ran and the scene it left: the skill that failed, or the one after which a body
+    fell, left the workspace, or the task's goal did not last (`achieved` then says its effects held)."""
     names = set(ex.rt.idx.names)
     grippers = set(ex.rt.objs.get("gripper", []))
     last = result.outcomes[-1] if result.outcomes else None
@@ -60,19 +62,21 @@ def failure_scene(ex: Executor, result) -> dict:
     pairs = touching(ex.rt.physics, names)
     touches = {o: sorted(b for p in pairs if o in p for b in p if b != o) for o in objects}
     lost = sorted(set(ex.rt.off_table()) | set(ex.rt.out_of_reach()))
-    return {"seed": result.seed, "action": action, "missing": last.missing if last is not None else [],
+    return {"seed": result.seed, "action": action, "achieved": bool(last is not None and last.success),
+            "missing": last.missing if last is not None else [],
             "failure": result.failure, "touching": [list(p) for p in pairs], "lost": lost,
             "tilt": {o: round(tilt_degrees(ex.rt.physics, o), 1) for o in objects}, "object_touches": touches}
 
 
 def summarise(scenes: list[dict], tilt: float, grippers: set[str]) -> dict:
-    """Per failed action: episodes, its object on another movable body, tilted, touched by the gripper; another
-    body lost (off the table or out of reach); each effect missing."""
+    """Per last action of a failed episode: episodes, its effects held, its object on another movable body,
+    tilted, touched by the gripper; another body lost (off the table or out of reach); each effect missing."""
     out: dict[str, Counter] = {}
     for s in scenes:
         key = " ".join(s["action"]) or "(no skill ran)"
         c = out.setdefault(key, Counter())
         c["episodes"] += 1
+        c["its effects held (the episode failed after it)"] += s["achieved"]
         for o, bodies in s["object_touches"].items():
             c["object on another body"] += any(b not in grippers for b in bodies)
             c["object touched by the gripper"] += any(b in grippers for b in bodies)

@@ -42,6 +42,15 @@ def test_a_cube_fallen_on_its_neighbour_is_read_as_touching_it_and_tilted(scenes
     assert ("a", "b") in pairs and not any("c" in pair for pair in pairs)
     assert scenes.tilt_degrees(p, "b") == pytest.approx(30, abs=0.5)
     assert scenes.tilt_degrees(p, "a") == pytest.approx(0, abs=0.5)
+    # a finger on a cube is the gripper touching it
+    grip = p.model.jnt_qposadr[p.model.joint("grip_x").id]
+    p.data.qpos[grip:grip + 3] = (0.0, 0.0, 0.3)
+    p.forward()
+    finger = p.named.data.xpos["grip_left_finger"]
+    _place(p, "c", finger + (0.0, 0.0, -0.045), (1, 0, 0, 0))  # under the fingertip, clear of the palm
+    p.forward()
+    pairs = scenes.touching(p, set(ex.rt.idx.names))
+    assert ("c", "grip") in pairs and not any("finger" in b for pair in pairs for b in pair)
     # a box turned 90 degrees stands on another face: upright again
     _place(p, "a", (0.0, 0.0, 0.025), (np.cos(np.pi / 4), np.sin(np.pi / 4), 0, 0))
     p.forward()
@@ -49,13 +58,14 @@ def test_a_cube_fallen_on_its_neighbour_is_read_as_touching_it_and_tilted(scenes
 
 
 def test_failures_are_counted_per_action_with_what_the_object_touches(scenes):
-    scene = {"action": ["StackOn", "grip", "b"], "missing": ["released(grip)"], "tilt": {"b": 40.0},
+    scene = {"action": ["StackOn", "grip", "b"], "achieved": False, "missing": ["released(grip)"], "tilt": {"b": 40.0},
              "object_touches": {"b": ["a", "grip"]}, "lost": []}
-    upright = {"action": ["StackOn", "grip", "b"], "missing": ["in_goal(b)"], "tilt": {"b": 2.0},
+    upright = {"action": ["StackOn", "grip", "b"], "achieved": False, "missing": ["in_goal(b)"], "tilt": {"b": 2.0},
                "object_touches": {"b": []}, "lost": ["a"]}
-    gone_itself = {"action": ["StackOn", "grip", "b"], "missing": [], "tilt": {"b": 2.0},
+    gone_itself = {"action": ["StackOn", "grip", "b"], "achieved": True, "missing": [], "tilt": {"b": 2.0},
                    "object_touches": {"b": []}, "lost": ["b"]}
     summary = scenes.summarise([scene, upright, gone_itself], 15.0, {"grip"})
     assert summary == {"StackOn grip b": {
-        "another body knocked off the table or out of reach": 1, "episodes": 3, "missing in_goal(b)": 1, "missing released(grip)": 1, "object on another body": 1,
+        "another body knocked off the table or out of reach": 1, "episodes": 3,
+        "its effects held (the episode failed after it)": 1, "missing in_goal(b)": 1, "missing released(grip)": 1, "object on another body": 1,
         "object tilted over 15 degrees": 1, "object touched by the gripper": 1}}

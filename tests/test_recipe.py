@@ -217,6 +217,8 @@ def test_short_chains_raise_the_target_of_the_skill_blamed_most_and_only_once_pe
 
 
 def test_a_target_is_measured_to_the_failure_rate_it_allows_and_a_raise_measures_again(tmp_path, monkeypatch):
+    import dataclasses
+
     from sicdsl.chaining import recipe
     from sicdsl.chaining.recipe import SkillWork
     from sicdsl.learning.schedule import RecipeConfig
@@ -235,6 +237,10 @@ def test_a_target_is_measured_to_the_failure_rate_it_allows_and_a_raise_measures
     assert stack["raised"][0]["target"] == 0.99  # 2 % failures halved
     assert asked == [(True, 0.95), (False, 0.95), (True, 0.99), (False, 0.99)]  # again, to ±1 point
     assert stack["status"] == "pending"
+    asked.clear()  # a raise the precision already allows measures nothing again
+    work.per_skill["StackOn"] = dataclasses.replace(work.per_skill["StackOn"], half_width=0.005)
+    work.measure_after("StackOn", 2)
+    assert asked == [(True, 0.95), (False, 0.95)]
     # the measurement itself runs to that precision, and is cached apart from the coarser one
     monkeypatch.undo()
     work = _decide(tmp_path, monkeypatch, {}, {}, 1.0, 1.0)
@@ -247,6 +253,35 @@ def test_a_target_is_measured_to_the_failure_rate_it_allows_and_a_raise_measures
     for target in (0.95, 0.99, 0.99):
         work._measure("StackOn", rec, None, target, give_up=False)
     assert ran == [0.05, 0.01] and len(rec["measurements"]) == 2
+    assert "100000||0.05|full" in rec["measurements"]  # the defaults keep the keys of runs recorded before
+
+
+@pytest.mark.parametrize("raised", [None, 0.99])
+def test_held_back_episodes_are_recorded_for_the_precision_of_each_operators_target(tmp_path, monkeypatch, raised):
+    """One StackOn state per held-back episode: 85 are needed at 95 % (±5), 445 at a raised 99 % (±1), where
+    the cap of 200 episodes stops the recording."""
+    from types import SimpleNamespace
+
+    from sicdsl.chaining import recipe
+    from sicdsl.chaining.recipe import SkillWork
+
+    work = _decide(tmp_path, monkeypatch, {}, {}, 1.0, 1.0)
+    if raised:
+        rec = work.skill("StackOn")
+        rec["raised"] = [{"round": 1, "target": raised, "why": "chains"}]
+        work._save_skill(rec)
+    batches = []
+    monkeypatch.setattr(SkillWork, "_chained_skills", lambda self: {})
+    monkeypatch.setattr(recipe, "save_pool", lambda path, states, spec_hash, info: path.parent.mkdir(
+        parents=True, exist_ok=True) or path.write_bytes(b""))
+    monkeypatch.setattr(SkillWork, "_forget", lambda self, path: None)
+    monkeypatch.setattr(recipe, "collect_handoffs", lambda checked, skills, tasks, n, mode, first_seed, log=None: (
+        batches.append(n) or [SimpleNamespace(operator="StackOn") for _ in range(n)],
+        {"episodes": {tasks[0]: n}, "wins": {tasks[0]: n}, "failed_by": {}}))
+    work.record_pools(2)
+    assert batches[0] == 100  # the training pool
+    held = batches[1:]
+    assert sum(held) == (200 if raised else 100) and held[0] == 50 and set(held[1:]) == {25}
 
 
 def test_chains_at_their_target_judge_the_hand_offs_but_not_the_samples(tmp_path, monkeypatch):

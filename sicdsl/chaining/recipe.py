@@ -353,7 +353,10 @@ class SkillWork:
             return self.chain_stats(k)
         held: list[HandoffState] = []
         done = 0
-        need = episodes_needed(max(0.5, min(cfg.target, 0.99)), cfg.half_width)
+        need = {}  # held-back states each operator's measurement needs at the target in force for round k
+        for op in self.run.operators:
+            t = self.target(op, self.skill(op), before=k)
+            need[op] = episodes_needed(max(0.5, min(t, 0.99)), self.per_skill[op].precision(t))
         chains: dict = _no_chains()
         while True:
             batch = cfg.heldback_episodes if done == 0 else min(HELDBACK_BATCH, cfg.max_heldback_episodes - done)
@@ -363,7 +366,7 @@ class SkillWork:
             held += states
             done += batch
             counts = {op: sum(h.operator == op for h in held) for op in self.checked.domain.operators}
-            short = [op for op in self.run.operators if 0 < counts[op] < need]
+            short = [op for op in self.run.operators if 0 < counts[op] < need[op]]
             if not short or done >= cfg.max_heldback_episodes:
                 break
         save_pool(held_path, held, self.checked.spec_hash(),
@@ -451,7 +454,7 @@ class SkillWork:
         if pool is not None and pool not in self._pool_ids:
             self._pool_ids[pool] = hashlib.sha256(pool.read_bytes()).hexdigest()[:16]
         pool_id = "" if pool is None else self._pool_ids[pool]
-        half = round(self.per_skill[op].precision(target), 4)
+        half = self.per_skill[op].precision(target)
         key = f"{steps}|{pool_id}|{half}|{target if give_up else 'full'}"
         cached = rec["measurements"].get(key)
         if cached is not None:

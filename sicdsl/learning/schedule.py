@@ -90,8 +90,11 @@ class RecipeConfig:
         """The half-width a measurement against `target` runs to: `half_width`, and at most 1 − `target` (not
         under `MIN_HALF_WIDTH`). At ±5 points a target of 99 % is met by 35 of 35 episodes, which a skill failing
         3 % of its episodes passes a third of the time; at ±1 it takes about 200 of 200, and a skill at 97 %
-        falls under the target's interval within about 100 episodes."""
-        return min(self.half_width, max(1.0 - target, MIN_HALF_WIDTH))
+        falls under the target's interval within about 100 episodes. One between 97.5 and 99 % is measured to
+        `max_measure_episodes` (600 episodes, some 30 s of a 50-step skill), quick checks included: the price
+        of a raised target. Held-back hand-off states are recorded for the precision of each operator's target
+        (up to `max_heldback_episodes`); each runs once, so a smaller pool stops the measurement short of it."""
+        return min(self.half_width, max(round(1.0 - target, 10), MIN_HALF_WIDTH))
 
 
 MIN_HALF_WIDTH = 0.01

@@ -27,9 +27,10 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+# measurements to ±15 points: a target of 85 % allows it (a measurement runs to at most ± 1 - target)
 RECIPE = ["--rounds", "1", "--recipe", "check_every=1000", "stall_steps=100000", "handoff_episodes=4",
-          "heldback_episodes=4", "max_heldback_episodes=8", "half_width=0.15", "max_measure_episodes=40",
-          "--no-progress"]
+          "heldback_episodes=4", "max_heldback_episodes=8", "half_width=0.15", "target=0.85",
+          "max_measure_episodes=40", "--no-progress"]
 
 
 def journal(run: Path) -> list[dict]:

@@ -319,6 +319,50 @@ def test_task_goal_judged_after_settling(checked):
     assert r.success, r.failure
 
 
+class MoveGripAfter(Executor):
+    """Right after `action` first ran, teleports the gripper's pinch point 6 cm above cube `over` (close to
+    it), or, with no cube, 20 cm up from where it is."""
+
+    def __init__(self, *args, after: tuple, over: str | None = None, **kw):
+        super().__init__(*args, **kw)
+        self.after, self.over, self.moved = list(after), over, False
+
+    def run_skill(self, action):
+        out = super().run_skill(action)
+        if not self.moved and list(action) == self.after:
+            assert out.success, out
+            rt, d = self.rt, self.rt.physics.data.ptr
+            pinch = rt.physics.data.site_xpos[rt.idx.pinch_site].copy()
+            target = body_pos(rt, self.over) + (0.0, 0.0, 0.06) if self.over else pinch + (0.0, 0.0, 0.2)
+            d.qpos[rt.idx.grip_qpos] += target - pinch
+            d.ctrl[rt.idx.ctrl_xyz] = d.qpos[rt.idx.grip_qpos]
+            d.qvel[:] = 0.0
+            mujoco.mj_forward(rt.physics.model.ptr, d)
+            self.moved = True
+        return out
+
+
+def test_a_replan_that_only_leaves_out_steps_is_dropped_and_one_that_adds_steps_invalid(checked):
+    from sicdsl.chaining.handoff import solved_first_try
+
+    # the gripper brought to b once a is placed: Reach(b) is not needed, the plan goes on without it
+    ex = MoveGripAfter(checked, TASK, blocks_skills(), after=("StackOn", "grip", "a"), over="b")
+    r = ex.run(SEEDS[0])
+    assert ex.moved and r.success, r.failure
+    assert [rp["kind"] for rp in r.replans] == ["dropped"]
+    assert "Reach(grip, b) no longer applies" in r.replans[0]["reason"]
+    assert r.replans[0]["new_plan"] == [["LiftUp", "grip", "b"], ["StackOn", "grip", "b"]]
+    assert solved_first_try(r)  # no skill failed: the first try stands
+    # the gripper taken away from a after Reach(a): LiftUp(a) no longer applies, and the new plan reaches again
+    ex = MoveGripAfter(checked, TASK, blocks_skills(), after=("Reach", "grip", "a"))
+    r = ex.run(SEEDS[0])
+    assert ex.moved and r.success, r.failure
+    assert [rp["kind"] for rp in r.replans] == ["invalid"]
+    assert "LiftUp(grip, a) no longer applies" in r.replans[0]["reason"]
+    assert r.replans[0]["new_plan"][0] == ["Reach", "grip", "a"]
+    assert not solved_first_try(r)
+
+
 def test_dead_end_ends_the_episode_with_its_reason(checked):
     """Holding b in the air while a is knocked off its goal: no operator applies (StackOn(b) needs a placed)."""
     ex = KnockAfter(checked, TASK, blocks_skills(), after=("LiftUp", "grip", "b"), victim="a")

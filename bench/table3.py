@@ -118,10 +118,12 @@ def main() -> None:
 
 
 def _portable(arg: str) -> str:
-    """A command-line argument as the results file records it: a path outside the repo as RUNS/<its last part>."""
+    """A command-line argument as the results file records it: a path outside the repo as RUNS/<its last part>
+    (the last two for a seed's folder, `RUNS/<run>/seed<N>`)."""
     p = Path(arg)
     if p.is_absolute() and p.exists() and ROOT not in p.resolve().parents:
-        return "RUNS/" + p.resolve().name
+        p = p.resolve()
+        return "RUNS/" + (f"{p.parent.name}/{p.name}" if p.name.startswith("seed") else p.name)
     return arg
 
 

@@ -25,7 +25,9 @@ from pathlib import Path
 import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(ROOT))
+sys.path[:0] = [str(ROOT), str(ROOT / "bench")]
+
+from table3 import _portable  # noqa: E402  (results record paths as table3's do)
 
 from sicdsl.chaining.executor import Executor  # noqa: E402
 from sicdsl.language.checker import check_spec  # noqa: E402
@@ -114,16 +116,6 @@ def main() -> None:
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(result, indent=1))
     print(json.dumps({k: result[k] for k in ("label", "task", "mode", "episodes", "solved", "failed")}, indent=1))
-
-
-def _portable(arg: str) -> str:
-    """A command-line argument as the results file records it: a path outside the repo as RUNS/<its last part>
-    (the last two for a seed's folder, `RUNS/<run>/seed<N>`)."""
-    p = Path(arg)
-    if p.is_absolute() and p.exists() and ROOT not in p.resolve().parents:
-        p = p.resolve()
-        return "RUNS/" + (f"{p.parent.name}/{p.name}" if p.name.startswith("seed") else p.name)
-    return arg
 
 
 if __name__ == "__main__":

@@ -251,26 +251,40 @@ def test_knocked_off_after_release_is_no_success(checked, mode):
 
 # ---- re-planning and dead ends --------------------------------------------------
 
-class KnockAfter(Executor):
-    """Knocks cube `victim` off (teleports it away from its goal) right after `action` ran the first time."""
+class DisturbAfter(Executor):
+    """Changes the scene (`disturb`) right after `action` ran the first time; `disturbed` says it did."""
 
-    def __init__(self, *args, after: tuple, victim: str, **kw):
+    def __init__(self, *args, after: tuple, **kw):
         super().__init__(*args, **kw)
-        self.after, self.victim, self.knocked = list(after), victim, False
+        self.after, self.disturbed = list(after), False
+
+    def disturb(self, out) -> None:
+        raise NotImplementedError
 
     def run_skill(self, action):
         out = super().run_skill(action)
-        if not self.knocked and list(action) == self.after:
-            assert out.success, out
-            knock_off(self.rt, self.victim)
-            self.knocked = True
+        if not self.disturbed and list(action) == self.after:
+            self.disturb(out)
+            self.disturbed = True
         return out
+
+
+class KnockAfter(DisturbAfter):
+    """Knocks cube `victim` off (teleports it away from its goal) right after `action` ran the first time."""
+
+    def __init__(self, *args, victim: str, **kw):
+        super().__init__(*args, **kw)
+        self.victim = victim
+
+    def disturb(self, out) -> None:
+        assert out.success, out
+        knock_off(self.rt, self.victim)
 
 
 def test_closed_loop_replans_after_lower_cube_knocked_off(checked):
     ex = KnockAfter(checked, TASK, blocks_skills(), after=("StackOn", "grip", "a"), victim="a")
     r = ex.run(SEEDS[0])
-    assert ex.knocked
+    assert ex.disturbed
     assert r.replans, r.failure
     rp = r.replans[0]
     assert rp["after"] == ["StackOn", "grip", "a"]
@@ -285,7 +299,7 @@ def test_closed_loop_replans_after_lower_cube_knocked_off(checked):
 def test_open_loop_fails_after_lower_cube_knocked_off(checked):
     ex = KnockAfter(checked, TASK, blocks_skills(), mode="open", after=("StackOn", "grip", "a"), victim="a")
     r = ex.run(SEEDS[0])
-    assert ex.knocked
+    assert ex.disturbed
     assert not r.success
     assert r.replans == []
     assert r.failure and "in_goal" in r.failure
@@ -319,27 +333,23 @@ def test_task_goal_judged_after_settling(checked):
     assert r.success, r.failure
 
 
-class MoveGripAfter(Executor):
+class MoveGripAfter(DisturbAfter):
     """Right after `action` first ran, teleports the gripper's pinch point 6 cm above cube `over` (close to
     it), or, with no cube, 20 cm up from where it is."""
 
-    def __init__(self, *args, after: tuple, over: str | None = None, **kw):
+    def __init__(self, *args, over: str | None = None, **kw):
         super().__init__(*args, **kw)
-        self.after, self.over, self.moved = list(after), over, False
+        self.over = over
 
-    def run_skill(self, action):
-        out = super().run_skill(action)
-        if not self.moved and list(action) == self.after:
-            assert out.success, out
-            rt, d = self.rt, self.rt.physics.data.ptr
-            pinch = rt.physics.data.site_xpos[rt.idx.pinch_site].copy()
-            target = body_pos(rt, self.over) + (0.0, 0.0, 0.06) if self.over else pinch + (0.0, 0.0, 0.2)
-            d.qpos[rt.idx.grip_qpos] += target - pinch
-            d.ctrl[rt.idx.ctrl_xyz] = d.qpos[rt.idx.grip_qpos]
-            d.qvel[:] = 0.0
-            mujoco.mj_forward(rt.physics.model.ptr, d)
-            self.moved = True
-        return out
+    def disturb(self, out) -> None:
+        assert out.success, out
+        rt, d = self.rt, self.rt.physics.data.ptr
+        pinch = rt.physics.data.site_xpos[rt.idx.pinch_site].copy()
+        target = body_pos(rt, self.over) + (0.0, 0.0, 0.06) if self.over else pinch + (0.0, 0.0, 0.2)
+        d.qpos[rt.idx.grip_qpos] += target - pinch
+        d.ctrl[rt.idx.ctrl_xyz] = d.qpos[rt.idx.grip_qpos]
+        d.qvel[:] = 0.0
+        mujoco.mj_forward(rt.physics.model.ptr, d)
 
 
 def test_a_replan_that_only_leaves_out_steps_is_dropped_and_one_that_adds_steps_invalid(checked):
@@ -348,7 +358,7 @@ def test_a_replan_that_only_leaves_out_steps_is_dropped_and_one_that_adds_steps_
     # the gripper brought to b once a is placed: Reach(b) is not needed, the plan goes on without it
     ex = MoveGripAfter(checked, TASK, blocks_skills(), after=("StackOn", "grip", "a"), over="b")
     r = ex.run(SEEDS[0])
-    assert ex.moved and r.success, r.failure
+    assert ex.disturbed and r.success, r.failure
     assert [rp["kind"] for rp in r.replans] == ["dropped"]
     assert "Reach(grip, b) no longer applies" in r.replans[0]["reason"]
     assert r.replans[0]["new_plan"] == [["LiftUp", "grip", "b"], ["StackOn", "grip", "b"]]
@@ -356,7 +366,7 @@ def test_a_replan_that_only_leaves_out_steps_is_dropped_and_one_that_adds_steps_
     # the gripper taken away from a after Reach(a): LiftUp(a) no longer applies, and the new plan reaches again
     ex = MoveGripAfter(checked, TASK, blocks_skills(), after=("Reach", "grip", "a"))
     r = ex.run(SEEDS[0])
-    assert ex.moved and r.success, r.failure
+    assert ex.disturbed and r.success, r.failure
     assert [rp["kind"] for rp in r.replans] == ["invalid"]
     assert "LiftUp(grip, a) no longer applies" in r.replans[0]["reason"]
     assert r.replans[0]["new_plan"][0] == ["Reach", "grip", "a"]
@@ -367,7 +377,7 @@ def test_dead_end_ends_the_episode_with_its_reason(checked):
     """Holding b in the air while a is knocked off its goal: no operator applies (StackOn(b) needs a placed)."""
     ex = KnockAfter(checked, TASK, blocks_skills(), after=("LiftUp", "grip", "b"), victim="a")
     r = ex.run(SEEDS[0])
-    assert ex.knocked
+    assert ex.disturbed
     assert not r.success
     assert r.replans == []
     assert "no plan" in r.failure and "LiftUp(grip, b)" in r.failure and "in_goal(a)" in r.failure
@@ -379,19 +389,15 @@ def test_dead_end_ends_the_episode_with_its_reason(checked):
 class ThrowOff(KnockAfter):
     """Throws cube `victim` off the table (onto the floor beside it) right after `action` ran the first time."""
 
-    def run_skill(self, action):
-        out = Executor.run_skill(self, action)
-        if not self.knocked and list(action) == self.after:
-            move_cube(self.rt, self.victim, np.array([0.8, 0.0, -0.3]))
-            self.knocked = True
-        return out
+    def disturb(self, out) -> None:
+        move_cube(self.rt, self.victim, np.array([0.8, 0.0, -0.3]))
 
 
 @pytest.mark.parametrize("mode", ["open", "closed"])
 def test_a_cube_off_the_table_ends_the_episode_with_that_reason(checked, mode):
     ex = ThrowOff(checked, TASK, blocks_skills(), mode=mode, after=("Reach", "grip", "a"), victim="b")
     r = ex.run(SEEDS[0])
-    assert ex.knocked and not r.success
+    assert ex.disturbed and not r.success
     assert r.failure == "b fell off the table during Reach(grip, a)"
     assert len(r.outcomes) == 1 and r.outcomes[0].success  # Reach itself succeeded; nothing after it ran
     assert summarize([r])["failure_census"] == {"fell off the table": 1}

@@ -480,11 +480,12 @@ class SkillWork:
         # measured to the precision of the target it trained to; a target raised now may ask for more
         # decided afresh from this round's files when the job runs again (after a kill), never raised twice
         rec["raised"] = [e for e in rec.get("raised") or [] if e["round"] < k]
-        samples, held = measured(self.target(op, rec))
+        trained_to = self.target(op, rec)
+        samples, held = measured(trained_to)
         raised = self._raise(op, rec, k, samples, held)
         rec["raised"] += [raised] if raised else []
         target = self.target(op, rec)
-        if c.precision(target) < c.precision(self.target(op, rec, before=k)) - 1e-12:
+        if c.precision(target) < c.precision(trained_to) - 1e-12:
             samples, held = measured(target)
         rec["samples"], rec["handoffs"] = samples.to_json(), held.to_json() if held else None
 

@@ -525,22 +525,39 @@ def _training_round_1(run: Path) -> bool:
     return bool(files) and any(e["round"] == 1 and e["end"] is None for rec in files[1] for e in rec["rounds"])
 
 
-@pytest.mark.parametrize("stage", ["measuring", "training"])
+def _training_round_0(run: Path) -> bool:
+    """The first skill's first training has checkpointed and not ended (no job of the run has finished)."""
+    try:
+        recs = [json.loads(f.read_text()) for f in (run / "recipe").glob("*.json")]
+    except (OSError, json.JSONDecodeError):
+        return False
+    return len(recs) == 1 and any(e["round"] == 0 and e["end"] is None
+                                  and (run / rec["operator"] / "checkpoint.pt").exists()
+                                  for rec in recs for e in rec["rounds"])
+
+
+@pytest.mark.parametrize("stage", ["first training", "measuring", "training"])
 def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(uninterrupted, tmp_path, stage):
-    """Killed (-9) while the skills are measured after round 0, or while round 1 trains."""
+    """Killed (-9) during round 0's training, while the skills are measured after round 0, or while round 1
+    trains."""
     import torch
 
     spec, run_a = uninterrupted
     args = _recipe_args(spec)
     run_b = tmp_path / "runs" / "blocks" / "seed0"
     proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_env())
-    moment = {"measuring": _measuring_after_round_0, "training": _training_round_1}[stage]
+    moment = {"first training": _training_round_0, "measuring": _measuring_after_round_0,
+              "training": _training_round_1}[stage]
     try:
         if poll_until(proc, lambda: moment(run_b)):
             os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait(timeout=60)
-    assert proc.returncode == -signal.SIGKILL, f"the run ended before it was {stage} in round 1"
+    assert proc.returncode == -signal.SIGKILL, f"the run ended before the moment of {stage!r}"
+    # the run's state is saved when it starts, so that --resume finds it however early the kill came
+    assert _state(run_b)["trains"]["0"] == ["Reach", "LiftUp", "StackOn"]
+    if stage == "first training":  # runs of a sicdsl that saved it later: its skills resume from their checkpoints
+        (run_b / "recipe.json").unlink()
     resumed = subprocess.run(args + ["--resume"], cwd=tmp_path, capture_output=True, text=True, env=_env(),
                              timeout=600)
     assert resumed.returncode == 1, resumed.stderr

@@ -579,8 +579,10 @@ class SeedRun:
         self.state = self._load_state()
         self.state.pop("finished", None)  # a resumed run is finished again when it ends (--rounds 8 goes on)
         self.skills = {op: self.work.skill(op) for op in run.operators}
-        if fresh:
+        if fresh:  # saved at once: a run killed during its first training is resumed, not refused
             self.state["trains"] = {"0": [op for op in run.operators if self.skills[op]["status"] == "pending"]}
+            self.out.mkdir(parents=True, exist_ok=True)
+            self._save()
         self.stage, self._waiting = "train", set()
         self._pending_jobs = self._stage_jobs()
 

@@ -208,7 +208,7 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
     from sicdsl.chaining.recipe import STATE_NAME, RunSpec, SeedRun, summary_table
     from sicdsl.learning.checkpoint import CHECKPOINT_NAME
     from sicdsl.learning.ddpg_her import DDPGHERConfig
-    from sicdsl.learning.runlog import RunLock, trained_run_files
+    from sicdsl.learning.runlog import RunLock, claim_run_dir
     from sicdsl.learning.schedule import RECIPE_FIELDS, RecipeConfig
     from sicdsl.learning.skillset import (
         matching_skills,
@@ -263,8 +263,8 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
                 run = seed_dir / n
                 if run.exists() and not run.is_dir():
                     raise UserError(f"{run} is a file; --out must hold a directory per operator")
-                if trained_run_files(run) or (run / CHECKPOINT_NAME).exists():
-                    raise UserError(f"{run} holds a trained run; pass --resume to continue it or --overwrite to replace it")
+                # a run killed before its recipe state was first saved resumes its skills from their checkpoints
+                claim_run_dir(run, resume, overwrite, has_checkpoint=(run / CHECKPOINT_NAME).exists())
         library = {}
         for op in checked.domain.operators:
             if op not in names:

@@ -631,3 +631,20 @@ def test_a_finished_run_ships_into_a_skill_set_naming_its_spec_from_the_reposito
     again = subprocess.run(ship, capture_output=True, text=True, timeout=120)
     assert again.returncode == 1 and "pass --replace" in again.stderr
     assert subprocess.run(ship + ["--replace"], capture_output=True, text=True, timeout=120).returncode == 0
+    # a run trained from a copy of the spec that is gone since (a worktree removed): its commands name the spec too
+    import shutil
+
+    gone = tmp_path / "gone_run"
+    shutil.copytree(run_a.parent, gone)
+    for f in gone.glob("seed0/*/manifest.json"):
+        m = json.loads(f.read_text())
+        for leg in [m, *m["history"]]:
+            leg["command"] = leg["command"].replace(m["spec"], "../../../../worktree/blocks.sic")
+        m["spec"] = "../../../../worktree/blocks.sic"
+        f.write_text(json.dumps(m))
+    r = subprocess.run([*ship[:4], str(gone), *ship[5:], "--replace"], capture_output=True, text=True, timeout=120)
+    assert r.returncode == 0, r.stderr
+    for op in ("Reach", "LiftUp", "StackOn"):
+        m = json.loads((root / "seed0" / op / "manifest.json").read_text())
+        for leg in [m, *m["history"]]:
+            assert leg["command"].split()[:3] == ["sicdsl", "train", "specs/blocks.sic"], leg["command"]

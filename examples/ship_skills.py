@@ -8,9 +8,10 @@ With `--from`, every operator's skill of each seed of a finished `sicdsl train S
 its policy, manifest, progress.csv and learning curve) replaces the shipped one of that seed; `--replace` is
 required where a shipped skill is there already (git keeps the old one). The run's manifests name the spec by
 its path relative to the run folder, which means nothing once the skill is in the package: `spec` becomes
-`specs/<name>.sic`, as the other shipped manifests record it, and so does the SPEC of every recorded
-`sicdsl train SPEC` command (also one that named a copy since gone, or a spec edited since in ways no skill
-hash sees, such as an import's path: the skill hash check below proves each skill is the shipped spec's). Everything is checked before anything is copied: a run that has not
+`specs/<name>.sic`, as the other shipped manifests record it, and so does the SPEC of each recorded
+`sicdsl train SPEC` command that names the skill's own spec: the manifest's, a file with the spec's bytes, or a
+copy since gone (a removed worktree; the skill hash check below proves the skill is the shipped spec's). A leg
+trained with another spec that is still there keeps its word. Everything is checked before anything is copied: a run that has not
 finished or still trains, a skill without the recipe's measurement or trained for another spec (its skill
 hash), a set folder not named after the spec, are refused.
 
@@ -39,16 +40,18 @@ from sicdsl.learning.runlog import RunError, RunLock  # noqa: E402
 FILES = ("policy.pt", "manifest.json", "progress.csv", "learning_curve.png")
 
 
-def _spec_words(command: str, spec_rel: str) -> str:
-    """`command` (`sicdsl train SPEC ...`) with its SPEC replaced by `spec_rel`; other commands as they are."""
+def _spec_words(command: str, run_dir: Path, spec_bytes: bytes, spec_rel: str, recorded: str) -> str:
+    """`command` (`sicdsl train SPEC ...`) with SPEC replaced by `spec_rel` where SPEC (relative to `run_dir`) is
+    `recorded` (the manifest's spec), has the spec's bytes, or is gone; other commands as they are."""
     words = shlex.split(command)
-    at = next((i + 1 for i, w in enumerate(words[:-1]) if w == "train" and i and words[i - 1].endswith("sicdsl")),
-              None)
-    while at is not None and at < len(words) and words[at].startswith("-"):
-        at += 1
-    if at is None or at >= len(words) or not words[at].endswith(".sic"):
+    after = next((i + 1 for i, w in enumerate(words) if w == "train" and i and words[i - 1].endswith("sicdsl")), None)
+    at = next((i for i in range(after, len(words)) if words[i].endswith(".sic")), None) if after else None
+    if at is None:
         return command
-    words[at] = spec_rel
+    word = words[at]
+    path = Path(word) if os.path.isabs(word) else run_dir / word
+    if word == recorded or not path.exists() or (path.is_file() and path.read_bytes() == spec_bytes):
+        words[at] = spec_rel
     return " ".join(shlex.quote(w) for w in words)
 
 
@@ -77,7 +80,7 @@ def copy_run(root: Path, run: Path, spec: Path, seeds: list[int], replace: bool)
     if len(set(seeds)) != len(seeds):
         _fail("--seeds names a seed twice")
     checked = check_spec(spec)
-    spec_rel = f"specs/{spec.name}"
+    spec_rel, spec_bytes = f"specs/{spec.name}", spec.read_bytes()
     locks, plan = [], []
     try:
         for seed in seeds:
@@ -98,10 +101,10 @@ def copy_run(root: Path, run: Path, spec: Path, seeds: list[int], replace: bool)
                 dst = root / f"seed{seed}" / op
                 if dst.exists() and not replace:
                     _fail(f"{dst} is shipped already; pass --replace to ship the run's skill in its place")
-                manifest["spec"] = spec_rel
+                recorded, manifest["spec"] = manifest.get("spec"), spec_rel
                 for entry in [manifest, *(manifest.get("history") or [])]:
                     if isinstance(entry.get("command"), str):
-                        entry["command"] = _spec_words(entry["command"], spec_rel)
+                        entry["command"] = _spec_words(entry["command"], src / op, spec_bytes, spec_rel, recorded)
                 plan.append((src / op, dst, manifest))
         for src, dst, manifest in plan:
             if dst.exists():

@@ -33,12 +33,17 @@ SPEC_HASHES = {
     "blocks_goalframe_no_reach_retreat.sic": "38b2a85626e26afa",
     "blocks_no_reach.sic": "d554c4f035ad26b5",
     "blocks_recovery.sic": "a1039ba08aefd67d",
+    "blocks_side.sic": "2e5e1dcc1781dbde",
     "blocks_table1.sic": "44f52d3b5ec93fcb",
 }
 
 TEST_MODELS = ("PlanCheck", "Place", "GoalAt", "Opening", "Touching", "GroundingCheck", "SceneBlock",
                "SamplingCheck", "ComposeCheck", "SkillCheck", "HandoffCheck", "TestBlock")
 RENAMED = {"HandoffCheck": "ChainCheck"}  # the composability check of two skills: `chain A -> B`
+
+
+def test_every_spec_of_specs_has_its_hash_pinned():
+    assert sorted(SPEC_HASHES) == sorted(p.name for p in SPECS.glob("*.sic"))
 
 
 @pytest.mark.parametrize("name", sorted(SPEC_HASHES))

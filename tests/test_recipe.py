@@ -526,7 +526,8 @@ def _training_round_1(run: Path) -> bool:
 
 
 def _training_round_0(run: Path) -> bool:
-    """The first skill's first training has checkpointed and not ended (no job of the run has finished)."""
+    """The first skill's first chunk has checkpointed and its job has not ended (no job of the run has
+    finished): with a chunk a round long, while it is checked."""
     try:
         recs = [json.loads(f.read_text()) for f in (run / "recipe").glob("*.json")]
     except (OSError, json.JSONDecodeError):
@@ -536,18 +537,18 @@ def _training_round_0(run: Path) -> bool:
                                   for rec in recs for e in rec["rounds"])
 
 
-@pytest.mark.parametrize("stage", ["first training", "measuring", "training"])
+@pytest.mark.parametrize("stage", ["first training", "first training, no state", "measuring", "training"])
 def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(uninterrupted, tmp_path, stage):
-    """Killed (-9) during round 0's training, while the skills are measured after round 0, or while round 1
-    trains."""
+    """Killed (-9) in the first job (also with the run's state lost, as a sicdsl that saved it later left it),
+    while the skills are measured after round 0, or while round 1 trains."""
     import torch
 
     spec, run_a = uninterrupted
     args = _recipe_args(spec)
     run_b = tmp_path / "runs" / "blocks" / "seed0"
     proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_env())
-    moment = {"first training": _training_round_0, "measuring": _measuring_after_round_0,
-              "training": _training_round_1}[stage]
+    moment = {"first training": _training_round_0, "first training, no state": _training_round_0,
+              "measuring": _measuring_after_round_0, "training": _training_round_1}[stage]
     try:
         if poll_until(proc, lambda: moment(run_b)):
             os.kill(proc.pid, signal.SIGKILL)
@@ -556,7 +557,7 @@ def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(un
     assert proc.returncode == -signal.SIGKILL, f"the run ended before the moment of {stage!r}"
     # the run's state is saved when it starts, so that --resume finds it however early the kill came
     assert _state(run_b)["trains"]["0"] == ["Reach", "LiftUp", "StackOn"]
-    if stage == "first training":  # runs of a sicdsl that saved it later: its skills resume from their checkpoints
+    if stage == "first training, no state":  # the skills the recipe started resume from their checkpoints
         (run_b / "recipe.json").unlink()
     resumed = subprocess.run(args + ["--resume"], cwd=tmp_path, capture_output=True, text=True, env=_env(),
                              timeout=600)
@@ -634,17 +635,21 @@ def test_a_finished_run_ships_into_a_skill_set_naming_its_spec_from_the_reposito
     # a run trained from a copy of the spec that is gone since (a worktree removed): its commands name the spec too
     import shutil
 
+    # (a leg trained with another spec that is still there keeps its word)
     gone = tmp_path / "gone_run"
     shutil.copytree(run_a.parent, gone)
+    other = os.path.relpath(ROOT / "specs" / "blocks_goalframe.sic", gone / "seed0" / "Reach")
     for f in gone.glob("seed0/*/manifest.json"):
         m = json.loads(f.read_text())
         for leg in [m, *m["history"]]:
             leg["command"] = leg["command"].replace(m["spec"], "../../../../worktree/blocks.sic")
+        m["history"].append({**m["history"][0], "command": f"sicdsl train --seeds 0 {other} --out ../.."})
         m["spec"] = "../../../../worktree/blocks.sic"
         f.write_text(json.dumps(m))
     r = subprocess.run([*ship[:4], str(gone), *ship[5:], "--replace"], capture_output=True, text=True, timeout=120)
     assert r.returncode == 0, r.stderr
     for op in ("Reach", "LiftUp", "StackOn"):
         m = json.loads((root / "seed0" / op / "manifest.json").read_text())
-        for leg in [m, *m["history"]]:
+        for leg in [m, *m["history"][:-1]]:
             assert leg["command"].split()[:3] == ["sicdsl", "train", "specs/blocks.sic"], leg["command"]
+        assert m["history"][-1]["command"] == f"sicdsl train --seeds 0 {other} --out ../.."

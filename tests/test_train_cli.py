@@ -76,6 +76,17 @@ def test_a_refusal_comes_before_any_skill_trains(tmp_path):
     assert not (tmp_path / "run" / "LiftUp").exists()
 
 
+def test_the_recipe_does_not_resume_a_training_it_did_not_start(tmp_path):
+    """A `--steps` training in a seed folder is no run the staged recipe can continue: refused up front, naming
+    --overwrite, with nothing changed (the job would have refused it after the other skills had trained)."""
+    assert sicdsl(*TRAIN, "--steps", "50", "--out", "run/seed0", cwd=tmp_path).returncode == 0
+    before = _files(tmp_path / "run")
+    r = sicdsl("train", SPEC, "--skills", "Reach", "--resume", "--out", "run", "--no-progress", cwd=tmp_path)
+    err = one_error_line(r)
+    assert "the staged recipe did not start" in err and "--overwrite" in err
+    assert _files(tmp_path / "run") == before
+
+
 def test_operators_a_skill_of_this_seed_already_serves_are_not_trained_again(tmp_path):
     r = sicdsl("train", SPEC, "--steps", "50", "--out", "run", "--no-progress", cwd=tmp_path)
     assert r.returncode == 0, r.stderr

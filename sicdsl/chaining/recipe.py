@@ -579,10 +579,8 @@ class SeedRun:
         self.state = self._load_state()
         self.state.pop("finished", None)  # a resumed run is finished again when it ends (--rounds 8 goes on)
         self.skills = {op: self.work.skill(op) for op in run.operators}
-        if fresh:  # saved at once: a run killed during its first training is resumed, not refused
+        if fresh:
             self.state["trains"] = {"0": [op for op in run.operators if self.skills[op]["status"] == "pending"]}
-            self.out.mkdir(parents=True, exist_ok=True)
-            self._save()
         self.stage, self._waiting = "train", set()
         self._pending_jobs = self._stage_jobs()
 
@@ -643,6 +641,8 @@ class SeedRun:
         if self.finished:
             return []
         jobs, self._pending_jobs = self._pending_jobs, []
+        if jobs and not (self.out / STATE_NAME).exists():  # saved before its first job runs: a run killed
+            self._save()  # in its first training is resumed; one that failed before any job ran starts again
         self._waiting |= set(jobs)
         return jobs
 
@@ -777,4 +777,4 @@ def summary_table(results: dict[int, dict[str, SkillResult]], targets: dict[str,
 
 
 __all__ = ["Job", "RunSpec", "SkillWork", "SeedRun", "SkillResult", "RecipeError", "run_job", "summary_table",
-           "pool_paths", "STATE_NAME"]
+           "pool_paths", "STATE_NAME", "SKILL_STATES"]

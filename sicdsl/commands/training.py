@@ -157,6 +157,16 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
     return 0
 
 
+def _started_by_recipe(seed_dir: Path, op: str) -> bool:
+    """Whether the staged recipe in `seed_dir` started training `op` (its skill state says so)."""
+    from sicdsl.chaining.recipe import SKILL_STATES
+
+    try:
+        return bool(json.loads((seed_dir / SKILL_STATES / f"{op}.json").read_text()).get("started"))
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+        return False
+
+
 def _unserved(checked, names: list[str], seed: int) -> list[str]:
     """The operators of `names` that no shipped skill of this seed serves (those it does are named)."""
     from sicdsl.learning.skillset import describe_root, matching_skills
@@ -263,8 +273,13 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
                 run = seed_dir / n
                 if run.exists() and not run.is_dir():
                     raise UserError(f"{run} is a file; --out must hold a directory per operator")
-                # a run killed before its recipe state was first saved resumes its skills from their checkpoints
-                claim_run_dir(run, resume, overwrite, has_checkpoint=(run / CHECKPOINT_NAME).exists())
+                # a run killed before its recipe state was first saved resumes the skills the recipe started
+                has_checkpoint = (run / CHECKPOINT_NAME).exists()
+                if resume and has_checkpoint and not _started_by_recipe(seed_dir, n):
+                    raise UserError(f"{run} holds a training the staged recipe did not start (a `--steps` run?), "
+                                    "so the recipe cannot resume it; pass --overwrite to train it again in the "
+                                    "recipe, or give another --out")
+                claim_run_dir(run, resume, overwrite, has_checkpoint=has_checkpoint)
         library = {}
         for op in checked.domain.operators:
             if op not in names:

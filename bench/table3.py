@@ -5,9 +5,14 @@ specs/blocks_goalframe.sic); mean ± std over training seeds, 20 episodes each.
     .venv/bin/python bench/table3.py [--episodes 20] [--rows ROW...] [--out bench/results/table3.json]
     .venv/bin/python bench/table3.py --spec SPEC --skills DIR --label LABEL [--episodes 100] --out FILE
 
+    .venv/bin/python bench/table3.py --combine FILE... --label LABEL --out FILE
+
 Runs `sicdsl eval` for each row and task and prints one JSON object (also written to --out). With `--spec`
 and `--skills` the rows are that skill set's instead, open loop and closed loop, named after `--label`
-(a set trained anywhere, or one seed of a shipped set: `--skills sicdsl/skills/NAME/seed0`).
+(a set trained anywhere, or one seed of a shipped set: `--skills sicdsl/skills/NAME/seed0`). `--combine`
+runs nothing: it takes result files of one seed each (written with `--spec`/`--skills`) and writes their
+open- and closed-loop rows as one row each, mean ± std over the files' seeds, as `sicdsl eval` reports a
+folder of seeds (the census counts summed).
 """
 
 from __future__ import annotations
@@ -19,6 +24,8 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+
+import numpy as np
 
 ROOT = Path(__file__).resolve().parents[1]
 TASKS = ["InTowerOfTwo", "InPyramid", "InTowerOfThree", "InTwoTower"]
@@ -74,9 +81,18 @@ def main() -> None:
     ap.add_argument("--label", default="set", help="the rows' name with --spec/--skills")
     ap.add_argument("--markdown", nargs="*", type=Path, default=None,
                     help="print the table of these result files as Markdown instead of running anything")
+    ap.add_argument("--combine", nargs="+", type=Path, default=None,
+                    help="write the mean rows of these one-seed result files (with --label and --out)")
     a = ap.parse_args()
     if a.markdown is not None:
         print(markdown(a.markdown))
+        return
+    if a.combine is not None:
+        result = combine(a.combine, a.label)
+        result["command"] = "python bench/table3.py " + shlex.join(_portable(x) for x in sys.argv[1:])
+        a.out.parent.mkdir(parents=True, exist_ok=True)
+        a.out.write_text(json.dumps(result, indent=1))
+        print(markdown([a.out]))
         return
     rows = ROWS
     if (a.spec is None) != (a.skills is None):
@@ -115,6 +131,46 @@ def main() -> None:
     a.out.parent.mkdir(parents=True, exist_ok=True)
     a.out.write_text(json.dumps(result, indent=1))
     print(json.dumps(result))
+
+
+def combine(paths: list[Path], label: str) -> dict:
+    """One open- and one closed-loop row over the one-seed result files `paths`: success mean ± std (numpy's, as
+    `sicdsl eval` computes it over seeds), progressive completion, re-plans and steps averaged, censuses summed."""
+    loaded = [json.loads(p.read_text()) for p in paths]
+    episodes = {r["episodes_per_seed"] for r in loaded}
+    if len(episodes) != 1:
+        raise SystemExit(f"error: the files were measured with different --episodes ({sorted(episodes)})")
+    table: dict = {}
+    for kind, suffix in (("open", " (open loop)"), ("closed", ", closed loop")):
+        rows = []
+        for p, r in zip(paths, loaded):
+            found = [name for name in r["table"] if name.endswith(suffix)]
+            if len(found) != 1:
+                raise SystemExit(f"error: {p} has no single {kind}-loop row (rows: {', '.join(r['table'])})")
+            rows.append(r["table"][found[0]])
+        seeds = [s for row in rows for s in row[TASKS[0]]["seeds"]]
+        if len(set(seeds)) != len(seeds):
+            raise SystemExit(f"error: a seed appears twice in the files ({', '.join(seeds)})")
+        cells = {}
+        for t in TASKS:
+            cell = [row[t] for row in rows]
+            rates = np.array([c["success_mean"] for c in cell])
+            width = max(len(c["progressive_completion_mean"]) for c in cell)
+            cells[t] = {
+                "success_mean": round(float(rates.mean()), 1), "success_std": round(float(rates.std()), 1),
+                "seeds": seeds, "per_seed": [float(x) for x in rates],
+                "progressive_completion_mean": [round(float(np.mean([c["progressive_completion_mean"][i] for c in cell
+                                                                     if i < len(c["progressive_completion_mean"])])), 3)
+                                                for i in range(width)],
+                "replans_per_episode": round(float(np.mean([c["replans_per_episode"] for c in cell])), 2),
+                "failure_census": _merge(c["failure_census"] for c in cell),
+                "failed_skills": _merge(c["failed_skills"] for c in cell),
+                "failed_fluents": _merge(c["failed_fluents"] for c in cell),
+                "env_steps_per_episode": round(float(np.mean([c["env_steps_per_episode"] for c in cell])), 1),
+            }
+        table[label + suffix] = cells
+    return {"episodes_per_seed": episodes.pop(), "paper": PAPER, "table": table,
+            "combined": [_portable(str(p)) for p in paths]}
 
 
 def _portable(arg: str) -> str:

@@ -88,6 +88,8 @@ def main() -> None:
         print(markdown(a.markdown))
         return
     if a.combine is not None:
+        if "--out" not in sys.argv:
+            ap.error("--combine needs --out (the file of the combined rows)")
         result = combine(a.combine, a.label)
         result["command"] = "python bench/table3.py " + shlex.join(_portable(x) for x in sys.argv[1:])
         a.out.parent.mkdir(parents=True, exist_ok=True)
@@ -147,7 +149,11 @@ def combine(paths: list[Path], label: str) -> dict:
             found = [name for name in r["table"] if name.endswith(suffix)]
             if len(found) != 1:
                 raise SystemExit(f"error: {p} has no single {kind}-loop row (rows: {', '.join(r['table'])})")
-            rows.append(r["table"][found[0]])
+            row = r["table"][found[0]]
+            if "skipped" in row or len(row[TASKS[0]]["seeds"]) != 1:
+                raise SystemExit(f"error: {p}'s row {found[0]} is not one seed's measurement "
+                                 f"({row.get('skipped') or ', '.join(row[TASKS[0]]['seeds'])})")
+            rows.append(row)
         seeds = [s for row in rows for s in row[TASKS[0]]["seeds"]]
         if len(set(seeds)) != len(seeds):
             raise SystemExit(f"error: a seed appears twice in the files ({', '.join(seeds)})")

@@ -10,8 +10,9 @@ required where a shipped skill is there already (git keeps the old one). The run
 its path relative to the run folder, which means nothing once the skill is in the package: `spec` becomes
 `specs/<name>.sic`, as the other shipped manifests record it, and so does the SPEC of each recorded
 `sicdsl train SPEC` command that names the skill's own spec: the manifest's, a file with the spec's bytes, or a
-copy since gone (a removed worktree; the skill hash check below proves the skill is the shipped spec's). A leg
-trained with another spec that is still there keeps its word. Everything is checked before anything is copied: a run that has not
+path since gone, taken to be a copy of it (a removed worktree: the skill hash check below proves the final skill
+is the shipped spec's, not which spec an earlier leg trained with). A leg trained with another spec that is
+still there keeps its word. Everything is checked before anything is copied: a run that has not
 finished or still trains, a skill without the recipe's measurement or trained for another spec (its skill
 hash), a set folder not named after the spec, are refused.
 

@@ -57,3 +57,7 @@ def test_combining_a_seed_twice_or_other_episode_counts_is_refused(tmp_path):
     b.write_text(json.dumps({**data, "episodes_per_seed": 20}))
     with pytest.raises(SystemExit, match="different --episodes"):
         t3.combine([a, b], "mixed")
+    data["table"]["set, seed1 (open loop)"]["InTowerOfTwo"]["seeds"] = ["seed1", "seed2"]  # a folder's mean
+    b.write_text(json.dumps(data))
+    with pytest.raises(SystemExit, match="not one seed's measurement"):
+        t3.combine([a, b], "folder")

@@ -555,7 +555,7 @@ def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(un
     finally:
         proc.wait(timeout=60)
     assert proc.returncode == -signal.SIGKILL, f"the run ended before the moment of {stage!r}"
-    # the run's state is saved when it starts, so that --resume finds it however early the kill came
+    # the run's state is saved when its first jobs are handed out: --resume finds it however early the kill came
     assert _state(run_b)["trains"]["0"] == ["Reach", "LiftUp", "StackOn"]
     if stage == "first training, no state":  # the skills the recipe started resume from their checkpoints
         (run_b / "recipe.json").unlink()

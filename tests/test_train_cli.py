@@ -87,6 +87,17 @@ def test_the_recipe_does_not_resume_a_training_it_did_not_start(tmp_path):
     assert _files(tmp_path / "run") == before
 
 
+def test_a_corrupt_skill_state_of_the_recipe_is_named_on_resume(tmp_path):
+    run = tmp_path / "run" / "seed0"
+    (run / "Reach").mkdir(parents=True)
+    (run / "Reach" / "checkpoint.pt").write_bytes(b"x")
+    (run / "recipe").mkdir()
+    (run / "recipe" / "Reach.json").write_text("{ cut")
+    err = one_error_line(sicdsl("train", SPEC, "--skills", "Reach", "--resume", "--out", "run", "--no-progress",
+                                cwd=tmp_path))
+    assert "Reach.json is not a readable skill state" in err and "--overwrite" in err
+
+
 def test_operators_a_skill_of_this_seed_already_serves_are_not_trained_again(tmp_path):
     r = sicdsl("train", SPEC, "--steps", "50", "--out", "run", "--no-progress", cwd=tmp_path)
     assert r.returncode == 0, r.stderr

@@ -642,7 +642,7 @@ class SeedRun:
             return []
         jobs, self._pending_jobs = self._pending_jobs, []
         if jobs and not (self.out / STATE_NAME).exists():  # saved before its first job runs: a run killed
-            self._save()  # in its first training is resumed; one that failed before any job ran starts again
+            self._save()  # in its first training is resumed; one refused before any job was handed out is not kept
         self._waiting |= set(jobs)
         return jobs
 

@@ -161,10 +161,15 @@ def _started_by_recipe(seed_dir: Path, op: str) -> bool:
     """Whether the staged recipe in `seed_dir` started training `op` (its skill state says so)."""
     from sicdsl.chaining.recipe import SKILL_STATES
 
-    try:
-        return bool(json.loads((seed_dir / SKILL_STATES / f"{op}.json").read_text()).get("started"))
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError, AttributeError):
+    path = seed_dir / SKILL_STATES / f"{op}.json"
+    if not path.exists():
         return False
+    try:
+        data = json.loads(path.read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
+        raise UserError(f"{path} is not a readable skill state of the staged recipe; pass --overwrite to train "
+                        "the set again (the skills' runs are replaced)") from None
+    return isinstance(data, dict) and data.get("started") is True
 
 
 def _unserved(checked, names: list[str], seed: int) -> list[str]:

@@ -151,6 +151,13 @@ def _save_json(path: Path, data: dict) -> None:
     atomic_write(path, lambda f: f.write(text))
 
 
+def recipe_started(seed_dir: Path, op: str) -> bool:
+    """Whether the staged recipe in `seed_dir` started training `op` (its skill state says so); RecipeError
+    naming the file for a corrupt one."""
+    data = _read_json(seed_dir / SKILL_STATES / f"{op}.json", "skill state of the staged recipe")
+    return data is not None and data.get("started") is True
+
+
 def _read_json(path: Path, what: str) -> dict | None:
     if not path.exists():
         return None
@@ -777,4 +784,4 @@ def summary_table(results: dict[int, dict[str, SkillResult]], targets: dict[str,
 
 
 __all__ = ["Job", "RunSpec", "SkillWork", "SeedRun", "SkillResult", "RecipeError", "run_job", "summary_table",
-           "pool_paths", "STATE_NAME", "SKILL_STATES"]
+           "pool_paths", "recipe_started", "STATE_NAME", "SKILL_STATES"]

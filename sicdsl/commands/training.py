@@ -157,21 +157,6 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
     return 0
 
 
-def _started_by_recipe(seed_dir: Path, op: str) -> bool:
-    """Whether the staged recipe in `seed_dir` started training `op` (its skill state says so)."""
-    from sicdsl.chaining.recipe import SKILL_STATES
-
-    path = seed_dir / SKILL_STATES / f"{op}.json"
-    if not path.exists():
-        return False
-    try:
-        data = json.loads(path.read_text())
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError):
-        raise UserError(f"{path} is not a readable skill state of the staged recipe; pass --overwrite to train "
-                        "the set again (the skills' runs are replaced)") from None
-    return isinstance(data, dict) and data.get("started") is True
-
-
 def _unserved(checked, names: list[str], seed: int) -> list[str]:
     """The operators of `names` that no shipped skill of this seed serves (those it does are named)."""
     from sicdsl.learning.skillset import describe_root, matching_skills
@@ -220,7 +205,7 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
         default_threads,
         replay_bytes,
     )
-    from sicdsl.chaining.recipe import STATE_NAME, RunSpec, SeedRun, summary_table
+    from sicdsl.chaining.recipe import STATE_NAME, RunSpec, SeedRun, recipe_started, summary_table
     from sicdsl.learning.checkpoint import CHECKPOINT_NAME
     from sicdsl.learning.ddpg_her import DDPGHERConfig
     from sicdsl.learning.runlog import RunLock, claim_run_dir
@@ -280,7 +265,7 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
                     raise UserError(f"{run} is a file; --out must hold a directory per operator")
                 # a run killed before its recipe state was first saved resumes the skills the recipe started
                 has_checkpoint = (run / CHECKPOINT_NAME).exists()
-                if resume and has_checkpoint and not _started_by_recipe(seed_dir, n):
+                if resume and has_checkpoint and not recipe_started(seed_dir, n):
                     raise UserError(f"{run} holds a training the staged recipe did not start (a `--steps` run?), "
                                     "so the recipe cannot resume it; pass --overwrite to train it again in the "
                                     "recipe, or give another --out")

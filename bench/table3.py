@@ -74,7 +74,8 @@ def markdown(paths: list[Path]) -> str:
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--episodes", type=int, default=20)
-    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "table3.json")
+    ap.add_argument("--out", type=Path, default=None, help="the results file (default bench/results/table3.json; "
+                    "--combine needs one)")
     ap.add_argument("--rows", nargs="*", default=list(ROWS))
     ap.add_argument("--spec", help="with --skills: evaluate this spec's skill set instead of ROWS")
     ap.add_argument("--skills", help="a skill set or a folder of seed<N>/ sets (absolute or relative to the repo)")
@@ -88,7 +89,7 @@ def main() -> None:
         print(markdown(a.markdown))
         return
     if a.combine is not None:
-        if "--out" not in sys.argv:
+        if a.out is None:
             ap.error("--combine needs --out (the file of the combined rows)")
         result = combine(a.combine, a.label)
         result["command"] = "python bench/table3.py " + shlex.join(_portable(x) for x in sys.argv[1:])
@@ -96,6 +97,7 @@ def main() -> None:
         a.out.write_text(json.dumps(result, indent=1))
         print(markdown([a.out]))
         return
+    a.out = a.out or ROOT / "bench" / "results" / "table3.json"
     rows = ROWS
     if (a.spec is None) != (a.skills is None):
         ap.error("--spec and --skills go together")

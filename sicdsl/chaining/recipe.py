@@ -784,4 +784,4 @@ def summary_table(results: dict[int, dict[str, SkillResult]], targets: dict[str,
 
 
 __all__ = ["Job", "RunSpec", "SkillWork", "SeedRun", "SkillResult", "RecipeError", "run_job", "summary_table",
-           "pool_paths", "recipe_started", "STATE_NAME", "SKILL_STATES"]
+           "pool_paths", "recipe_started", "STATE_NAME"]

@@ -22,9 +22,11 @@ from sicdsl.learning.baselines import (
     METHODS,
     BaselineError,
     baseline_config,
+    baseline_plan,
     evaluate_baseline,
     load_baseline,
     train_baseline,
+    trainer_config,
 )
 from sicdsl.learning.ddpg_her import Normalizer
 from sicdsl.runtime.monolithic import (
@@ -234,6 +236,14 @@ def test_method_configs():
     assert baseline_config("bp").relabel_strategy == "future" and not baseline_config("bp").clip_target_q
     with pytest.raises(BaselineError):
         baseline_config("sic")
+
+
+def test_the_targets_average_after_a_skills_rollout_batch_of_updates(checked):
+    plan = baseline_plan(checked, "cb")  # InTowerOfTwo: six operators of 50 steps, one 300-step episode
+    assert plan.episode_length == 300 and plan.operator_steps == 50
+    assert trainer_config(plan, [], 0).target_cycle_steps == 2 * 50  # the skills' 40 updates per average
+    assert trainer_config(plan, ["n_envs=1"], 0).target_cycle_steps == 50
+    assert trainer_config(plan, ["target_cycle_steps=0"], 0).target_cycle_steps == 0  # once per rollout batch
 
 
 @pytest.mark.parametrize("method", METHODS)

@@ -496,6 +496,28 @@ def test_options_learn_point_reach_and_resume_exactly(tmp_path, cfg):
     c.close()
 
 
+def test_target_cycle_steps_average_the_targets_after_that_many_env_steps_of_updates(tmp_path, monkeypatch):
+    a = make_trainer(tmp_path / "a")  # 2 envs x 25 steps x 0.4: 20 updates and one target average per batch
+    a.train(300)
+    b = make_trainer(tmp_path / "b", target_cycle_steps=2 * T)  # the same cycle, named
+    b.train(300)
+    _state_equal(a.critic_targ.state_dict(), b.critic_targ.state_dict())
+    _state_equal(a.actor.state_dict(), b.actor.state_dict())
+    c = make_trainer(tmp_path / "c", target_cycle_steps=10)  # every round(0.4 * 10) = 4 updates
+    averages = []
+    real = torch._foreach_lerp_
+    monkeypatch.setattr(torch, "_foreach_lerp_",
+                        lambda targ, main, w: averages.append(targ is c._targ_params) or real(targ, main, w))
+    c.train(300)
+    assert c.updates == 120 and averages.count(True) == 30 and len(averages) == 30
+    monkeypatch.setattr(torch, "_foreach_lerp_", real)
+    assert not torch.equal(next(iter(c.critic_targ.parameters())), next(iter(a.critic_targ.parameters())))
+    for tr in (a, b, c):
+        tr.close()
+    with pytest.raises(ValueError, match="target_cycle_steps"):
+        make_trainer(tmp_path / "d", target_cycle_steps=-1)
+
+
 @pytest.mark.parametrize("cfg,word", [(dict(n_step=0), "n_step"), (dict(n_critics=2, critic_subset=3), "critic_subset")])
 def test_bad_option_values_are_refused(tmp_path, cfg, word):
     with pytest.raises(ValueError, match=word):

@@ -11,6 +11,9 @@ lengths are described there). What differs per method, and why:
 | `cb` | 0 / -1: the stage's goal bodies within tolerance | HER 'future' | 3, from the plan's prefixes | `curriculum_check_every=10000` |
 | `bp` | -(bodies out of their goals) | HER 'future' | - | `clip_target_q=False` (returns go below -1/(1-gamma)) |
 
+Every method also averages its target networks after each skill's rollout batch of updates (`target_cycle_steps`,
+`trainer_config`), not after each of its own (far longer) rollout batches.
+
 CB's stage advances when `curriculum_window` episodes of the deterministic policy on the current stage succeed
 at least `curriculum_advance` of the time (the trainer checks every `curriculum_check_every` env steps, which
 CB sets to 10 000 here: a check of 10 episodes of 300 steps costs 3 000 uncounted steps). Training episodes put
@@ -109,6 +112,8 @@ class BaselinePlan:
     landmarks: list
     stages: list
     episode_length: int
+    operator_steps: int
+    """The planned operators' mean episode length: a skill's episode, the unit of the trainer's cycle."""
 
     def metadata(self, checked: CheckedSpec) -> dict:
         """What the run records, a resume compares (operator, signature, dims) and a loaded policy is checked by."""
@@ -124,6 +129,7 @@ def baseline_plan(checked: CheckedSpec, method: str, task: str | None = None) ->
     from sicdsl.runtime.monolithic import (
         curriculum_stages,
         monolithic_episode_steps,
+        plan_episode_steps,
         plan_landmarks,
     )
 
@@ -134,7 +140,22 @@ def baseline_plan(checked: CheckedSpec, method: str, task: str | None = None) ->
         layout = slot_layout(checked, len(landmarks))
     except MonolithicError as e:
         raise BaselineError(str(e)) from None
-    return BaselinePlan(method, task, layout, landmarks, stages, monolithic_episode_steps(checked, task))
+    per_op = plan_episode_steps(checked, task)
+    length = monolithic_episode_steps(checked, task)
+    return BaselinePlan(method, task, layout, landmarks, stages, length,
+                        round(sum(per_op) / len(per_op)) if per_op else length)
+
+
+def trainer_config(plan: BaselinePlan, overrides: list[str], seed: int) -> DDPGHERConfig:
+    """`baseline_config` with `overrides`, and the target networks averaged after the updates of a skill's
+    rollout batch (`n_envs` episodes of `plan.operator_steps`) unless the overrides set `target_cycle_steps`:
+    the skills' cycle of gradient updates per target average (40 with the defaults), where once per rollout
+    batch of the monolithic episodes (four to eight skills' long) would average the targets four to eight times
+    more rarely per update and slow the propagation of a sparse reward accordingly."""
+    cfg = parse_overrides(overrides, baseline_config(plan.method, seed))
+    if any(o.split("=", 1)[0].strip() == "target_cycle_steps" for o in overrides):
+        return cfg
+    return dataclasses.replace(cfg, target_cycle_steps=cfg.n_envs * plan.operator_steps)
 
 
 def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, steps: int, seed: int, out: Path,
@@ -148,7 +169,7 @@ def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, ste
 
     out = Path(out)
     plan = baseline_plan(checked, method, task)
-    cfg = parse_overrides(overrides, baseline_config(method, seed))
+    cfg = trainer_config(plan, overrides, seed)
     meta = plan.metadata(checked)
     reward = REWARD_OF[method]
     curriculum = None
@@ -297,5 +318,6 @@ __all__ = [
     "evaluate_baseline",
     "load_baseline",
     "train_baseline",
+    "trainer_config",
     "training_task",
 ]

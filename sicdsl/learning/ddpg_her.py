@@ -14,7 +14,8 @@ the normalisers updated, and then ``updates_per_step * n_envs * episode_length``
 gradient updates run (fractions carry over), followed by one target-network update
 (``target_update="cycle"``, as baselines) or one after every gradient update
 (``target_update="update"``).  With the defaults (2 envs x 50 steps, 0.4) that is
-baselines' cycle of 2 rollouts and 40 batches.
+baselines' cycle of 2 rollouts and 40 batches; ``target_cycle_steps`` keeps that cycle for
+longer episodes.
 
 Two options beyond baselines, both off by default: n-step targets (``n_step``: the rewards of the next n
 steps of the stored episode against the relabelled goal, then the bootstrap) and an ensemble of critics
@@ -139,6 +140,11 @@ class DDPGHERConfig:
     """Gradient updates per environment step (0.4 = baselines' 40 updates per 2 episodes of 50 steps)."""
     target_update: Literal["cycle", "update"] = "cycle"
     """Polyak-update targets once after each rollout batch's updates ('cycle', baselines) or after every update."""
+    target_cycle_steps: int = 0
+    """With 'cycle': the env steps whose updates make one cycle. 0 = one rollout batch (``n_envs`` episodes, as
+    baselines). N > 0 averages the targets after every ``round(updates_per_step * N)`` updates instead, whatever
+    the episode length: a policy with episodes five times a skill's keeps the skills' updates per target average
+    (the monolithic baselines set it to the skills' rollout batch) rather than averaging five times more rarely."""
     n_step: int = 1
     """Rewards summed before the target bootstraps: ``sum_k gamma^k r_{t+k} + gamma^m Q(o_{t+m}, g)`` over the
     stored episode with the (relabelled) goal, m = min(n_step, T - t). 1 = baselines' one-step target. Longer
@@ -600,8 +606,8 @@ class Trainer:
         cfg = self.cfg
         if cfg.n_envs < 1 or cfg.batch_size < 1:
             raise ValueError("n_envs and batch_size must be >= 1")
-        if cfg.checkpoint_seconds < 0 or cfg.checkpoint_every < 0:
-            raise ValueError("checkpoint_every and checkpoint_seconds must be >= 0")
+        if cfg.checkpoint_seconds < 0 or cfg.checkpoint_every < 0 or cfg.target_cycle_steps < 0:
+            raise ValueError("checkpoint_every, checkpoint_seconds and target_cycle_steps must be >= 0")
         torch.set_num_threads(int(cfg.torch_threads))
         if cfg.flush_denormal:
             torch.set_flush_denormal(True)
@@ -805,8 +811,9 @@ class Trainer:
         x, x2, xa, r = self._x, self._x2, self._xa, self._r
         acc = self._loss_acc.zero_()
         per_update = cfg.target_update == "update"
+        every = max(1, round(cfg.updates_per_step * cfg.target_cycle_steps)) if cfg.target_cycle_steps > 0 else 0
         ensemble = cfg.n_critics > 1
-        for _ in range(n_updates):
+        for i in range(n_updates):
             self._fill_batch()
             with torch.no_grad():
                 q2 = self.critic_targ(torch.cat([x2, self.actor_targ(x2)], dim=1))
@@ -830,9 +837,9 @@ class Trainer:
             with torch.no_grad():
                 acc[0] += critic_loss / cfg.n_critics if ensemble else critic_loss
                 acc[1] += actor_loss
-                if per_update:
+                if per_update or (every and (self.updates + i + 1) % every == 0):
                     torch._foreach_lerp_(self._targ_params, self._main_params, 1.0 - cfg.polyak)
-        if not per_update:
+        if not per_update and not every:
             with torch.no_grad():
                 torch._foreach_lerp_(self._targ_params, self._main_params, 1.0 - cfg.polyak)
         self.updates += n_updates

@@ -15,6 +15,7 @@ compilers/dmc/monolithic.py compiles the MDP and takes these as arguments (the c
 - `monolithic_episode_steps`: a task's episode length for a monolithic policy, the time its plan gives the
   skills chained open loop: the sum of each planned operator's episode length (blocks.sic: 6 x 50 = 300 steps
   for InTowerOfTwo, 450 for InTowerOfThree and InPyramid, 600 for InTwoTower; without Reach 200, 300, 300, 400).
+  `plan_episode_steps` lists them per operator (the baselines' trainer cycle is one skill's, their mean).
 
 `MonolithicEnv` is the Gymnasium adapter of a `MonolithicTask`: its reward is the task's, its `is_success` the
 stage goal under L at that step (the LR reward is no 0/-1 reward to read success off).
@@ -67,10 +68,15 @@ def plan_landmarks(checked: CheckedSpec, task_name: str) -> list[GroundLiteral]:
     return out
 
 
+def plan_episode_steps(checked: CheckedSpec, task_name: str) -> list[int]:
+    """The episode length of each planned operator of `task_name`'s plan, in plan order (empty: nothing to do)."""
+    plan, _ = _plan_states(checked, task_name)
+    return [episode_steps(checked, checked.domain.operators[a[0]]) for a in plan]
+
+
 def monolithic_episode_steps(checked: CheckedSpec, task_name: str) -> int:
     """A monolithic policy's episode length on `task_name`: the sum of the planned operators' episode lengths."""
-    plan, _ = _plan_states(checked, task_name)
-    return sum(episode_steps(checked, checked.domain.operators[a[0]]) for a in plan) or episode_steps(checked)
+    return sum(plan_episode_steps(checked, task_name)) or episode_steps(checked)
 
 
 def _start_at(checked: CheckedSpec, task_name: str, step: int, action: tuple[str, ...]) -> SkillStart:
@@ -133,4 +139,11 @@ def make_monolithic_env(checked: CheckedSpec, task_name: str, layout: SlotLayout
     return MonolithicEnv(task, fluents_in_info=fluents_in_info)
 
 
-__all__ = ["MonolithicEnv", "curriculum_stages", "make_monolithic_env", "monolithic_episode_steps", "plan_landmarks"]
+__all__ = [
+    "MonolithicEnv",
+    "curriculum_stages",
+    "make_monolithic_env",
+    "monolithic_episode_steps",
+    "plan_episode_steps",
+    "plan_landmarks",
+]

@@ -244,6 +244,7 @@ def test_the_targets_average_after_a_skills_rollout_batch_of_updates(checked):
     assert trainer_config(plan, [], 0).target_cycle_steps == 2 * 50  # the skills' 40 updates per average
     assert trainer_config(plan, ["n_envs=1"], 0).target_cycle_steps == 50
     assert trainer_config(plan, ["target_cycle_steps=0"], 0).target_cycle_steps == 0  # once per rollout batch
+    assert trainer_config(plan, ["target_update=update"], 0).target_cycle_steps == 0  # after every update anyway
 
 
 @pytest.mark.parametrize("method", METHODS)
@@ -251,6 +252,7 @@ def test_train_and_evaluate_end_to_end(checked, tmp_path, method):
     out = tmp_path / method
     man = train_baseline(checked, str(SPEC), method, 200, 0, out, TINY, resume=False, progress=False)
     assert man["method"] == method and man["task"] == TASK and man["steps"] == 200
+    assert man["config"]["target_cycle_steps"] == 1 * 50  # TINY's one env x blocks.sic's 50-step operators
     assert (out / "policy.pt").exists() and (out / "manifest.json").exists()
     if method == "cb":  # advance 0: every check (every 40 steps) moves on, up to the last of the three stages
         assert man["curriculum"]["level"] == 2 and [h["env_steps"] for h in man["curriculum"]["history"]] == [0, 40, 80]

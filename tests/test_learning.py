@@ -503,19 +503,40 @@ def test_target_cycle_steps_average_the_targets_after_that_many_env_steps_of_upd
     b.train(300)
     _state_equal(a.critic_targ.state_dict(), b.critic_targ.state_dict())
     _state_equal(a.actor.state_dict(), b.actor.state_dict())
-    c = make_trainer(tmp_path / "c", target_cycle_steps=10)  # every round(0.4 * 10) = 4 updates
+    # every round(0.4 * 15) = 6 updates, counted over the run: 120 updates in 6 batches of 20 make 20 averages
+    # (a count restarting with each batch would make 18)
+    c = make_trainer(tmp_path / "c", target_cycle_steps=15)
     averages = []
     real = torch._foreach_lerp_
     monkeypatch.setattr(torch, "_foreach_lerp_",
                         lambda targ, main, w: averages.append(targ is c._targ_params) or real(targ, main, w))
     c.train(300)
-    assert c.updates == 120 and averages.count(True) == 30 and len(averages) == 30
     monkeypatch.setattr(torch, "_foreach_lerp_", real)
+    assert c.updates == 120 and averages == [True] * 20
     assert not torch.equal(next(iter(c.critic_targ.parameters())), next(iter(a.critic_targ.parameters())))
-    for tr in (a, b, c):
+    # a resume continues the count: the split run ends with the uninterrupted run's weights
+    d = make_trainer(tmp_path / "d", target_cycle_steps=15)
+    d.train(150)
+    d.close()
+    e = make_trainer(tmp_path / "d", resume=True, target_cycle_steps=15)
+    e.train(300)
+    _state_equal(e.critic_targ.state_dict(), c.critic_targ.state_dict())
+    for tr in (a, b, c, e):
         tr.close()
-    with pytest.raises(ValueError, match="target_cycle_steps"):
-        make_trainer(tmp_path / "d", target_cycle_steps=-1)
+    with pytest.raises(ValueError, match="target_cycle_steps must be >= 0, not -1"):
+        small_config(target_cycle_steps=-1)
+
+
+def test_a_config_field_a_checkpoint_predates_is_compared_with_its_value_then(tmp_path):
+    from sicdsl.learning.checkpoint import check_resumable
+
+    tr = make_trainer(tmp_path)
+    dims = tr._dims()
+    tr.close()
+    state = {"metadata": dict(META), "dims": dims, "config": {"hidden_sizes": [64, 64], "buffer_size": 1_000_000}}
+    asked = {"hidden_sizes": (64, 64), "buffer_size": 1_000_000, "target_cycle_steps": 100}
+    assert check_resumable(state, "ckpt", dict(META), dims, asked) == ["target_cycle_steps: 0 -> 100"]
+    assert check_resumable(state, "ckpt", dict(META), dims, {**asked, "target_cycle_steps": 0}) == []
 
 
 @pytest.mark.parametrize("cfg,word", [(dict(n_step=0), "n_step"), (dict(n_critics=2, critic_subset=3), "critic_subset")])

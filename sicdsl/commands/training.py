@@ -357,7 +357,7 @@ BASELINE_STEPS = 600_000
 def _train_baselines(spec: Path, method: str, task: str | None, steps: int | None, seeds: list[int], out: Path | None,
                      resume: bool, overwrite: bool, config: list[str], progress: bool, refused: list[str]) -> int:
     """`sicdsl train SPEC --method lr|cb|bp`: one monolithic policy per seed into OUT/seed<N>/."""
-    from sicdsl.learning.baselines import NAMES, baseline_plan, train_baseline
+    from sicdsl.learning.baselines import NAMES, baseline_plan, train_baseline, trainer_config
     from sicdsl.learning.runlog import claim_run_dir
 
     if refused:
@@ -371,6 +371,7 @@ def _train_baselines(spec: Path, method: str, task: str | None, steps: int | Non
     if task is not None:
         require_task(checked, task)
     plan = baseline_plan(checked, method, task)  # a spec the baseline cannot be built for is refused here
+    trainer_config(plan, config, seeds[0])  # and a --config value the trainer cannot use
     steps = steps or BASELINE_STEPS
     out = out if out is not None else Path("runs") / f"{Path(spec).stem}-{method}"
     if out.exists() and not out.is_dir():

@@ -150,10 +150,11 @@ def trainer_config(plan: BaselinePlan, overrides: list[str], seed: int) -> DDPGH
     """`baseline_config` with `overrides`, and the target networks averaged after the updates of a skill's
     rollout batch (`n_envs` episodes of `plan.operator_steps`) unless the overrides set `target_cycle_steps`:
     the skills' cycle of gradient updates per target average (40 with the defaults), where once per rollout
-    batch of the monolithic episodes (four to eight skills' long) would average the targets four to eight times
-    more rarely per update and slow the propagation of a sparse reward accordingly."""
+    batch of the monolithic episodes (as long as the plan's operators' together: four to twelve skills' long)
+    would average the targets as many times more rarely per update and slow the propagation of a sparse reward
+    accordingly. With `target_update=update` (an average after every update) it stays 0."""
     cfg = parse_overrides(overrides, baseline_config(plan.method, seed))
-    if any(o.split("=", 1)[0].strip() == "target_cycle_steps" for o in overrides):
+    if cfg.target_update != "cycle" or any(o.split("=", 1)[0].strip() == "target_cycle_steps" for o in overrides):
         return cfg
     return dataclasses.replace(cfg, target_cycle_steps=cfg.n_envs * plan.operator_steps)
 

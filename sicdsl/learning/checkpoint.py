@@ -74,6 +74,9 @@ DIM_KEYS = ("obs_dim", "goal_dim", "act_dim", "episode_length")
 FIXED_CONFIG_KEYS = ("hidden_sizes", "buffer_size", "n_critics")
 #: The value of a fixed field in checkpoints written before the field existed.
 FIXED_CONFIG_DEFAULTS = {"n_critics": 1}
+#: The value of a changeable field in checkpoints written before the field existed: a resume that now asks for
+#: another value names the change like any other (`target_cycle_steps`: baselines' once per rollout batch).
+CONFIG_PREDATES = {"target_cycle_steps": 0}
 
 
 class CheckpointError(SicError, RuntimeError):
@@ -232,8 +235,9 @@ def check_resumable(state: Mapping[str, Any], path: str | os.PathLike, metadata:
             raise CheckpointError(f"checkpoint {path} was trained with {key} = {old}, but this run asks for {new}: "
                                   f"a resumed run keeps its networks and replay buffer; resume with {fits}, or "
                                   "train afresh into another directory")
-    return [f"{k}: {old_cfg[k]!r} -> {config[k]!r}" for k in config
-            if k in old_cfg and _normalise(old_cfg[k]) != _normalise(config[k])]
+    before = {**CONFIG_PREDATES, **old_cfg}
+    return [f"{k}: {before[k]!r} -> {config[k]!r}" for k in config
+            if k in before and _normalise(before[k]) != _normalise(config[k])]
 
 
 def _normalise(value: Any) -> Any:

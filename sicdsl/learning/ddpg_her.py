@@ -142,8 +142,8 @@ class DDPGHERConfig:
     """Polyak-update targets once after each rollout batch's updates ('cycle', baselines) or after every update."""
     target_cycle_steps: int = 0
     """With 'cycle': the env steps whose updates make one cycle. 0 = one rollout batch (``n_envs`` episodes, as
-    baselines). N > 0 averages the targets after every ``round(updates_per_step * N)`` updates instead, whatever
-    the episode length: a policy with episodes five times a skill's keeps the skills' updates per target average
+    baselines). N > 0 averages the targets after every ``round(updates_per_step * N)`` updates (at least 1)
+    instead, counted over the whole run, whatever the episode length: a policy with episodes five times a skill's keeps the skills' updates per target average
     (the monolithic baselines set it to the skills' rollout batch) rather than averaging five times more rarely."""
     n_step: int = 1
     """Rewards summed before the target bootstraps: ``sum_k gamma^k r_{t+k} + gamma^m Q(o_{t+m}, g)`` over the
@@ -194,6 +194,16 @@ class DDPGHERConfig:
     """Episodes per check."""
     curriculum_advance: float = 0.8
     """Success of a check at which the level rises."""
+
+    def __post_init__(self) -> None:
+        """Refuse values no run can use (a ValueError naming the field, which `--config` reports as one line)."""
+        at_least = {"n_envs": 1, "batch_size": 1, "n_step": 1, "n_critics": 1, "checkpoint_every": 0,
+                    "checkpoint_seconds": 0, "target_cycle_steps": 0}
+        for name, low in at_least.items():
+            if getattr(self, name) < low:
+                raise ValueError(f"{name} must be >= {low}, not {getattr(self, name)}")
+        if self.n_critics > 1 and not 1 <= self.critic_subset <= self.n_critics:
+            raise ValueError(f"critic_subset must lie in 1 .. n_critics ({self.n_critics}), not {self.critic_subset}")
 
 
 
@@ -604,10 +614,6 @@ class Trainer:
 
     def _build(self) -> None:
         cfg = self.cfg
-        if cfg.n_envs < 1 or cfg.batch_size < 1:
-            raise ValueError("n_envs and batch_size must be >= 1")
-        if cfg.checkpoint_seconds < 0 or cfg.checkpoint_every < 0 or cfg.target_cycle_steps < 0:
-            raise ValueError("checkpoint_every, checkpoint_seconds and target_cycle_steps must be >= 0")
         torch.set_num_threads(int(cfg.torch_threads))
         if cfg.flush_denormal:
             torch.set_flush_denormal(True)
@@ -634,10 +640,6 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         D = self.obs_dim + self.goal_dim
         hidden = tuple(cfg.hidden_sizes)
-        if cfg.n_step < 1 or cfg.n_critics < 1:
-            raise ValueError("n_step and n_critics must be >= 1")
-        if cfg.n_critics > 1 and not 1 <= cfg.critic_subset <= cfg.n_critics:
-            raise ValueError(f"critic_subset must lie in 1 .. n_critics ({cfg.n_critics}), not {cfg.critic_subset}")
         self.actor = build_mlp(D, hidden, self.act_dim, tanh=True)
         self.critic = (build_mlp(D + self.act_dim, hidden, 1) if cfg.n_critics == 1
                        else EnsembleMLP(cfg.n_critics, D + self.act_dim, hidden, 1))

@@ -537,17 +537,43 @@ def _training_round_0(run: Path) -> bool:
                                   for rec in recs for e in rec["rounds"])
 
 
-@pytest.mark.parametrize("stage", ["first training", "first training, no state", "measuring", "training"])
+def _training_round_0_replacing(run: Path) -> bool:
+    """Under --overwrite: the first skill the run started has checkpointed in its first job (the checkpoint of
+    the run it replaces was deleted before it was marked started) and that job has not ended."""
+    try:
+        recs = [json.loads(f.read_text()) for f in (run / "recipe").glob("*.json")]
+    except (OSError, json.JSONDecodeError):
+        return False
+    started = [rec for rec in recs if rec.get("started")]
+    return len(started) == 1 and any(e["round"] == 0 and e["end"] is None for e in started[0]["rounds"]) \
+        and (run / started[0]["operator"] / "checkpoint.pt").exists()
+
+
+def _without_replaces(rec: dict) -> dict:
+    return {k: v for k, v in rec.items() if k != "replaces"}
+
+
+@pytest.mark.parametrize("stage", ["first training", "first training, no state", "first training, over --steps runs",
+                                   "measuring", "training"])
 def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(uninterrupted, tmp_path, stage):
-    """Killed (-9) in the first job (also with the run's state lost, as a sicdsl that saved it later left it),
-    while the skills are measured after round 0, or while round 1 trains."""
+    """Killed (-9) in the first job (also with the run's state lost, as a sicdsl that saved it later left it, and
+    in a run started with --overwrite over `--steps` trainings, which --resume alone must still replace), while
+    the skills are measured after round 0, or while round 1 trains."""
     import torch
 
     spec, run_a = uninterrupted
     args = _recipe_args(spec)
     run_b = tmp_path / "runs" / "blocks" / "seed0"
-    proc = subprocess.Popen(args, cwd=tmp_path, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, env=_env())
+    over = stage == "first training, over --steps runs"
+    if over:
+        steps = subprocess.run([*command(), "train", str(spec), "--retrain", "--steps", "200", "--out", str(run_b),
+                                "--no-progress", "--config", "eval_episodes=2", "hidden_sizes=16,16"],
+                               cwd=tmp_path, capture_output=True, text=True, env=_env(), timeout=600)
+        assert steps.returncode == 0, steps.stderr
+    proc = subprocess.Popen(args + (["--overwrite"] if over else []), cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.DEVNULL, env=_env())
     moment = {"first training": _training_round_0, "first training, no state": _training_round_0,
+              "first training, over --steps runs": _training_round_0_replacing,
               "measuring": _measuring_after_round_0, "training": _training_round_1}[stage]
     try:
         if poll_until(proc, lambda: moment(run_b)):
@@ -559,13 +585,18 @@ def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(un
     assert _state(run_b)["trains"]["0"] == ["Reach", "LiftUp", "StackOn"]
     if stage == "first training, no state":  # the skills the recipe started resume from their checkpoints
         (run_b / "recipe.json").unlink()
+    if over:  # the skills not started yet still hold the checkpoints of the runs they replace
+        assert [op for op in ("LiftUp", "StackOn") if (run_b / op / "checkpoint.pt").exists()] == ["LiftUp", "StackOn"]
     resumed = subprocess.run(args + ["--resume"], cwd=tmp_path, capture_output=True, text=True, env=_env(),
                              timeout=600)
     assert resumed.returncode == 1, resumed.stderr
     sa, sb = _state(run_a), _state(run_b)
-    assert sa["skills"] == sb["skills"] and sa["chains"] == sb["chains"] and sa["trains"] == sb["trains"]
+    assert sa["chains"] == sb["chains"] and sa["trains"] == sb["trains"]
+    assert {op: _without_replaces(r) for op, r in sa["skills"].items()} == \
+        {op: _without_replaces(r) for op, r in sb["skills"].items()}
     for op in ("Reach", "LiftUp", "StackOn"):  # the measurements too, cached per skill
-        assert json.loads((run_a / "recipe" / f"{op}.json").read_text()) == json.loads((run_b / "recipe" / f"{op}.json").read_text())
+        ra, rb = (json.loads((run / "recipe" / f"{op}.json").read_text()) for run in (run_a, run_b))
+        assert _without_replaces(ra) == _without_replaces(rb) and rb.get("replaces", False) == over
     wa, wb = _weights(run_a), _weights(run_b)
     assert wa.keys() == wb.keys()
     for op in wa:

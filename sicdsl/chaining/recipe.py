@@ -74,6 +74,9 @@ class SkillResult:
     steps: int = 0
     started: bool = False
     """Whether this run has begun training it (a run it replaces with --overwrite does not count)."""
+    replaces: bool = False
+    """Whether its folder held a run that this one replaces (--overwrite): its first chunk trains afresh over it,
+    also in a resumed run (`--resume` alone does not overwrite)."""
     status: str = "pending"
     """'pending' (trains in the next round), 'met' (at the target on both starts), 'missed' (out of budget or
     rounds below the target)."""
@@ -151,11 +154,28 @@ def _save_json(path: Path, data: dict) -> None:
     atomic_write(path, lambda f: f.write(text))
 
 
-def recipe_started(seed_dir: Path, op: str) -> bool:
-    """Whether the staged recipe in `seed_dir` started training `op` (its skill state says so); RecipeError
-    naming the file for a corrupt one."""
+def recipe_owns(seed_dir: Path, op: str) -> bool:
+    """Whether the staged recipe in `seed_dir` has taken `op`'s folder (its skill state says so): it started
+    training it, or a run started with --overwrite replaces what the folder holds; RecipeError naming the file for
+    a corrupt state."""
     data = _read_json(seed_dir / SKILL_STATES / f"{op}.json", "skill state of the staged recipe")
-    return data is not None and data.get("started") is True
+    return data is not None and (data.get("started") is True or data.get("replaces") is True)
+
+
+def _discard_checkpoint(run_dir: Path) -> None:
+    """Delete the checkpoint of the run in `run_dir` that an --overwrite run replaces, before the recipe marks the
+    skill started: a resume must not continue the replaced run as the recipe's (the trainer removes the rest of
+    its files when it starts afresh)."""
+    from sicdsl.learning.checkpoint import CHECKPOINT_NAME
+    from sicdsl.learning.runlog import RunLock
+
+    if not (run_dir / CHECKPOINT_NAME).exists():
+        return
+    lock = RunLock(run_dir)  # refuses a folder another training is writing
+    try:
+        (run_dir / CHECKPOINT_NAME).unlink(missing_ok=True)
+    finally:
+        lock.release()
 
 
 def _read_json(path: Path, what: str) -> dict | None:
@@ -272,13 +292,16 @@ class SkillWork:
                 stopped = "budget" if steps >= c.budget else "round steps"
                 break
             started = rec.get("started", False)
+            replaces = (self.run.overwrite or rec.get("replaces", False)) and not started
             if not started:  # saved before it trains: a run killed in its first chunk resumes it
+                if replaces:
+                    _discard_checkpoint(self.out / op)
                 rec["started"] = True
                 self._save_skill(rec)
             train_skill(self.checked, self.run.spec_path, op, min(cap, (steps // c.check_every + 1) * c.check_every),
                         self.run.seed, self.out, list(self.run.overrides), resume=started, progress=self.run.progress,
                         handoff=train_pool if train_states else None, handoff_fraction=c.handoff_fraction,
-                        overwrite=self.run.overwrite and not started, leg=f"round {k}",
+                        overwrite=replaces, leg=f"round {k}",
                         curriculum="reverse" if rec.get("curriculum") else None)
             before, steps = steps, self._steps(op, rec)
             if steps <= before:  # its manifest did not move: training it again would loop
@@ -582,6 +605,9 @@ class SeedRun:
                     shutil.rmtree(p)
                 elif p.exists():
                     p.unlink()
+            for op in run.operators:  # recorded, so that a resume replaces them too
+                if (self.out / op).is_dir() and any((self.out / op).iterdir()):
+                    self.work._save_skill(dataclasses.asdict(SkillResult(op, replaces=True)))
         fresh = not (self.out / STATE_NAME).exists()
         self.state = self._load_state()
         self.state.pop("finished", None)  # a resumed run is finished again when it ends (--rounds 8 goes on)
@@ -784,4 +810,4 @@ def summary_table(results: dict[int, dict[str, SkillResult]], targets: dict[str,
 
 
 __all__ = ["Job", "RunSpec", "SkillWork", "SeedRun", "SkillResult", "RecipeError", "run_job", "summary_table",
-           "pool_paths", "recipe_started", "STATE_NAME"]
+           "pool_paths", "recipe_owns", "STATE_NAME"]

@@ -205,7 +205,7 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
         default_threads,
         replay_bytes,
     )
-    from sicdsl.chaining.recipe import STATE_NAME, RunSpec, SeedRun, recipe_started, summary_table
+    from sicdsl.chaining.recipe import STATE_NAME, RunSpec, SeedRun, recipe_owns, summary_table
     from sicdsl.learning.checkpoint import CHECKPOINT_NAME
     from sicdsl.learning.ddpg_her import DDPGHERConfig
     from sicdsl.learning.runlog import RunLock, claim_run_dir
@@ -263,13 +263,16 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
                 run = seed_dir / n
                 if run.exists() and not run.is_dir():
                     raise UserError(f"{run} is a file; --out must hold a directory per operator")
-                # a run killed before its recipe state was first saved resumes the skills the recipe started
+                # a run killed before its recipe state was first saved resumes the skills the recipe started,
+                # and replaces those it was started with --overwrite to replace
                 has_checkpoint = (run / CHECKPOINT_NAME).exists()
-                if resume and has_checkpoint and not recipe_started(seed_dir, n):
+                owned = resume and recipe_owns(seed_dir, n)
+                if resume and has_checkpoint and not owned:
                     raise UserError(f"{run} holds a training the staged recipe did not start (a `--steps` run?), "
                                     "so the recipe cannot resume it; pass --overwrite to train it again in the "
                                     "recipe, or give another --out")
-                claim_run_dir(run, resume, overwrite, has_checkpoint=has_checkpoint)
+                if not owned:
+                    claim_run_dir(run, resume, overwrite, has_checkpoint=has_checkpoint)
         library = {}
         for op in checked.domain.operators:
             if op not in names:

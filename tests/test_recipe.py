@@ -171,6 +171,31 @@ def test_the_chains_are_counted_and_blamed_by_the_chosen_measure_and_old_pools_b
     assert work._counts_first_tries(pool_paths(tmp_path, 3)[1]) == (measure == "solved")
 
 
+def test_an_overwrite_killed_while_it_cleared_the_old_states_clears_them_again_when_resumed(tmp_path):
+    """The marker an --overwrite run leaves while it deletes the previous run's states makes a resume (without
+    --overwrite) finish the job: no old `started` state survives to be resumed as the new run's."""
+    import dataclasses
+
+    from sicdsl.chaining.recipe import OVERWRITING, RunSpec, SeedRun, recipe_owns
+    from sicdsl.language.checker import check_spec
+    from sicdsl.learning.schedule import RecipeConfig
+
+    spec = ROOT / "specs" / "blocks.sic"
+    (tmp_path / "recipe").mkdir()
+    old = {"operator": "Reach", "steps": 5000, "started": True, "status": "met", "rounds": []}
+    (tmp_path / "recipe" / "Reach.json").write_text(json.dumps(old))
+    (tmp_path / "Reach").mkdir()
+    (tmp_path / "Reach" / "policy.pt").write_bytes(b"the previous run's")
+    (tmp_path / OVERWRITING).touch()  # killed after recipe.json went, before the skill states did
+    assert recipe_owns(tmp_path, "LiftUp")  # the up-front check of --resume takes every folder as the run's
+    run = RunSpec(str(spec), 0, str(tmp_path), ("Reach", "LiftUp", "StackOn"), (),
+                  tuple(dataclasses.asdict(RecipeConfig()).items()))
+    SeedRun(check_spec(str(spec)), run, log=lambda line: None)
+    state = json.loads((tmp_path / "recipe" / "Reach.json").read_text())
+    assert state["replaces"] is True and state["started"] is False and state["status"] == "pending"
+    assert not (tmp_path / OVERWRITING).exists() and not (tmp_path / "recipe" / "LiftUp.json").exists()
+
+
 def test_a_chain_measure_that_does_not_exist_is_refused_with_the_ones_that_do(tmp_path):
     err = one_error_line(sicdsl("train", str(ROOT / "specs" / "blocks.sic"), "--recipe", "chain_measure=open",
                                 "--out", "run", cwd=tmp_path))
@@ -566,7 +591,7 @@ def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(un
     run_b = tmp_path / "runs" / "blocks" / "seed0"
     over = stage == "first training, over --steps runs"
     if over:
-        steps = subprocess.run([*command(), "train", str(spec), "--retrain", "--steps", "200", "--out", str(run_b),
+        steps = subprocess.run([*command(), "train", str(spec), "--retrain", "--steps", "100", "--out", str(run_b),
                                 "--no-progress", "--config", "eval_episodes=2", "hidden_sizes=16,16"],
                                cwd=tmp_path, capture_output=True, text=True, env=_env(), timeout=600)
         assert steps.returncode == 0, steps.stderr
@@ -585,7 +610,7 @@ def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(un
     assert _state(run_b)["trains"]["0"] == ["Reach", "LiftUp", "StackOn"]
     if stage == "first training, no state":  # the skills the recipe started resume from their checkpoints
         (run_b / "recipe.json").unlink()
-    if over:  # the skills not started yet still hold the checkpoints of the runs they replace
+    if over:  # the skills not started yet still hold the runs they replace (100 steps: off the chunks' 200)
         assert [op for op in ("LiftUp", "StackOn") if (run_b / op / "checkpoint.pt").exists()] == ["LiftUp", "StackOn"]
     resumed = subprocess.run(args + ["--resume"], cwd=tmp_path, capture_output=True, text=True, env=_env(),
                              timeout=600)
@@ -597,6 +622,9 @@ def test_a_run_killed_mid_round_resumes_to_the_result_of_an_uninterrupted_one(un
     for op in ("Reach", "LiftUp", "StackOn"):  # the measurements too, cached per skill
         ra, rb = (json.loads((run / "recipe" / f"{op}.json").read_text()) for run in (run_a, run_b))
         assert _without_replaces(ra) == _without_replaces(rb) and rb.get("replaces", False) == over
+        ma, mb = (json.loads((run / op / "manifest.json").read_text()) for run in (run_a, run_b))
+        assert ma["steps"] == mb["steps"]
+        assert not any("--steps" in h.get("command", "") for h in mb.get("history", []))  # nothing of a replaced run
     wa, wb = _weights(run_a), _weights(run_b)
     assert wa.keys() == wb.keys()
     for op in wa:

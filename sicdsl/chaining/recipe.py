@@ -57,6 +57,8 @@ from sicdsl.learning.schedule import RecipeConfig
 STATE_NAME = "recipe.json"
 STATE_FORMAT = "sicdsl-recipe-1"
 SKILL_STATES = "recipe"
+OVERWRITING = "recipe.overwriting"
+"""Present while an --overwrite run clears the previous run's states (see SeedRun)."""
 POOLS = "pools"
 HELDBACK_BATCH = 25
 """Held-back episodes recorded at a time when an operator has too few held-back states to measure."""
@@ -158,22 +160,29 @@ def recipe_owns(seed_dir: Path, op: str) -> bool:
     """Whether the staged recipe in `seed_dir` has taken `op`'s folder (its skill state says so): it started
     training it, or a run started with --overwrite replaces what the folder holds; RecipeError naming the file for
     a corrupt state."""
+    if (seed_dir / OVERWRITING).exists():  # an --overwrite run killed while it cleared the states: all its own
+        return True
     data = _read_json(seed_dir / SKILL_STATES / f"{op}.json", "skill state of the staged recipe")
     return data is not None and (data.get("started") is True or data.get("replaces") is True)
 
 
-def _discard_checkpoint(run_dir: Path) -> None:
-    """Delete the checkpoint of the run in `run_dir` that an --overwrite run replaces, before the recipe marks the
-    skill started: a resume must not continue the replaced run as the recipe's (the trainer removes the rest of
-    its files when it starts afresh)."""
-    from sicdsl.learning.checkpoint import CHECKPOINT_NAME
-    from sicdsl.learning.runlog import RunLock
+def _discard_run(run_dir: Path) -> None:
+    """Delete everything the run in `run_dir` that an --overwrite run replaces left there (checkpoint, replay,
+    policy, manifest, logs), before the recipe marks the skill started: a resume must neither continue the
+    replaced run as the recipe's nor read its steps or history off its manifest."""
+    from sicdsl.learning.runlog import LOCK_NAME, RunLock
 
-    if not (run_dir / CHECKPOINT_NAME).exists():
+    if not run_dir.is_dir() or not any(p.name != LOCK_NAME for p in run_dir.iterdir()):
         return
     lock = RunLock(run_dir)  # refuses a folder another training is writing
     try:
-        (run_dir / CHECKPOINT_NAME).unlink(missing_ok=True)
+        for p in run_dir.iterdir():
+            if p.name == LOCK_NAME:
+                continue
+            if p.is_dir() and not p.is_symlink():
+                shutil.rmtree(p)
+            else:
+                p.unlink(missing_ok=True)
     finally:
         lock.release()
 
@@ -295,7 +304,7 @@ class SkillWork:
             replaces = (self.run.overwrite or rec.get("replaces", False)) and not started
             if not started:  # saved before it trains: a run killed in its first chunk resumes it
                 if replaces:
-                    _discard_checkpoint(self.out / op)
+                    _discard_run(self.out / op)
                 rec["started"] = True
                 self._save_skill(rec)
             train_skill(self.checked, self.run.spec_path, op, min(cap, (steps // c.check_every + 1) * c.check_every),
@@ -599,7 +608,12 @@ class SeedRun:
         self.cfg = run.recipe_config
         self.work = SkillWork(checked, run, self.log)
         self.failed: tuple[Job, str] | None = None
-        if run.overwrite:  # the previous run's decisions go; its trained runs are replaced at their first chunk
+        marker = self.out / OVERWRITING
+        if run.overwrite or marker.exists():  # the previous run's decisions go; its runs are replaced at their
+            # first chunk. The marker makes a kill in the middle of this redo it on --resume, rather than leave
+            # some of the previous run's skill states to be resumed as this run's.
+            self.out.mkdir(parents=True, exist_ok=True)
+            marker.touch()
             for p in (self.out / STATE_NAME, self.out / SKILL_STATES, self.out / POOLS):
                 if p.is_dir():
                     shutil.rmtree(p)
@@ -608,6 +622,7 @@ class SeedRun:
             for op in run.operators:  # recorded, so that a resume replaces them too
                 if (self.out / op).is_dir() and any((self.out / op).iterdir()):
                     self.work._save_skill(dataclasses.asdict(SkillResult(op, replaces=True)))
+            marker.unlink()
         fresh = not (self.out / STATE_NAME).exists()
         self.state = self._load_state()
         self.state.pop("finished", None)  # a resumed run is finished again when it ends (--rounds 8 goes on)

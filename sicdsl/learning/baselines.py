@@ -140,10 +140,10 @@ def baseline_plan(checked: CheckedSpec, method: str, task: str | None = None) ->
         layout = slot_layout(checked, len(landmarks))
     except MonolithicError as e:
         raise BaselineError(str(e)) from None
-    per_op = plan_episode_steps(checked, task)
-    length = monolithic_episode_steps(checked, task)
+    per_op = plan_episode_steps(checked, task)  # planned once: the episode is their sum
+    length = sum(per_op) or monolithic_episode_steps(checked, task)
     return BaselinePlan(method, task, layout, landmarks, stages, length,
-                        round(sum(per_op) / len(per_op)) if per_op else length)
+                        round(length / len(per_op)) if per_op else length)
 
 
 def trainer_config(plan: BaselinePlan, overrides: list[str], seed: int) -> DDPGHERConfig:

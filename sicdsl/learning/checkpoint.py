@@ -72,11 +72,10 @@ METADATA_KEYS = ("spec_hash", "operator", "signature", "obs_dim", "goal_dim")
 DIM_KEYS = ("obs_dim", "goal_dim", "act_dim", "episode_length")
 #: Config fields a run cannot change when it resumes (they shape the networks or the buffer).
 FIXED_CONFIG_KEYS = ("hidden_sizes", "buffer_size", "n_critics")
-#: The value of a fixed field in checkpoints written before the field existed.
-FIXED_CONFIG_DEFAULTS = {"n_critics": 1}
-#: The value of a changeable field in checkpoints written before the field existed: a resume that now asks for
-#: another value names the change like any other (`target_cycle_steps`: baselines' once per rollout batch).
-CONFIG_PREDATES = {"target_cycle_steps": 0}
+#: The value of a field in checkpoints written before the field existed, fixed or changeable: a resume compares
+#: it like a saved one (a fixed field refuses another value; a changeable one names the change).
+#: `target_cycle_steps` 0: baselines' once per rollout batch.
+CONFIG_PREDATES = {"n_critics": 1, "target_cycle_steps": 0}
 
 
 class CheckpointError(SicError, RuntimeError):
@@ -225,7 +224,7 @@ def check_resumable(state: Mapping[str, Any], path: str | os.PathLike, metadata:
     saved_meta, old_cfg = _with_legacy_hash(parts["metadata"]), parts["config"]
     check_metadata(saved_meta, metadata, path, resume_keys(saved_meta, metadata))
     check_metadata(parts["dims"], dims, path, DIM_KEYS)
-    saved_cfg, asked = {**FIXED_CONFIG_DEFAULTS, **old_cfg}, {**FIXED_CONFIG_DEFAULTS, **config}
+    saved_cfg, asked = {**CONFIG_PREDATES, **old_cfg}, {**CONFIG_PREDATES, **config}
     for key in FIXED_CONFIG_KEYS:
         old, new = _normalise(saved_cfg.get(key)), _normalise(asked.get(key))
         if old != new:
@@ -235,9 +234,8 @@ def check_resumable(state: Mapping[str, Any], path: str | os.PathLike, metadata:
             raise CheckpointError(f"checkpoint {path} was trained with {key} = {old}, but this run asks for {new}: "
                                   f"a resumed run keeps its networks and replay buffer; resume with {fits}, or "
                                   "train afresh into another directory")
-    before = {**CONFIG_PREDATES, **old_cfg}
-    return [f"{k}: {before[k]!r} -> {config[k]!r}" for k in config
-            if k in before and _normalise(before[k]) != _normalise(config[k])]
+    return [f"{k}: {saved_cfg[k]!r} -> {config[k]!r}" for k in config
+            if k in saved_cfg and _normalise(saved_cfg[k]) != _normalise(config[k])]
 
 
 def _normalise(value: Any) -> Any:

@@ -143,8 +143,9 @@ class DDPGHERConfig:
     target_cycle_steps: int = 0
     """With 'cycle': the env steps whose updates make one cycle. 0 = one rollout batch (``n_envs`` episodes, as
     baselines). N > 0 averages the targets after every ``round(updates_per_step * N)`` updates (at least 1)
-    instead, counted over the whole run, whatever the episode length: a policy with episodes five times a skill's keeps the skills' updates per target average
-    (the monolithic baselines set it to the skills' rollout batch) rather than averaging five times more rarely."""
+    instead, counted over the whole run, whatever the episode length: a policy with episodes five times a
+    skill's keeps the skills' updates per target average (the monolithic baselines set it to the skills'
+    rollout batch) rather than averaging five times more rarely."""
     n_step: int = 1
     """Rewards summed before the target bootstraps: ``sum_k gamma^k r_{t+k} + gamma^m Q(o_{t+m}, g)`` over the
     stored episode with the (relabelled) goal, m = min(n_step, T - t). 1 = baselines' one-step target. Longer

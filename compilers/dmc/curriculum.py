@@ -156,6 +156,13 @@ class ReverseCurriculum(LevelChecks):
                 return self.max_steps
         return min(k, self.max_steps)
 
+    def horizons(self) -> list[int]:
+        """K of every level, from the first to the top."""
+        out = [self.horizon_of(0)]
+        while out[-1] < self.max_steps:
+            out.append(self.horizon_of(len(out)))
+        return out
+
     @property
     def horizon(self) -> int:
         """K of the current level."""

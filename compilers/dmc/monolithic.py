@@ -19,6 +19,15 @@ This module is their MDP, built from the spec alone, so that the comparison reru
 - **Curriculum-Based (CB)**, `reward="binary"` with `stages`: 0 when every wanted body is within its goal
   encoding's tolerance of its goal, else -1 (HER applies), trained through `Stage`s of growing difficulty (the
   runtime layer derives them from the training plan's prefixes) advanced by a `StageCurriculum`.
+- **Starts along the plan** (any method, `waypoint_fraction`): part of the training episodes start from one of
+  the stage's *waypoints*, the training plan's states inside it realised with L⁻¹ as skill starts are, the
+  starts the skills of a SIC set train from, each then moved as a reverse start curriculum moves its starts
+  (compilers/dmc/curriculum.py) but with all its levels at once: a level drawn uniformly (or none: the waypoint
+  itself), then 1 .. K random control steps for that level's horizon K. A waypoint where a cube is held in the
+  air gives, after a few random steps, the cube let go near the gripper: the starts between one operator's
+  start and the next, which the no-Reach LiftUp needs to learn at all. The rest of the episodes, the checks of
+  the stage curriculum and evaluation start where the stage does. Off by default (the paper's baselines start
+  every episode at the stage's start).
 - **Binary-Policy (BP)**, `reward="incremental"`: (bodies in their goals) - (bodies with a goal), i.e. minus the
   number still out of place; a function of (achieved, desired), so HER applies.
 
@@ -50,7 +59,7 @@ from compilers.dmc.layout import GRIPPER_OBS, OBJECT_OBS, goal_layout
 from compilers.dmc.scene import body_specs
 from compilers.dmc.skillspec import SkillStart
 from compilers.dmc.state import Snapshot, write_obs
-from compilers.dmc.tasks import EvalTask
+from compilers.dmc.tasks import ACTION_SPEC, EvalTask
 from sicdsl import ir
 from sicdsl.checked import CheckedSpec
 from sicdsl.errors import SicError
@@ -177,17 +186,19 @@ def slot_layout(checked: CheckedSpec, n_landmarks: int = 0) -> SlotLayout:
 @dataclass(frozen=True)
 class Stage:
     """One stage of a curriculum: where its episodes start (`start`: a state along the training plan, realised
-    with L⁻¹; None: the task's own initial scene) and which of the task's goal formulas it asks for (`goal`:
-    their indices in `task.goal`)."""
+    with L⁻¹; None: the task's own initial scene), which of the task's goal formulas it asks for (`goal`: their
+    indices in `task.goal`), and the plan's states inside it (`waypoints`, realised like `start`), from which a
+    `waypoint_fraction` of the training episodes start instead."""
 
     name: str
     start: SkillStart | None
     goal: tuple[int, ...]
+    waypoints: tuple[SkillStart, ...] = ()
 
     def describe(self) -> dict:
         return {"name": self.name, "start_step": None if self.start is None else self.start.step,
                 "start_literals": [] if self.start is None else [literal_str(lit) for lit in self.start.literals],
-                "goal": list(self.goal)}
+                "goal": list(self.goal), "waypoint_steps": [w.step for w in self.waypoints]}
 
 
 @dataclass
@@ -231,15 +242,25 @@ class MonolithicTask(EvalTask):
     `episode_steps` is the episode length (the runtime layer gives the time the task's plan gives its skills).
     `landmarks` are LR's (may be empty where the layout has flags: evaluation of an LR policy on another task,
     where only success counts). Without `stages` an episode is the task itself; with them, the episode's stage is
-    `curriculum.level` (the last stage without a curriculum). Success is the stage's goal under L.
+    `curriculum.level` (the last stage without a curriculum). With `waypoint_fraction` > 0 that fraction of the
+    episodes starts from one of the stage's waypoints, drawn uniformly, instead of its start (training only:
+    the checks of a curriculum and evaluation start where the stage does), then moved from there as a start of
+    a reverse curriculum level drawn uniformly from `waypoint_horizons` (its horizons K, the waypoint itself one
+    more choice): 1 .. K random control steps. Success is the stage's goal under L.
     """
 
     def __init__(self, checked: CheckedSpec, task_name: str, layout: SlotLayout, reward: RewardKind, episode_steps: int,
                  landmarks: Sequence[GroundLiteral] = (), stages: Sequence[Stage] | None = None,
-                 curriculum: StageCurriculum | None = None, shuffle_slots: bool = False, random=None):
+                 curriculum: StageCurriculum | None = None, shuffle_slots: bool = False, random=None,
+                 waypoint_fraction: float = 0.0, waypoint_horizons: Sequence[int] = ()):
         super().__init__(checked, task_name, random=random)
         if reward not in REWARDS:
             raise MonolithicError(f"unknown monolithic reward `{reward}`: one of {', '.join(REWARDS)}")
+        if not 0.0 <= waypoint_fraction <= 1.0:
+            raise MonolithicError(f"the fraction of episodes from waypoints must be in [0, 1], not {waypoint_fraction}")
+        if any(h < 1 for h in waypoint_horizons):
+            raise MonolithicError(f"the horizons of random steps from a waypoint must be at least 1: {list(waypoint_horizons)}")
+        self.waypoint_fraction, self.waypoint_horizons = float(waypoint_fraction), [int(h) for h in waypoint_horizons]
         if landmarks and len(landmarks) != layout.n_landmarks:
             raise MonolithicError(f"{len(landmarks)} landmarks for a layout with {layout.n_landmarks} flags")
         self.layout, self.reward_kind, self.shuffle_slots = layout, reward, shuffle_slots
@@ -269,6 +290,8 @@ class MonolithicTask(EvalTask):
                 raise MonolithicError(f"stage `{st.name}` starts in task `{st.start.task}`, not `{task_name}`")
         self.curriculum = curriculum
         self.stage = self.stages[-1]
+        self.from_waypoint = False
+        """Whether the current episode started from one of its stage's waypoints."""
         self.slots: list[int] = list(range(len(self.body_names))) + [-1] * (layout.n_slots - len(self.body_names))
         self._wanted = np.zeros(layout.n_slots)
         self._full_desired = np.zeros(self.encoding.dim)
@@ -282,17 +305,27 @@ class MonolithicTask(EvalTask):
         return self.stages[min(self.curriculum.level, len(self.stages) - 1)]
 
     def initialize_episode(self, physics=None) -> None:
-        """Draw the stage's start (the task's initial scene takes the random draws EvalTask takes, so a seed gives
-        the scene a chain of skills gets), then the slots of its bodies (shuffled in training)."""
+        """Draw the stage's start, or one of its waypoints (`waypoint_fraction`; the draws are taken only where it
+        is above 0, so that without it the task's initial scene takes the random draws EvalTask takes and a seed
+        gives the scene a chain of skills gets), then the slots of its bodies (shuffled in training)."""
         self.stage = stage = self.current_stage()
-        if stage.start is None:
+        start, self.from_waypoint = stage.start, False
+        if self.waypoint_fraction > 0.0 and stage.waypoints:
+            u, j = self.random.uniform(), self.random.randint(len(stage.waypoints))
+            if u < self.waypoint_fraction:
+                start, self.from_waypoint = stage.waypoints[j], True
+        if start is None:
             super().initialize_episode(physics)
         else:
             self.state_changed()
             rng = np.random.default_rng(self.random.randint(2**31))
-            pl = self.rt.sampler.realise(self.rt.physics, stage.start.literals, rng=rng,
-                                         what=f"stage `{stage.name}` of {self.rt.task.name} (step {stage.start.step + 1} of its plan)")
+            pl = self.rt.sampler.realise(self.rt.physics, start.literals, rng=rng,
+                                         what=f"stage `{stage.name}` of {self.rt.task.name} (step {start.step + 1} of its plan)")
             self.rt.set_goals(pl)
+            if self.from_waypoint and self.waypoint_horizons:
+                j = int(rng.integers(len(self.waypoint_horizons) + 1))
+                if j < len(self.waypoint_horizons):
+                    self._random_steps(1 + int(rng.integers(self.waypoint_horizons[j])), rng)
             self.desired = self.encoding.sample_desired(self.rt.snap(), rng)
         self._full_desired = np.asarray(self.desired, np.float64).copy()
         n, k = len(self.body_names), self.layout.n_slots
@@ -309,6 +342,16 @@ class MonolithicTask(EvalTask):
             self.desired[self.layout.n_slots * self.layout.slot_goal:] = 1.0
         self._landmark_flags = np.zeros(self.layout.n_landmarks)
         self._mark_landmarks(self.snapshot())
+
+    def _random_steps(self, k: int, rng: np.random.Generator) -> None:
+        """`k` control steps of uniformly random actions, then the scene settles (as a reverse curriculum's
+        start is moved away from its state: compilers/dmc/curriculum.py)."""
+        rt = self.rt
+        for a in rng.uniform(-1.0, 1.0, size=(k, ACTION_SPEC.shape[0])):
+            rt.apply_action(a)
+            rt.step_physics()
+        rt.sampler.settle(rt.physics)
+        self.state_changed()
 
     def after_step(self, physics=None) -> None:
         super().after_step(physics)

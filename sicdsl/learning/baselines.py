@@ -20,6 +20,14 @@ CB sets to 10 000 here: a check of 10 episodes of 300 steps costs 3 000 uncounte
 the bodies into shuffled object slots; the trainer's evaluation, and `evaluate_baseline`, run the task itself
 (the whole goal, bodies in the first slots). `--config` overrides (`parse_overrides`) apply on top.
 
+`--config start_curriculum=plan` (any method; off by default, as in the paper) starts `curriculum_fraction` of
+the training episodes from the training plan's states inside the current stage (its waypoints: for LR and BP,
+whose one stage is the whole task, every state along the plan), realised with L⁻¹ as the SIC skills' starts
+are, each moved as from a level of the skills' reverse start curriculum drawn uniformly (`curriculum_first_steps`,
+`curriculum_growth`, `curriculum_max_steps`; or not moved): the monolithic policy then trains from the starts the
+skill set trains from, and from the states between them that the reverse start curriculum gave its skills. CB's checks still run from the stage's own start, so a stage advances on what it
+asks for.
+
 A run directory holds the trainer's files (policy.pt, checkpoint, progress.csv, train.log, summary.json) and
 `manifest.json` (method, task, spec, seed, steps, t80, success, config, layout, landmarks, stages).
 """
@@ -36,6 +44,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from compilers.dmc.curriculum import ReverseCurriculum
 from compilers.dmc.monolithic import (
     MonolithicError,
     SlotLayout,
@@ -111,6 +120,7 @@ class BaselinePlan:
     layout: SlotLayout
     landmarks: list
     stages: list
+    """CB's stages; LR's and BP's one stage, the whole task (both with the plan's states inside as waypoints)."""
     episode_length: int
     operator_steps: int
     """The planned operators' mean episode length: a skill's episode, the unit of the trainer's cycle."""
@@ -131,11 +141,12 @@ def baseline_plan(checked: CheckedSpec, method: str, task: str | None = None) ->
         monolithic_episode_steps,
         plan_episode_steps,
         plan_landmarks,
+        task_stage,
     )
 
     task = training_task(checked, task)
     landmarks = plan_landmarks(checked, task) if _check_method(method) == "lr" else []
-    stages = curriculum_stages(checked, task) if method == "cb" else []
+    stages = curriculum_stages(checked, task) if method == "cb" else [task_stage(checked, task)]
     try:
         layout = slot_layout(checked, len(landmarks))
     except MonolithicError as e:
@@ -152,11 +163,29 @@ def trainer_config(plan: BaselinePlan, overrides: list[str], seed: int) -> DDPGH
     the skills' cycle of gradient updates per target average (40 with the defaults), where once per rollout
     batch of the monolithic episodes (as long as the plan's operators' together: four to twelve skills' long)
     would average the targets as many times more rarely per update and slow the propagation of a sparse reward
-    accordingly. With `target_update=update` (an average after every update) it stays 0."""
+    accordingly. With `target_update=update` (an average after every update) it stays 0. BaselineError for a
+    start curriculum a monolithic policy has no use for (`reverse` is a skill's)."""
     cfg = parse_overrides(overrides, baseline_config(plan.method, seed))
+    if cfg.start_curriculum not in ("none", "plan"):
+        raise BaselineError(f"start_curriculum={cfg.start_curriculum} is not one of a monolithic baseline: 'none' "
+                            "(every episode from its stage's start) or 'plan' (curriculum_fraction of them from "
+                            "the states along the training plan)")
+    if cfg.start_curriculum == "plan":
+        waypoint_horizons(cfg)
     if cfg.target_update != "cycle" or any(o.split("=", 1)[0].strip() == "target_cycle_steps" for o in overrides):
         return cfg
     return dataclasses.replace(cfg, target_cycle_steps=cfg.n_envs * plan.operator_steps)
+
+
+def waypoint_horizons(cfg: DDPGHERConfig) -> list[int]:
+    """The horizons of the reverse start curriculum `cfg` sets (`curriculum_*`), by which `start_curriculum=plan`
+    moves its starts from the plan's states; BaselineError for settings no curriculum has."""
+    try:
+        return ReverseCurriculum(fraction=cfg.curriculum_fraction, first_steps=cfg.curriculum_first_steps,
+                                 growth=cfg.curriculum_growth, max_steps=cfg.curriculum_max_steps, advance=0.0,
+                                 window=1, check_every=1).horizons()
+    except ValueError as e:
+        raise BaselineError(f"training config: {e}") from None
 
 
 def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, steps: int, seed: int, out: Path,
@@ -174,7 +203,9 @@ def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, ste
     meta = plan.metadata(checked)
     reward = REWARD_OF[method]
     curriculum = None
-    if plan.stages:
+    waypoints = cfg.curriculum_fraction if cfg.start_curriculum == "plan" else 0.0
+    horizons = waypoint_horizons(cfg) if waypoints else []
+    if method == "cb":
         try:
             curriculum = StageCurriculum(len(plan.stages), advance=cfg.curriculum_advance, window=cfg.curriculum_window,
                                          check_every=cfg.curriculum_check_every)
@@ -182,10 +213,14 @@ def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, ste
             raise BaselineError(f"training config: {e}") from None
     env_seeds = iter(range(seed * 1000, seed * 1000 + 10_000))
 
-    def env_fn():  # training: the current stage (CB), bodies in shuffled slots
+    def env_fn(fraction: float = waypoints):  # training: the current stage (CB), bodies in shuffled slots
         return make_monolithic_env(checked, plan.task, plan.layout, reward, seed=next(env_seeds), landmarks=plan.landmarks,
-                                   stages=plan.stages or None, curriculum=curriculum, shuffle_slots=True,
-                                   episode_length=plan.episode_length)
+                                   stages=plan.stages, curriculum=curriculum, shuffle_slots=True,
+                                   episode_length=plan.episode_length, waypoint_fraction=fraction,
+                                   waypoint_horizons=horizons)
+
+    def check_env_fn():  # CB's checks: the current stage from its own start, whatever the waypoints
+        return env_fn(0.0)
 
     def eval_env_fn():  # evaluation: the task itself, bodies in the first slots
         return make_monolithic_env(checked, plan.task, plan.layout, reward, seed=next(env_seeds), landmarks=plan.landmarks,
@@ -194,7 +229,7 @@ def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, ste
     t0 = time.time()
     with Trainer(env_fn, cfg, out, meta, resume=resume, progress=progress, name=f"{method}:{plan.task}",
                  overwrite=overwrite, eval_env_fn=eval_env_fn, curriculum=curriculum,
-                 curriculum_env_fn=env_fn if curriculum is not None else None) as trainer:
+                 curriculum_env_fn=check_env_fn if curriculum is not None else None) as trainer:
         summary = train_with_notices(trainer, steps)
     path = out / "manifest.json"
     if summary.get("nothing_to_do"):
@@ -321,4 +356,5 @@ __all__ = [
     "train_baseline",
     "trainer_config",
     "training_task",
+    "waypoint_horizons",
 ]

@@ -174,14 +174,16 @@ class DDPGHERConfig:
     checkpoint (0: not by time), so that a kill or a crash loses at most about this much training."""
     train_success_window: int = 100
     """Number of recent training episodes averaged for the reported training success."""
-    start_curriculum: Literal["none", "reverse"] = "none"
+    start_curriculum: Literal["none", "reverse", "plan"] = "none"
     """Where part of a skill's training starts come from besides its L⁻¹ samples: 'none', or 'reverse', a
     reverse start curriculum (compilers/dmc/curriculum.py): starts a few random control steps from a state
     where the operator has just succeeded, moved further as the skill succeeds from them. For a skill that
     learns nothing from its own starts (they lie too far from its goal to ever succeed while exploring).
-    Evaluation still starts from L⁻¹ samples only."""
+    Evaluation still starts from L⁻¹ samples only. 'plan' is a monolithic baseline's (and only its): part of
+    its episodes start from the states along the training plan inside its stage (compilers/dmc/monolithic.py)."""
     curriculum_fraction: float = 0.5
-    """Fraction of training episodes that start from the curriculum (the rest from L⁻¹ samples)."""
+    """Fraction of training episodes that start from the curriculum (the rest from L⁻¹ samples, or from the
+    stage's start with 'plan')."""
     curriculum_first_steps: int = 2
     """Most random control steps between the after-state and a start at the curriculum's first level."""
     curriculum_growth: float = 1.5

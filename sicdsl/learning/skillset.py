@@ -266,6 +266,9 @@ def start_curriculum(cfg: DDPGHERConfig) -> ReverseCurriculum | None:
 
     if cfg.start_curriculum == "none":
         return None
+    if cfg.start_curriculum == "plan":
+        raise SkillSetError("start_curriculum=plan starts a monolithic baseline's episodes along the training plan "
+                            "(--method lr|cb|bp); a skill starts there already: 'none' or 'reverse'")
     if cfg.start_curriculum != "reverse":
         raise SkillSetError(f"unknown start curriculum `{cfg.start_curriculum}` (training config field "
                             "`start_curriculum`): 'none' or 'reverse'")

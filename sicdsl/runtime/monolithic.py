@@ -11,7 +11,10 @@ compilers/dmc/monolithic.py compiles the MDP and takes these as arguments (the c
   the plan's state m(k-1), where all but the last group are placed (realised with L⁻¹ from the literals a skill
   start there is given, as skill starts are derived: the next action's preconditions and the goals achieved),
   the whole goal (with the lower cube placed, stack the other); stage 3: the task itself. Identical consecutive
-  stages are merged (a goal placed in one step leaves one stage).
+  stages are merged (a goal placed in one step leaves one stage). Each stage also lists its *waypoints*: the
+  plan's states strictly inside its span (stage 1: after the first action, before the first group is placed;
+  stage 2: after its start; stage 3: every state after the initial one), realised like skill starts, from which
+  `start_curriculum=plan` starts part of the training episodes. `task_stage` is the one stage of LR and BP.
 - `monolithic_episode_steps`: a task's episode length for a monolithic policy, the time its plan gives the
   skills chained open loop: the sum of each planned operator's episode length (blocks.sic: 6 x 50 = 300 steps
   for InTowerOfTwo, 450 for InTowerOfThree and InPyramid, 600 for InTwoTower; without Reach 200, 300, 300, 400).
@@ -102,13 +105,27 @@ def curriculum_stages(checked: CheckedSpec, task_name: str) -> list[Stage]:
         placed.append(i)
     everything = tuple(range(len(task.goal)))
     steps = sorted({p for p in placed if p > 0})
+
+    def along(first: int, last: int) -> tuple[SkillStart, ...]:  # the plan's states first .. last-1
+        return tuple(_start_at(checked, task_name, j, plan[j]) for j in range(first, last))
+
     if len(steps) < 2:
-        return [Stage("whole task", None, everything)]
+        return [Stage("whole task", None, everything, along(1, n))]
     first = tuple(j for j, p in enumerate(placed) if p <= steps[0])
     before_last = steps[-2]
-    return [Stage("first goal", None, first),
-            Stage("last goal", _start_at(checked, task_name, before_last, plan[before_last]), everything),
-            Stage("whole task", None, everything)]
+    return [Stage("first goal", None, first, along(1, steps[0])),
+            Stage("last goal", _start_at(checked, task_name, before_last, plan[before_last]), everything,
+                  along(before_last + 1, n)),
+            Stage("whole task", None, everything, along(1, n))]
+
+
+def task_stage(checked: CheckedSpec, task_name: str) -> Stage:
+    """The one stage of a policy trained on the whole task (LR, BP): the task's initial scene, its whole goal,
+    and as waypoints every state along its plan after the first (what `start_curriculum=plan` starts from)."""
+    plan, states = _plan_states(checked, task_name)
+    goal = tuple(range(len(checked.domain.tasks[task_name].goal)))
+    return Stage("whole task", None, goal,
+                 tuple(_start_at(checked, task_name, j, plan[j]) for j in range(1, len(states) - 1)))
 
 
 class MonolithicEnv(SicEnv):
@@ -131,11 +148,14 @@ def make_monolithic_env(checked: CheckedSpec, task_name: str, layout: SlotLayout
                         seed: int | None = None, landmarks: list[GroundLiteral] | None = None,
                         stages: list[Stage] | None = None, curriculum: StageCurriculum | None = None,
                         shuffle_slots: bool = False, episode_length: int | None = None,
-                        fluents_in_info: bool = False) -> MonolithicEnv:
-    """A monolithic policy's env on `task_name`: episode length `monolithic_episode_steps` unless given."""
+                        fluents_in_info: bool = False, waypoint_fraction: float = 0.0,
+                        waypoint_horizons: list[int] | tuple[int, ...] = ()) -> MonolithicEnv:
+    """A monolithic policy's env on `task_name`: episode length `monolithic_episode_steps` unless given;
+    `waypoint_fraction` of its episodes from the stage's waypoints (`MonolithicTask`)."""
     T = episode_length or monolithic_episode_steps(checked, task_name)
     task = MonolithicTask(checked, task_name, layout, reward, T, landmarks=landmarks or (), stages=stages,
-                          curriculum=curriculum, shuffle_slots=shuffle_slots, random=np.random.RandomState(seed))
+                          curriculum=curriculum, shuffle_slots=shuffle_slots, random=np.random.RandomState(seed),
+                          waypoint_fraction=waypoint_fraction, waypoint_horizons=waypoint_horizons)
     return MonolithicEnv(task, fluents_in_info=fluents_in_info)
 
 
@@ -146,4 +166,5 @@ __all__ = [
     "monolithic_episode_steps",
     "plan_episode_steps",
     "plan_landmarks",
+    "task_stage",
 ]

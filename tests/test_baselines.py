@@ -9,9 +9,11 @@ import mujoco
 import numpy as np
 import pytest
 
+from compilers.dmc.curriculum import ReverseCurriculum
 from compilers.dmc.monolithic import (
     MonolithicError,
     SlotLayout,
+    Stage,
     StageCurriculum,
     slot_layout,
 )
@@ -22,18 +24,21 @@ from sicdsl.learning.baselines import (
     METHODS,
     BaselineError,
     baseline_config,
+    baseline_envs,
     baseline_plan,
     evaluate_baseline,
     load_baseline,
     train_baseline,
     trainer_config,
 )
-from sicdsl.learning.ddpg_her import Normalizer
+from sicdsl.learning.ddpg_her import DDPGHERConfig, Normalizer
+from sicdsl.learning.skillset import SkillSetError, start_curriculum
 from sicdsl.runtime.monolithic import (
     curriculum_stages,
     make_monolithic_env,
     monolithic_episode_steps,
     plan_landmarks,
+    task_stage,
 )
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -158,6 +163,10 @@ def test_cb_stages_from_the_plans_prefixes(checked):
     second = stages[1].start  # where Reach(b) starts in the plan: a placed, b not
     assert second.step == 3 and second.action == ("Reach", "grip", "b")
     assert ("in_goal", ("a",), True) in second.literals and ("in_goal", ("b",), True) not in second.literals
+    # the waypoints: the plan's states strictly inside each stage (Reach a, LiftUp a, StackOn a, Reach b, ...)
+    assert [[w.step for w in s.waypoints] for s in stages] == [[1, 2], [4, 5], [1, 2, 3, 4, 5]]
+    assert [w.action[0] for w in stages[1].waypoints] == ["LiftUp", "StackOn"]
+    assert [w.step for w in task_stage(checked, TASK).waypoints] == [1, 2, 3, 4, 5]  # LR's and BP's one stage
 
 
 def test_stage_curriculum_advances_as_declared():
@@ -183,6 +192,102 @@ def test_episodes_start_where_the_stage_says(checked):
         assert env.task.stage is stages[level]
         assert list(ob["desired_goal"][0:2 * lay.slot_goal:lay.slot_goal]) == wanted
         assert (("in_goal", ("a",)) in env.task.rt.state()) == a_placed
+
+
+def test_starts_along_the_plan_come_from_the_stages_waypoints(checked):
+    stages = curriculum_stages(checked, TASK)
+    cur = StageCurriculum(len(stages), advance=0.8, window=2, check_every=100)
+    lay = slot_layout(checked)
+    env = make_monolithic_env(checked, TASK, lay, "binary", seed=0, stages=stages, curriculum=cur, waypoint_fraction=1.0)
+    held = 0
+    for k in range(6):  # stage 1's waypoints: a reached (LiftUp's start), a held in the air (StackOn's)
+        env.reset(seed=k)
+        state = env.task.rt.state()
+        assert env.task.from_waypoint and not env.task.success() and ("in_goal", ("a",)) not in state
+        held += ("grasped", ("grip", "a")) in state
+    assert 0 < held < 6
+    cur.level = 1  # stage 2's: a placed, and b reached or held
+    for k in range(4):
+        env.reset(seed=k)
+        assert env.task.from_waypoint and ("in_goal", ("a",)) in env.task.rt.state()
+    half = make_monolithic_env(checked, TASK, lay, "binary", seed=0, stages=stages, curriculum=cur, waypoint_fraction=0.5)
+    drawn = []
+    for k in range(40):
+        half.reset(seed=k)
+        drawn.append(half.task.from_waypoint)
+    assert 10 < sum(drawn) < 30
+
+
+def test_waypoint_starts_move_as_a_reverse_curriculums_levels(checked, monkeypatch):
+    stages = curriculum_stages(checked, TASK)
+    first = [Stage("held", None, (0,), (stages[0].waypoints[1],))]  # a held in the air, where StackOn(a) starts
+    lay = slot_layout(checked)
+    kept = {}
+    for horizons in ((), (50,)):
+        env = make_monolithic_env(checked, TASK, lay, "binary", seed=0, stages=first, waypoint_fraction=1.0,
+                                  waypoint_horizons=horizons)
+        held = 0
+        for k in range(10):
+            env.reset(seed=k)
+            held += ("grasped", ("grip", "a")) in env.task.rt.state()
+        kept[horizons] = held
+    assert kept[()] == 10  # the waypoint itself: a held every time
+    assert kept[(50,)] < 8  # up to 50 random steps (or none, one choice of two) let go of it
+    # how far: one of the horizons, or not moved (one more choice), then 1 .. K steps
+    env = make_monolithic_env(checked, TASK, lay, "binary", seed=0, stages=first, waypoint_fraction=1.0,
+                              waypoint_horizons=(2, 5))
+    moves: list[int] = []
+    monkeypatch.setattr(env.task, "_random_steps", lambda k, rng: moves.append(k))
+    for k in range(60):
+        env.reset(seed=k)
+    assert set(moves) <= {1, 2, 3, 4, 5} and 5 in moves and 25 <= len(moves) <= 55  # 2 of 3 moved: 40 expected
+    assert ReverseCurriculum(0.5, 2, 1.5, 50, 0.8, 10, 100).horizons() == [2, 3, 4, 6, 9, 14, 21, 32, 48, 50]
+
+
+def test_lr_from_a_waypoint_counts_the_landmarks_the_plan_passed_before_it(checked, landmarks):
+    lay = slot_layout(checked, len(landmarks))
+    whole = task_stage(checked, TASK)
+    at = {w.step: w for w in whole.waypoints}
+    grasped_a = ("grasped", ("grip", "a"), True)  # holds in the plan only between LiftUp(a) and StackOn(a)
+    for step, credited in ((1, False), (4, True)):  # LiftUp(a)'s start: not yet; LiftUp(b)'s: passed
+        env = make_monolithic_env(checked, TASK, lay, "landmarks", seed=0, landmarks=landmarks, waypoint_fraction=1.0,
+                                  stages=[Stage("one", None, whole.goal, (at[step],))])
+        ob, _ = env.reset(seed=3)
+        state = env.task.rt.state()
+        assert ("grasped", ("grip", "a")) not in state
+        assert (grasped_a in env.task.landmarks_achieved) == credited
+        assert env.task.get_reward() == len(env.task.landmarks_achieved)
+    plain = make_monolithic_env(checked, TASK, lay, "landmarks", seed=0, landmarks=landmarks)
+    plain.reset(seed=3)
+    assert plain.task.landmarks_achieved == []  # from the task's scene: nothing passed
+
+
+def test_without_waypoints_a_seed_gives_the_chains_scene(checked):
+    chain = EvalTask(checked, TASK)
+    env = make_monolithic_env(checked, TASK, slot_layout(checked), "binary", stages=[task_stage(checked, TASK)])
+    for seed in (1, 4):
+        env.task.reseed(seed)
+        env.task.initialize_episode()
+        chain.reseed(seed)
+        chain.initialize_episode()
+        np.testing.assert_allclose(env.task.snapshot().points, chain.snapshot().points)
+        np.testing.assert_allclose(env.task.rt.goals, chain.rt.goals)
+
+
+def test_a_baseline_trains_along_the_plan_and_checks_from_the_stage(checked):
+    plan = baseline_plan(checked, "cb")
+    cfg = trainer_config(plan, ["start_curriculum=plan", "curriculum_fraction=0.25"], 0)
+    envs = baseline_envs(checked, plan, cfg, 0)
+    train, check, evaluate = envs.train().task, envs.check().task, envs.evaluate().task
+    assert (train.waypoint_fraction, check.waypoint_fraction, evaluate.waypoint_fraction) == (0.25, 0.0, 0.0)
+    assert train.waypoint_horizons == [2, 3, 4, 6, 9, 14, 21, 32, 48, 50] and train.shuffle_slots and check.shuffle_slots
+    assert baseline_envs(checked, plan, trainer_config(plan, [], 0), 0).train().task.waypoint_fraction == 0.0
+    with pytest.raises(BaselineError, match="'none' .* or 'plan'"):
+        trainer_config(plan, ["start_curriculum=reverse"], 0)  # a skill's curriculum
+    with pytest.raises(BaselineError, match="growth must be at least 1"):
+        trainer_config(plan, ["start_curriculum=plan", "curriculum_growth=0.5"], 0)
+    with pytest.raises(SkillSetError, match="monolithic baseline"):
+        start_curriculum(DDPGHERConfig(start_curriculum="plan"))  # a skill starts along the plan already
 
 
 # ---- object slots ------------------------------------------------------------------------------------------
@@ -264,6 +369,40 @@ def test_train_and_evaluate_end_to_end(checked, tmp_path, method):
     assert len(results) == 2 and all(isinstance(r, bool) for r in results)
     again = train_baseline(checked, str(SPEC), method, 300, 0, out, TINY, resume=True, progress=False)
     assert again["steps"] == 300 and again["history"][0]["steps"] == 200
+
+
+def test_the_trainer_trains_along_the_plan_and_checks_and_evaluates_from_the_stage(checked, tmp_path, monkeypatch):
+    import sicdsl.learning.ddpg_her as ddpg_her
+
+    got = {}
+
+    class Stop(Exception):
+        pass
+
+    class Seen:  # stands in for the trainer: what it would build its envs with
+        def __init__(self, env_fn, cfg, out, meta, eval_env_fn=None, curriculum_env_fn=None, **kw):
+            got.update(train=env_fn, evaluate=eval_env_fn, check=curriculum_env_fn)
+
+        def __enter__(self):
+            raise Stop
+
+        def __exit__(self, *exc):
+            return False
+
+    monkeypatch.setattr(ddpg_her, "Trainer", Seen)
+    with pytest.raises(Stop):
+        train_baseline(checked, str(SPEC), "cb", 100, 0, tmp_path, TINY + ["start_curriculum=plan"], resume=False,
+                       progress=False)
+    fractions = {role: fn().task.waypoint_fraction for role, fn in got.items()}
+    assert fractions == {"train": 0.5, "evaluate": 0.0, "check": 0.0}
+    assert got["check"]().task.curriculum is not None and got["evaluate"]().task.curriculum is None
+
+
+def test_a_baseline_trained_along_the_plan_records_it(checked, tmp_path):
+    man = train_baseline(checked, str(SPEC), "bp", 100, 0, tmp_path / "bp", TINY + ["start_curriculum=plan"],
+                         resume=False, progress=False)
+    assert man["steps"] == 100 and man["config"]["start_curriculum"] == "plan"
+    assert man["stages"][0]["waypoint_steps"] == [1, 2, 3, 4, 5]
 
 
 def test_load_baseline_refuses_what_is_no_baseline(tmp_path, checked):

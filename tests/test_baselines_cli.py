@@ -40,4 +40,9 @@ def test_baseline_flags_that_do_not_apply_are_one_line(tmp_path):
         sicdsl("train", SPEC, "--task", "InTowerOfTwo", cwd=tmp_path))
     assert "--policy" in one_error_line(sicdsl("eval", SPEC, "--task", "InTowerOfTwo", "--policy", str(tmp_path / "none"),
                                                cwd=tmp_path))
+    # a start curriculum of the other kind: one line, before anything is made
+    assert "'none' (every episode from its stage's start) or 'plan'" in one_error_line(
+        sicdsl("train", SPEC, "--method", "cb", "--config", "start_curriculum=reverse", cwd=tmp_path))
+    assert "a skill starts there already" in one_error_line(
+        sicdsl("train", SPEC, "--retrain", "--config", "start_curriculum=plan", cwd=tmp_path))
     assert not (tmp_path / "runs").exists()

@@ -56,6 +56,7 @@ import numpy as np
 
 from compilers.dmc.curriculum import LevelChecks
 from compilers.dmc.layout import GRIPPER_OBS, OBJECT_OBS, goal_layout
+from compilers.dmc.sampler import SamplerError
 from compilers.dmc.scene import body_specs
 from compilers.dmc.skillspec import SkillStart
 from compilers.dmc.state import Snapshot, write_obs
@@ -246,13 +247,17 @@ class MonolithicTask(EvalTask):
     episodes starts from one of the stage's waypoints, drawn uniformly, instead of its start (training only:
     the checks of a curriculum and evaluation start where the stage does), then moved from there as a start of
     a reverse curriculum level drawn uniformly from `waypoint_horizons` (its horizons K, the waypoint itself one
-    more choice): 1 .. K random control steps. Success is the stage's goal under L.
+    more choice): 1 .. K random control steps. `plan_states` are the symbolic states along the task's plan: an
+    episode that starts at plan step j (a waypoint, or a stage's start) counts the landmarks the plan achieved
+    in states 1 .. j-1 as achieved, as an episode that followed the plan there would have (LR's count of a
+    landmark once undone). Success is the stage's goal under L.
     """
 
     def __init__(self, checked: CheckedSpec, task_name: str, layout: SlotLayout, reward: RewardKind, episode_steps: int,
                  landmarks: Sequence[GroundLiteral] = (), stages: Sequence[Stage] | None = None,
                  curriculum: StageCurriculum | None = None, shuffle_slots: bool = False, random=None,
-                 waypoint_fraction: float = 0.0, waypoint_horizons: Sequence[int] = ()):
+                 waypoint_fraction: float = 0.0, waypoint_horizons: Sequence[int] = (),
+                 plan_states: Sequence[frozenset] = ()):
         super().__init__(checked, task_name, random=random)
         if reward not in REWARDS:
             raise MonolithicError(f"unknown monolithic reward `{reward}`: one of {', '.join(REWARDS)}")
@@ -261,6 +266,7 @@ class MonolithicTask(EvalTask):
         if any(h < 1 for h in waypoint_horizons):
             raise MonolithicError(f"the horizons of random steps from a waypoint must be at least 1: {list(waypoint_horizons)}")
         self.waypoint_fraction, self.waypoint_horizons = float(waypoint_fraction), [int(h) for h in waypoint_horizons]
+        self.plan_states = list(plan_states)
         if landmarks and len(landmarks) != layout.n_landmarks:
             raise MonolithicError(f"{len(landmarks)} landmarks for a layout with {layout.n_landmarks} flags")
         self.layout, self.reward_kind, self.shuffle_slots = layout, reward, shuffle_slots
@@ -305,28 +311,27 @@ class MonolithicTask(EvalTask):
         return self.stages[min(self.curriculum.level, len(self.stages) - 1)]
 
     def initialize_episode(self, physics=None) -> None:
-        """Draw the stage's start, or one of its waypoints (`waypoint_fraction`; the draws are taken only where it
-        is above 0, so that without it the task's initial scene takes the random draws EvalTask takes and a seed
-        gives the scene a chain of skills gets), then the slots of its bodies (shuffled in training)."""
+        """Draw the stage's start, or one of its waypoints (`waypoint_fraction`; these draws are taken only where
+        it is above 0 and the stage has waypoints, so that otherwise the task's initial scene takes the random
+        draws EvalTask takes and a seed gives the scene a chain of skills gets), then the slots of its bodies
+        (shuffled in training). A waypoint that L⁻¹ cannot realise within the sampler's budget gives the episode
+        the stage's own start instead, as a reverse curriculum's start that cannot be built does."""
         self.stage = stage = self.current_stage()
-        start, self.from_waypoint = stage.start, False
+        self.from_waypoint, step = False, 0
         if self.waypoint_fraction > 0.0 and stage.waypoints:
             u, j = self.random.uniform(), self.random.randint(len(stage.waypoints))
             if u < self.waypoint_fraction:
-                start, self.from_waypoint = stage.waypoints[j], True
-        if start is None:
-            super().initialize_episode(physics)
-        else:
-            self.state_changed()
-            rng = np.random.default_rng(self.random.randint(2**31))
-            pl = self.rt.sampler.realise(self.rt.physics, start.literals, rng=rng,
-                                         what=f"stage `{stage.name}` of {self.rt.task.name} (step {start.step + 1} of its plan)")
-            self.rt.set_goals(pl)
-            if self.from_waypoint and self.waypoint_horizons:
-                j = int(rng.integers(len(self.waypoint_horizons) + 1))
-                if j < len(self.waypoint_horizons):
-                    self._random_steps(1 + int(rng.integers(self.waypoint_horizons[j])), rng)
-            self.desired = self.encoding.sample_desired(self.rt.snap(), rng)
+                try:
+                    self._start_from(stage, stage.waypoints[j], moved=True)
+                    self.from_waypoint, step = True, stage.waypoints[j].step
+                except SamplerError:
+                    pass
+        if not self.from_waypoint:
+            if stage.start is None:
+                super().initialize_episode(physics)
+            else:
+                self._start_from(stage, stage.start)
+                step = stage.start.step
         self._full_desired = np.asarray(self.desired, np.float64).copy()
         n, k = len(self.body_names), self.layout.n_slots
         order = self.random.permutation(k)[:n] if self.shuffle_slots else np.arange(n)
@@ -341,7 +346,23 @@ class MonolithicTask(EvalTask):
         if self.layout.n_landmarks:
             self.desired[self.layout.n_slots * self.layout.slot_goal:] = 1.0
         self._landmark_flags = np.zeros(self.layout.n_landmarks)
+        for k, lit in enumerate(self.landmarks):  # an episode from plan step `step` has passed the plan's states before it
+            if any(((lit[0], lit[1]) in st) == lit[2] for st in self.plan_states[1:step]):
+                self._landmark_flags[k] = 1.0
         self._mark_landmarks(self.snapshot())
+
+    def _start_from(self, stage: Stage, start: SkillStart, moved: bool = False) -> None:
+        """Realise `start` with L⁻¹ (its goals the task's), moved by a waypoint's random steps where `moved`."""
+        self.state_changed()
+        rng = np.random.default_rng(self.random.randint(2**31))
+        pl = self.rt.sampler.realise(self.rt.physics, start.literals, rng=rng,
+                                     what=f"stage `{stage.name}` of {self.rt.task.name} (step {start.step + 1} of its plan)")
+        self.rt.set_goals(pl)
+        if moved and self.waypoint_horizons:
+            j = int(rng.integers(len(self.waypoint_horizons) + 1))
+            if j < len(self.waypoint_horizons):
+                self._random_steps(1 + int(rng.integers(self.waypoint_horizons[j])), rng)
+        self.desired = self.encoding.sample_desired(self.rt.snap(), rng)
 
     def _random_steps(self, k: int, rng: np.random.Generator) -> None:
         """`k` control steps of uniformly random actions, then the scene settles (as a reverse curriculum's

@@ -216,6 +216,7 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
         skill_dims,
         spec_config,
         spec_recipe_config,
+        start_curriculum,
     )
 
     cfg = parse_overrides(recipe, RecipeConfig())
@@ -228,6 +229,7 @@ def _train_recipe(spec: Path, checked, skills: list[str] | None, seeds: list[int
     per_job = 0
     for name in checked.domain.operators:  # bad config blocks and overrides are found before anything trains
         trainer = parse_overrides(config, spec_config(checked, name, DDPGHERConfig()))
+        start_curriculum(trainer)  # a start curriculum no skill can have
         spec_recipe_config(checked, name, cfg)
         dims = skill_dims(checked, name)
         T = episode_steps(checked, checked.domain.operators[name])

@@ -22,11 +22,13 @@ the bodies into shuffled object slots; the trainer's evaluation, and `evaluate_b
 
 `--config start_curriculum=plan` (any method; off by default, as in the paper) starts `curriculum_fraction` of
 the training episodes from the training plan's states inside the current stage (its waypoints: for LR and BP,
-whose one stage is the whole task, every state along the plan), realised with L⁻¹ as the SIC skills' starts
-are, each moved as from a level of the skills' reverse start curriculum drawn uniformly (`curriculum_first_steps`,
-`curriculum_growth`, `curriculum_max_steps`; or not moved): the monolithic policy then trains from the starts the
-skill set trains from, and from the states between them that the reverse start curriculum gave its skills. CB's checks still run from the stage's own start, so a stage advances on what it
-asks for.
+whose one stage is the whole task, every state along the plan where an operator starts but the first),
+realised with L⁻¹ as the SIC skills' starts are, each moved as from a level of the skills' reverse start
+curriculum drawn uniformly (`curriculum_first_steps`, `curriculum_growth`, `curriculum_max_steps`; or not
+moved): the monolithic policy then trains from the starts the skill set trains from, and from states between
+them like those the reverse start curriculum gave its skills (not those after the last operator: the plan's
+final state is no waypoint). An LR episode from a waypoint counts the landmarks the plan achieved before it.
+CB's checks still run from the stage's own start, so a stage advances on what it asks for.
 
 A run directory holds the trainer's files (policy.pt, checkpoint, progress.csv, train.log, summary.json) and
 `manifest.json` (method, task, spec, seed, steps, t80, success, config, layout, landmarks, stages).
@@ -38,9 +40,10 @@ import dataclasses
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, NamedTuple
 
 import numpy as np
 
@@ -188,6 +191,40 @@ def waypoint_horizons(cfg: DDPGHERConfig) -> list[int]:
         raise BaselineError(f"training config: {e}") from None
 
 
+class BaselineEnvs(NamedTuple):
+    """The env factories of one baseline run (each call builds one env, seeded from the run's own stream)."""
+
+    train: Callable[[], Any]
+    """Training: the current stage (CB), bodies in shuffled slots, part of the episodes from its waypoints."""
+    evaluate: Callable[[], Any]
+    """The trainer's evaluation: the task itself, bodies in the first slots."""
+    check: Callable[[], Any]
+    """CB's stage checks: the current stage from its own start, whatever the waypoints, in shuffled slots."""
+
+
+def baseline_envs(checked: CheckedSpec, plan: BaselinePlan, cfg: DDPGHERConfig, seed: int,
+                  curriculum: StageCurriculum | None = None) -> BaselineEnvs:
+    """The envs `train_baseline` trains, evaluates and checks with (module docstring)."""
+    from sicdsl.runtime.monolithic import make_monolithic_env
+
+    reward = REWARD_OF[plan.method]
+    fraction = cfg.curriculum_fraction if cfg.start_curriculum == "plan" else 0.0
+    horizons = waypoint_horizons(cfg) if fraction else []
+    env_seeds = iter(range(seed * 1000, seed * 1000 + 10_000))
+
+    def staged(waypoints: float):
+        return make_monolithic_env(checked, plan.task, plan.layout, reward, seed=next(env_seeds), landmarks=plan.landmarks,
+                                   stages=plan.stages, curriculum=curriculum, shuffle_slots=True,
+                                   episode_length=plan.episode_length, waypoint_fraction=waypoints,
+                                   waypoint_horizons=horizons)
+
+    def evaluate():
+        return make_monolithic_env(checked, plan.task, plan.layout, reward, seed=next(env_seeds), landmarks=plan.landmarks,
+                                   episode_length=plan.episode_length)
+
+    return BaselineEnvs(lambda: staged(fraction), evaluate, lambda: staged(0.0))
+
+
 def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, steps: int, seed: int, out: Path,
                    overrides: list[str], resume: bool, progress: bool = True, overwrite: bool = False,
                    task: str | None = None) -> dict:
@@ -195,41 +232,24 @@ def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, ste
     run directory `out`, and write its manifest; returns the manifest (`nothing_to_do` where a resume was
     already there). `overrides` are `key=value` trainer config strings, as `sicdsl train --config` takes."""
     from sicdsl.learning.ddpg_her import Trainer
-    from sicdsl.runtime.monolithic import make_monolithic_env
 
     out = Path(out)
     plan = baseline_plan(checked, method, task)
     cfg = trainer_config(plan, overrides, seed)
     meta = plan.metadata(checked)
-    reward = REWARD_OF[method]
     curriculum = None
-    waypoints = cfg.curriculum_fraction if cfg.start_curriculum == "plan" else 0.0
-    horizons = waypoint_horizons(cfg) if waypoints else []
     if method == "cb":
         try:
             curriculum = StageCurriculum(len(plan.stages), advance=cfg.curriculum_advance, window=cfg.curriculum_window,
                                          check_every=cfg.curriculum_check_every)
         except ValueError as e:
             raise BaselineError(f"training config: {e}") from None
-    env_seeds = iter(range(seed * 1000, seed * 1000 + 10_000))
-
-    def env_fn(fraction: float = waypoints):  # training: the current stage (CB), bodies in shuffled slots
-        return make_monolithic_env(checked, plan.task, plan.layout, reward, seed=next(env_seeds), landmarks=plan.landmarks,
-                                   stages=plan.stages, curriculum=curriculum, shuffle_slots=True,
-                                   episode_length=plan.episode_length, waypoint_fraction=fraction,
-                                   waypoint_horizons=horizons)
-
-    def check_env_fn():  # CB's checks: the current stage from its own start, whatever the waypoints
-        return env_fn(0.0)
-
-    def eval_env_fn():  # evaluation: the task itself, bodies in the first slots
-        return make_monolithic_env(checked, plan.task, plan.layout, reward, seed=next(env_seeds), landmarks=plan.landmarks,
-                                   episode_length=plan.episode_length)
+    envs = baseline_envs(checked, plan, cfg, seed, curriculum)
 
     t0 = time.time()
-    with Trainer(env_fn, cfg, out, meta, resume=resume, progress=progress, name=f"{method}:{plan.task}",
-                 overwrite=overwrite, eval_env_fn=eval_env_fn, curriculum=curriculum,
-                 curriculum_env_fn=check_env_fn if curriculum is not None else None) as trainer:
+    with Trainer(envs.train, cfg, out, meta, resume=resume, progress=progress, name=f"{method}:{plan.task}",
+                 overwrite=overwrite, eval_env_fn=envs.evaluate, curriculum=curriculum,
+                 curriculum_env_fn=envs.check if curriculum is not None else None) as trainer:
         summary = train_with_notices(trainer, steps)
     path = out / "manifest.json"
     if summary.get("nothing_to_do"):
@@ -348,7 +368,9 @@ __all__ = [
     "NAMES",
     "Baseline",
     "BaselineError",
+    "BaselineEnvs",
     "BaselinePlan",
+    "baseline_envs",
     "baseline_config",
     "baseline_plan",
     "evaluate_baseline",

@@ -12,8 +12,9 @@ compilers/dmc/monolithic.py compiles the MDP and takes these as arguments (the c
   start there is given, as skill starts are derived: the next action's preconditions and the goals achieved),
   the whole goal (with the lower cube placed, stack the other); stage 3: the task itself. Identical consecutive
   stages are merged (a goal placed in one step leaves one stage). Each stage also lists its *waypoints*: the
-  plan's states strictly inside its span (stage 1: after the first action, before the first group is placed;
-  stage 2: after its start; stage 3: every state after the initial one), realised like skill starts, from which
+  plan's states strictly inside its span, each where a planned operator starts (stage 1: after the first
+  action, before the first group is placed; stage 2: after its start; stage 3: all but the initial and the
+  final state), realised like skill starts, from which
   `start_curriculum=plan` starts part of the training episodes. `task_stage` is the one stage of LR and BP.
 - `monolithic_episode_steps`: a task's episode length for a monolithic policy, the time its plan gives the
   skills chained open loop: the sum of each planned operator's episode length (blocks.sic: 6 x 50 = 300 steps
@@ -121,7 +122,8 @@ def curriculum_stages(checked: CheckedSpec, task_name: str) -> list[Stage]:
 
 def task_stage(checked: CheckedSpec, task_name: str) -> Stage:
     """The one stage of a policy trained on the whole task (LR, BP): the task's initial scene, its whole goal,
-    and as waypoints every state along its plan after the first (what `start_curriculum=plan` starts from)."""
+    and as waypoints the states along its plan but the initial and the final one (what `start_curriculum=plan`
+    starts from)."""
     plan, states = _plan_states(checked, task_name)
     goal = tuple(range(len(checked.domain.tasks[task_name].goal)))
     return Stage("whole task", None, goal,
@@ -153,9 +155,11 @@ def make_monolithic_env(checked: CheckedSpec, task_name: str, layout: SlotLayout
     """A monolithic policy's env on `task_name`: episode length `monolithic_episode_steps` unless given;
     `waypoint_fraction` of its episodes from the stage's waypoints (`MonolithicTask`)."""
     T = episode_length or monolithic_episode_steps(checked, task_name)
+    plan_states = _plan_states(checked, task_name)[1] if landmarks else ()
     task = MonolithicTask(checked, task_name, layout, reward, T, landmarks=landmarks or (), stages=stages,
                           curriculum=curriculum, shuffle_slots=shuffle_slots, random=np.random.RandomState(seed),
-                          waypoint_fraction=waypoint_fraction, waypoint_horizons=waypoint_horizons)
+                          waypoint_fraction=waypoint_fraction, waypoint_horizons=waypoint_horizons,
+                          plan_states=plan_states)
     return MonolithicEnv(task, fluents_in_info=fluents_in_info)
 
 

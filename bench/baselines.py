@@ -49,6 +49,8 @@ TASKS = ["InTowerOfTwo", "InPyramid", "InTowerOfThree", "InTwoTower"]
 PAPER = {"cb": [100.0, 65.0, 0.0, 1.6], "lr": [88.0, 8.0, 0.0, 4.8], "bp": [0.0, 0.0, 0.0, 0.0],
          "sic": [90.0, 68.0, 64.0, 54.0]}
 NAMES = {"lr": "Landmark-Rewarding", "cb": "Curriculum-Based", "bp": "Binary-Policy"}
+TUNED = ("start_curriculum", "curriculum_fraction", "actor_lr", "critic_lr", "updates_per_step")
+"""Config fields a recorded training command names where a run set them otherwise than its method's default."""
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
@@ -80,6 +82,13 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
             seeds[d.name]["curriculum"] = m["curriculum"]
     paper = tuple(parse_overrides(list(ALGORITHMS["paper"]), DDPGHERConfig()).hidden_sizes)
     algorithm = " --algorithm paper" if widths == {paper} else ""
+    # the --config items the runs were trained with beyond the method's defaults (from the first manifest)
+    from sicdsl.learning.baselines import baseline_config
+
+    default = baseline_config(method)
+    trained = next((m["config"] for m in (json.loads((d / "manifest.json").read_text()) for d in seed_dirs(folder)
+                                          if (d / "manifest.json").exists())), {})
+    extra = "".join(f" {k}={trained[k]}" for k in TUNED if k in trained and trained[k] != getattr(default, k))
     tasks = {}
     for task in TASKS:
         out = tmp / f"{method}_{task}.json"
@@ -94,7 +103,7 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
     return {"name": NAMES[method], "seeds": seeds, "tasks": tasks,
             "command": f"sicdsl train {spec} --method {method} --seeds {' '.join(s[4:] for s in seeds)} "
                        f"--steps {max(s['steps'] for s in seeds.values())} "
-                       f"--out RUNS/{method} --no-progress{algorithm} --config eval_every=20000",
+                       f"--out RUNS/{method} --no-progress{algorithm} --config eval_every=20000{extra}",
             "hidden_sizes": sorted(widths),
             "eval_command": f"sicdsl eval {spec} --task TASK --policy RUNS/{method} --episodes {episodes}"}
 

@@ -1,0 +1,124 @@
+"""A baseline's tuning budget: learning rate x update ratio, one seed, trained and compared on one grid.
+
+    .venv/bin/python bench/baseline_tuning.py --spec specs/blocks_goalframe_no_reach_retreat.sic --method cb \
+        --runs RUNS/tune_cb --steps 200000 [--lr 3e-4 1e-3 3e-3] [--ratio 0.2 0.4 0.8] [--seed 0] [--jobs 2] \
+        [--config start_curriculum=plan] [--no-train] [--out bench/results/baselines_tuning.json]
+
+Each cell of the grid is one `sicdsl train SPEC --method METHOD` run into RUNS/lr<LR>_ups<RATIO>/ with
+`--config actor_lr=LR critic_lr=LR updates_per_step=RATIO eval_every=20000` and the `--config` items given
+here; `--jobs` cells train at once (one process each, a local pool). A cell whose run has a checkpoint is
+resumed (`--resume`), one whose manifest already reaches `--steps` is left alone, so an interrupted grid
+continues where it stopped. `--no-train` only reads the runs.
+
+Each cell is then summarised from its progress.csv and manifest: the trainer's evaluations on the training task
+(20 000 env steps apart; 20 episodes of the deterministic policy from the task's own scenes), t80, the best
+and the last evaluation, the training episodes' success (the mean of the last three rows' `train_success`: the
+one signal that moves while every evaluation reads 0), and for CB the stage reached. The chosen cell is the
+best by (last evaluation, best evaluation, stage reached, training success), in that order. Writes JSON to --out.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+for _p in (str(ROOT), str(ROOT / "bench")):
+    if _p not in sys.path:
+        sys.path.insert(0, _p)
+
+from start_curriculum import first_at, read_curve  # noqa: E402
+
+
+def cell_name(lr: float, ratio: float) -> str:
+    return f"lr{lr:g}_ups{ratio:g}"
+
+
+def cell_overrides(lr: float, ratio: float, extra: list[str]) -> list[str]:
+    return [f"actor_lr={lr:g}", f"critic_lr={lr:g}", f"updates_per_step={ratio:g}", "eval_every=20000", *extra]
+
+
+def train_cell(spec: str, method: str, run: Path, seed: int, steps: int, overrides: list[str]) -> int:
+    """Train (or resume) one cell; its output goes to RUN.log. Returns the exit status."""
+    m = run / f"seed{seed}" / "manifest.json"
+    if m.exists() and (json.loads(m.read_text()).get("steps") or 0) >= steps:
+        return 0
+    resume = ["--resume"] if (run / f"seed{seed}" / "checkpoint.pt").exists() else []
+    cmd = [sys.executable, "-m", "sicdsl.cli", "train", spec, "--method", method, "--seeds", str(seed), "--steps",
+           str(steps), "--out", str(run), "--no-progress", *resume, "--config", *overrides]
+    run.parent.mkdir(parents=True, exist_ok=True)
+    with open(run.with_suffix(".log"), "a") as log:
+        return subprocess.run(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT).returncode
+
+
+def summarise(run: Path, seed: int) -> dict:
+    d = run / f"seed{seed}"
+    rows = read_curve(d / "progress.csv") if (d / "progress.csv").exists() else []
+    m = json.loads((d / "manifest.json").read_text()) if (d / "manifest.json").exists() else {}
+    out = {"steps": m.get("steps", rows[-1]["env_steps"] if rows else 0), "finished": bool(m),
+           "t80": first_at(rows, 0.8), "last_eval": rows[-1]["eval_success"] if rows else None,
+           "best_eval": max((r["eval_success"] for r in rows), default=None),
+           "train_success_last3": round(sum(r["train_success"] for r in rows[-3:]) / len(rows[-3:]), 4) if rows else None,
+           "wall_s": m.get("wall_s")}
+    if "curriculum" in m:
+        out["stage_reached"] = int(m["curriculum"]["level"]) + 1
+        out["stage_history"] = m["curriculum"]["history"]
+    return out
+
+
+def rank_key(cell: dict) -> tuple:
+    return (cell["last_eval"] or 0.0, cell["best_eval"] or 0.0, cell.get("stage_reached", 0),
+            cell["train_success_last3"] or 0.0)
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--spec", required=True)
+    ap.add_argument("--method", required=True, choices=["lr", "cb", "bp"])
+    ap.add_argument("--runs", type=Path, required=True)
+    ap.add_argument("--steps", type=int, default=200_000)
+    ap.add_argument("--lr", type=float, nargs="+", default=[3e-4, 1e-3, 3e-3])
+    ap.add_argument("--ratio", type=float, nargs="+", default=[0.2, 0.4, 0.8])
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--jobs", type=int, default=2)
+    ap.add_argument("--config", nargs="*", default=[], help="more --config items of every cell")
+    ap.add_argument("--no-train", action="store_true", help="only summarise the runs there are")
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "baselines_tuning.json")
+    args = ap.parse_args(argv)
+
+    cells = [(lr, r) for lr in args.lr for r in args.ratio]
+    if not args.no_train:
+        with ThreadPoolExecutor(max_workers=args.jobs) as pool:
+            codes = list(pool.map(lambda c: train_cell(args.spec, args.method, args.runs / cell_name(*c), args.seed,
+                                                       args.steps, cell_overrides(*c, args.config)), cells))
+        for c, code in zip(cells, codes):
+            if code not in (0, 1):  # 1: a run that ended with a clear message (see its log)
+                print(f"{cell_name(*c)}: training exited {code}; see {args.runs / cell_name(*c)}.log", file=sys.stderr)
+    grid = {}
+    for lr, ratio in cells:
+        run = args.runs / cell_name(lr, ratio)
+        if (run / f"seed{args.seed}" / "progress.csv").exists():
+            grid[cell_name(lr, ratio)] = {"actor_lr": lr, "critic_lr": lr, "updates_per_step": ratio,
+                                          **summarise(run, args.seed)}
+    chosen = max(grid, key=lambda k: rank_key(grid[k])) if grid else None
+    result = {"spec": args.spec, "method": args.method, "seed": args.seed, "steps": args.steps,
+              "config": args.config, "grid": grid, "chosen": chosen,
+              "command": f"python bench/baseline_tuning.py --spec {args.spec} --method {args.method} --runs RUNS "
+                         f"--steps {args.steps} --lr {' '.join(f'{x:g}' for x in args.lr)} "
+                         f"--ratio {' '.join(f'{x:g}' for x in args.ratio)} --seed {args.seed}"
+                         + (f" --config {' '.join(args.config)}" if args.config else "")}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(result, indent=1) + "\n")
+    for k, c in grid.items():
+        print(f"{k}: steps {c['steps']}, last eval {c['last_eval']}, best {c['best_eval']}, stage "
+              f"{c.get('stage_reached', '-')}, train success {c['train_success_last3']}")
+    print(f"chosen: {chosen}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

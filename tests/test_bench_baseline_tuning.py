@@ -1,0 +1,63 @@
+"""bench/baseline_tuning.py: a grid of baseline runs summarised and one cell chosen, finished cells left alone."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _tuning():
+    spec = importlib.util.spec_from_file_location("baseline_tuning", ROOT / "bench" / "baseline_tuning.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+def _run(root: Path, name: str, evals: list[float], trains: list[float], level: int | None = None) -> None:
+    d = root / name / "seed0"
+    d.mkdir(parents=True)
+    rows = ["env_steps,episodes,updates,eval_success,train_success,critic_loss,actor_loss,wall_s"]
+    rows += [f"{20000 * (i + 1)},0,0,{e},{t},0,0,{i}" for i, (e, t) in enumerate(zip(evals, trains))]
+    (d / "progress.csv").write_text("\n".join(rows) + "\n")
+    m = {"steps": 20000 * len(evals), "wall_s": 1.0}
+    if level is not None:
+        m["curriculum"] = {"level": level, "history": [{"level": 0, "env_steps": 0}]}
+    (d / "manifest.json").write_text(json.dumps(m))
+
+
+def test_the_grid_is_read_and_the_best_cell_chosen_by_its_order(tmp_path):
+    t = _tuning()
+    _run(tmp_path, t.cell_name(3e-4, 0.4), [0.0, 0.0, 0.0], [0.0, 0.02, 0.04], level=1)
+    _run(tmp_path, t.cell_name(1e-3, 0.4), [0.0, 0.1, 0.0], [0.0, 0.0, 0.0], level=0)  # a best eval beats stages
+    _run(tmp_path, t.cell_name(3e-3, 0.4), [0.0, 0.0, 0.0], [0.1, 0.1, 0.1], level=0)
+    out = tmp_path / "grid.json"
+    assert t.main(["--spec", "S", "--method", "cb", "--runs", str(tmp_path), "--no-train", "--lr", "3e-4", "1e-3",
+                   "3e-3", "--ratio", "0.4", "--out", str(out)]) == 0
+    r = json.loads(out.read_text())
+    assert r["chosen"] == "lr0.001_ups0.4"
+    cell = r["grid"]["lr0.0003_ups0.4"]
+    assert (cell["stage_reached"], cell["train_success_last3"], cell["last_eval"], cell["steps"]) == (2, 0.02, 0.0, 60000)
+    _run(tmp_path, t.cell_name(1e-3, 0.8), [0.2, 0.3], [0.0, 0.0])  # a last evaluation above every other wins
+    t.main(["--spec", "S", "--method", "cb", "--runs", str(tmp_path), "--no-train", "--lr", "3e-4", "1e-3", "3e-3",
+            "--ratio", "0.4", "0.8", "--out", str(out)])
+    assert json.loads(out.read_text())["chosen"] == "lr0.001_ups0.8" and len(json.loads(out.read_text())["grid"]) == 4
+
+
+def test_a_finished_cell_is_not_trained_again_and_a_started_one_resumes(tmp_path, monkeypatch):
+    t = _tuning()
+    _run(tmp_path, "done", [0.0], [0.0])  # its manifest says 20 000 steps
+    calls = []
+    monkeypatch.setattr(t.subprocess, "run", lambda cmd, **kw: calls.append(cmd) or type("R", (), {"returncode": 0})())
+    assert t.train_cell("S", "cb", tmp_path / "done", 0, 20000, ["eval_every=20000"]) == 0 and calls == []
+    (tmp_path / "done" / "seed0" / "checkpoint.pt").write_bytes(b"")
+    t.train_cell("S", "cb", tmp_path / "done", 0, 40000, t.cell_overrides(1e-3, 0.4, ["start_curriculum=plan"]))
+    assert len(calls) == 1 and "--resume" in calls[0]
+    assert calls[0][calls[0].index("--config") + 1:] == ["actor_lr=0.001", "critic_lr=0.001", "updates_per_step=0.4",
+                                                          "eval_every=20000", "start_curriculum=plan"]
+    with pytest.raises(SystemExit):
+        t.main(["--spec", "S", "--method", "sic", "--runs", str(tmp_path)])

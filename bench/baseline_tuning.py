@@ -51,7 +51,7 @@ def train_cell(spec: str, method: str, run: Path, seed: int, steps: int, overrid
     cmd = [sys.executable, "-m", "sicdsl.cli", "train", spec, "--method", method, "--seeds", str(seed), "--steps",
            str(steps), "--out", str(run), "--no-progress", *resume, "--config", *overrides]
     run.parent.mkdir(parents=True, exist_ok=True)
-    with open(run.with_suffix(".log"), "a") as log:
+    with open(run.parent / f"{run.name}.log", "a") as log:  # not with_suffix: a cell's name has dots
         return subprocess.run(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT).returncode
 
 

@@ -59,5 +59,8 @@ def test_a_finished_cell_is_not_trained_again_and_a_started_one_resumes(tmp_path
     assert len(calls) == 1 and "--resume" in calls[0]
     assert calls[0][calls[0].index("--config") + 1:] == ["actor_lr=0.001", "critic_lr=0.001", "updates_per_step=0.4",
                                                           "eval_every=20000", "start_curriculum=plan"]
+    cell = tmp_path / t.cell_name(3e-4, 0.2)
+    t.train_cell("S", "cb", cell, 0, 20000, [])
+    assert (tmp_path / "lr0.0003_ups0.2.log").exists()  # each cell its own log
     with pytest.raises(SystemExit):
         t.main(["--spec", "S", "--method", "sic", "--runs", str(tmp_path)])

@@ -1,4 +1,5 @@
-"""bench/baseline_tuning.py: a grid of baseline runs summarised and one cell chosen, finished cells left alone."""
+"""bench/baseline_tuning.py (a grid of baseline runs summarised and one cell chosen, finished cells left alone) and
+bench/baseline_waypoints.py (a baseline's success from every start along its plan)."""
 
 from __future__ import annotations
 
@@ -11,8 +12,8 @@ import pytest
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _tuning():
-    spec = importlib.util.spec_from_file_location("baseline_tuning", ROOT / "bench" / "baseline_tuning.py")
+def _tuning(name: str = "baseline_tuning"):
+    spec = importlib.util.spec_from_file_location(name, ROOT / "bench" / f"{name}.py")
     module = importlib.util.module_from_spec(spec)
     spec.loader.exec_module(module)
     return module
@@ -64,3 +65,21 @@ def test_a_finished_cell_is_not_trained_again_and_a_started_one_resumes(tmp_path
     assert (tmp_path / "lr0.0003_ups0.2.log").exists()  # each cell its own log
     with pytest.raises(SystemExit):
         t.main(["--spec", "S", "--method", "sic", "--runs", str(tmp_path)])
+
+
+def test_waypoints_runs_the_policy_from_every_stages_start_and_waypoint(tmp_path):
+    from sicdsl.language.checker import check_spec
+    from sicdsl.learning.baselines import train_baseline
+
+    spec = ROOT / "specs" / "blocks.sic"
+    tiny = ["hidden_sizes=(16,16)", "batch_size=32", "n_envs=1", "eval_every=0", "eval_episodes=1",
+            "curriculum_check_every=1000", "checkpoint_seconds=0"]
+    train_baseline(check_spec(spec), str(spec), "cb", 50, 0, tmp_path / "cb", tiny, resume=False, progress=False)
+    out = tmp_path / "w.json"
+    assert _tuning("baseline_waypoints").main(["--spec", str(spec), "--policy", str(tmp_path / "cb"), "--episodes", "1",
+                                               "--out", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [(r["stage"], r["start"].split(" (")[0]) for r in rows] == [
+        (1, "own start"), (1, "waypoint 1"), (1, "waypoint 2"), (2, "own start"), (2, "waypoint 4"), (2, "waypoint 5"),
+        (3, "own start")] + [(3, f"waypoint {k}") for k in range(1, 6)]
+    assert all(r["success"] in (0.0, 1.0) for r in rows)

@@ -1,0 +1,77 @@
+"""Where along the training plan a monolithic baseline succeeds: from each stage's start and from each waypoint.
+
+    .venv/bin/python bench/baseline_waypoints.py --spec specs/blocks_goalframe_no_reach_retreat.sic \
+        --policy RUNS/cb/seed0 [--episodes 20] [--out bench/results/baseline_waypoints.json]
+
+A baseline that never solves its training task in evaluation may still solve the last part of it: this runs the
+deterministic policy of `--policy` (a run folder of `sicdsl train --method lr|cb|bp`) for the task's monolithic
+episode on every stage of its method's plan (CB: its three; LR and BP: the whole task), once from the stage's own
+start and once from each waypoint as it is (not moved by random steps), `--episodes` episodes each (reset seeds
+0 .. episodes-1, the bodies in shuffled slots as in training), and counts an episode a success when the stage's
+goal holds under L at its last step. Writes JSON to --out and prints one line per start.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+if str(ROOT) not in sys.path:
+    sys.path.insert(0, str(ROOT))
+os.environ.setdefault("MUJOCO_GL", "egl")
+
+
+def success_from(checked, baseline, task: str, stage, episodes: int, episode_length: int) -> float:
+    """Success of `baseline` on `stage` from its own start (`stage.waypoints` empty) or from its one waypoint."""
+    from sicdsl.learning.baselines import REWARD_OF
+    from sicdsl.runtime.monolithic import make_monolithic_env
+
+    env = make_monolithic_env(checked, task, baseline.layout, REWARD_OF[baseline.method], seed=0, stages=[stage],
+                              waypoint_fraction=1.0 if stage.waypoints else 0.0, shuffle_slots=True,
+                              episode_length=episode_length)
+    wins = 0
+    for k in range(episodes):
+        ob, _ = env.reset(seed=k)
+        for _ in range(env.task.episode_steps):
+            ob, _, _, _, info = env.step(baseline.policy.act(ob))
+        wins += bool(info["is_success"])
+    return wins / episodes
+
+
+def main(argv: list[str] | None = None) -> int:
+    from compilers.dmc.monolithic import Stage
+    from sicdsl.language.checker import check_spec
+    from sicdsl.learning.baselines import baseline_plan, load_baseline
+
+    ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
+    ap.add_argument("--spec", required=True)
+    ap.add_argument("--policy", type=Path, required=True)
+    ap.add_argument("--episodes", type=int, default=20)
+    ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "baseline_waypoints.json")
+    args = ap.parse_args(argv)
+    checked = check_spec(args.spec)
+    b = load_baseline(args.policy, checked)
+    plan = baseline_plan(checked, b.method, b.task)
+    rows = []
+    for i, stage in enumerate(plan.stages):
+        starts = [("own start", Stage(stage.name, stage.start, stage.goal))]
+        starts += [(f"waypoint {w.step} ({' '.join(w.action)})", Stage(stage.name, None, stage.goal, (w,)))
+                   for w in stage.waypoints]
+        for what, st in starts:
+            rate = success_from(checked, b, plan.task, st, args.episodes, plan.episode_length)
+            rows.append({"stage": i + 1, "stage_name": stage.name, "start": what, "success": rate})
+            print(f"stage {i + 1} ({stage.name}), {what}: {100 * rate:.0f} %", flush=True)
+    out = {"spec": args.spec, "method": b.method, "task": plan.task, "episodes": args.episodes, "rows": rows,
+           "command": f"python bench/baseline_waypoints.py --spec {args.spec} --policy RUNS/{b.method}/"
+                      f"{args.policy.name} --episodes {args.episodes}"}
+    args.out.parent.mkdir(parents=True, exist_ok=True)
+    args.out.write_text(json.dumps(out, indent=1) + "\n")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

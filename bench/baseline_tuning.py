@@ -6,15 +6,18 @@
 
 Each cell of the grid is one `sicdsl train SPEC --method METHOD` run into RUNS/lr<LR>_ups<RATIO>/ with
 `--config actor_lr=LR critic_lr=LR updates_per_step=RATIO eval_every=20000` and the `--config` items given
-here; `--jobs` cells train at once (one process each, a local pool). A cell whose run has a checkpoint is
-resumed (`--resume`), one whose manifest already reaches `--steps` is left alone, so an interrupted grid
-continues where it stopped. `--no-train` only reads the runs.
+here; `--jobs` cells train at once (one process each, a local pool). Every cell runs with `--resume` (a
+fresh folder starts from scratch), one whose manifest already reaches `--steps` is left alone, so an
+interrupted grid continues where it stopped. `--no-train` only reads the runs. The script exits 1 when a cell's
+training failed or a cell has no run, naming it (its output is in RUNS/<cell>.log).
 
 Each cell is then summarised from its progress.csv and manifest: the trainer's evaluations on the training task
 (20 000 env steps apart; 20 episodes of the deterministic policy from the task's own scenes), t80, the best
 and the last evaluation, the training episodes' success (the mean of the last three rows' `train_success`: the
-one signal that moves while every evaluation reads 0), and for CB the stage reached. The chosen cell is the
-best by (last evaluation, best evaluation, stage reached, training success), in that order. Writes JSON to --out.
+one signal that moves while every evaluation reads 0), and for CB the stage reached. Only cells that trained
+all of `--steps` with this cell's learning rate and update ratio are ranked; the chosen cell is the best by
+(last evaluation, best evaluation, stage reached, training success), in that order. Where several cells tie on
+all four, none is chosen over the others: `chosen` is null and `tied` lists them. Writes JSON to --out.
 """
 
 from __future__ import annotations
@@ -47,15 +50,15 @@ def train_cell(spec: str, method: str, run: Path, seed: int, steps: int, overrid
     m = run / f"seed{seed}" / "manifest.json"
     if m.exists() and (json.loads(m.read_text()).get("steps") or 0) >= steps:
         return 0
-    resume = ["--resume"] if (run / f"seed{seed}" / "checkpoint.pt").exists() else []
     cmd = [sys.executable, "-m", "sicdsl.cli", "train", spec, "--method", method, "--seeds", str(seed), "--steps",
-           str(steps), "--out", str(run), "--no-progress", *resume, "--config", *overrides]
+           str(steps), "--out", str(run), "--no-progress", "--resume", "--config", *overrides]
     run.parent.mkdir(parents=True, exist_ok=True)
     with open(run.parent / f"{run.name}.log", "a") as log:  # not with_suffix: a cell's name has dots
         return subprocess.run(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT).returncode
 
 
-def summarise(run: Path, seed: int) -> dict:
+def summarise(run: Path, seed: int, lr: float, ratio: float) -> dict:
+    """One cell's run read back; `ranked` where it trained `--steps` (set by the caller) with this cell's settings."""
     d = run / f"seed{seed}"
     rows = read_curve(d / "progress.csv") if (d / "progress.csv").exists() else []
     m = json.loads((d / "manifest.json").read_text()) if (d / "manifest.json").exists() else {}
@@ -64,6 +67,9 @@ def summarise(run: Path, seed: int) -> dict:
            "best_eval": max((r["eval_success"] for r in rows), default=None),
            "train_success_last3": round(sum(r["train_success"] for r in rows[-3:]) / len(rows[-3:]), 4) if rows else None,
            "wall_s": m.get("wall_s")}
+    cfg = m.get("config", {})
+    out["settings_match"] = bool(m) and (cfg.get("actor_lr"), cfg.get("critic_lr"), cfg.get("updates_per_step")) == (
+        lr, lr, ratio)
     if "curriculum" in m:
         out["stage_reached"] = int(m["curriculum"]["level"]) + 1
         out["stage_history"] = m["curriculum"]["history"]
@@ -90,23 +96,34 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "baselines_tuning.json")
     args = ap.parse_args(argv)
 
+    args.runs, spec = args.runs.resolve(), str(Path(args.spec).resolve())  # the trainings run in the repo root
     cells = [(lr, r) for lr in args.lr for r in args.ratio]
+    failed: list[str] = []
     if not args.no_train:
         with ThreadPoolExecutor(max_workers=args.jobs) as pool:
-            codes = list(pool.map(lambda c: train_cell(args.spec, args.method, args.runs / cell_name(*c), args.seed,
+            codes = list(pool.map(lambda c: train_cell(spec, args.method, args.runs / cell_name(*c), args.seed,
                                                        args.steps, cell_overrides(*c, args.config)), cells))
         for c, code in zip(cells, codes):
-            if code not in (0, 1):  # 1: a run that ended with a clear message (see its log)
+            if code:
+                failed.append(cell_name(*c))
                 print(f"{cell_name(*c)}: training exited {code}; see {args.runs / cell_name(*c)}.log", file=sys.stderr)
     grid = {}
     for lr, ratio in cells:
         run = args.runs / cell_name(lr, ratio)
         if (run / f"seed{args.seed}" / "progress.csv").exists():
-            grid[cell_name(lr, ratio)] = {"actor_lr": lr, "critic_lr": lr, "updates_per_step": ratio,
-                                          **summarise(run, args.seed)}
-    chosen = max(grid, key=lambda k: rank_key(grid[k])) if grid else None
+            cell = {"actor_lr": lr, "critic_lr": lr, "updates_per_step": ratio, **summarise(run, args.seed, lr, ratio)}
+            cell["ranked"] = cell["settings_match"] and cell["steps"] >= args.steps
+            grid[cell_name(lr, ratio)] = cell
+        else:
+            failed.append(cell_name(lr, ratio))
+            print(f"{cell_name(lr, ratio)}: no run in {run}", file=sys.stderr)
+    ranked = {k: rank_key(c) for k, c in grid.items() if c["ranked"]}
+    best = max(ranked.values(), default=None)
+    tied = [k for k, key in ranked.items() if key == best]
+    chosen = tied[0] if len(tied) == 1 else None
     result = {"spec": args.spec, "method": args.method, "seed": args.seed, "steps": args.steps,
-              "config": args.config, "grid": grid, "chosen": chosen,
+              "config": args.config, "grid": grid, "chosen": chosen, "tied": tied if chosen is None else [],
+              "failed": failed,
               "command": f"python bench/baseline_tuning.py --spec {args.spec} --method {args.method} --runs RUNS "
                          f"--steps {args.steps} --lr {' '.join(f'{x:g}' for x in args.lr)} "
                          f"--ratio {' '.join(f'{x:g}' for x in args.ratio)} --seed {args.seed}"
@@ -115,9 +132,10 @@ def main(argv: list[str] | None = None) -> int:
     args.out.write_text(json.dumps(result, indent=1) + "\n")
     for k, c in grid.items():
         print(f"{k}: steps {c['steps']}, last eval {c['last_eval']}, best {c['best_eval']}, stage "
-              f"{c.get('stage_reached', '-')}, train success {c['train_success_last3']}")
-    print(f"chosen: {chosen}")
-    return 0
+              f"{c.get('stage_reached', '-')}, train success {c['train_success_last3']}"
+              + ("" if c["ranked"] else " (not ranked: unfinished or trained with other settings)"))
+    print(f"chosen: {chosen}" if chosen or not tied else f"no cell ahead: {', '.join(tied)} tie on every measure")
+    return 1 if failed else 0
 
 
 if __name__ == "__main__":

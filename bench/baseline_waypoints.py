@@ -8,7 +8,10 @@ deterministic policy of `--policy` (a run folder of `sicdsl train --method lr|cb
 episode on every stage of its method's plan (CB: its three; LR and BP: the whole task), once from the stage's own
 start and once from each waypoint as it is (not moved by random steps), `--episodes` episodes each (reset seeds
 0 .. episodes-1, the bodies in shuffled slots as in training), and counts an episode a success when the stage's
-goal holds under L at its last step. Writes JSON to --out and prints one line per start.
+goal holds under L at its last step (the training's success; `sicdsl eval` also opens the gripper and lets the
+scene settle first). A waypoint that L⁻¹ cannot realise gives its episode the stage's start, as in training:
+each row counts the episodes that did start from its waypoint. Writes JSON to --out and prints one line per
+start.
 """
 
 from __future__ import annotations
@@ -25,21 +28,23 @@ if str(ROOT) not in sys.path:
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-def success_from(checked, baseline, task: str, stage, episodes: int, episode_length: int) -> float:
-    """Success of `baseline` on `stage` from its own start (`stage.waypoints` empty) or from its one waypoint."""
+def success_from(checked, baseline, task: str, stage, episodes: int, episode_length: int) -> tuple[float, int]:
+    """Success of `baseline` on `stage` from its own start (`stage.waypoints` empty) or from its one waypoint, and
+    how many episodes started from that waypoint."""
     from sicdsl.learning.baselines import REWARD_OF
     from sicdsl.runtime.monolithic import make_monolithic_env
 
     env = make_monolithic_env(checked, task, baseline.layout, REWARD_OF[baseline.method], seed=0, stages=[stage],
                               waypoint_fraction=1.0 if stage.waypoints else 0.0, shuffle_slots=True,
                               episode_length=episode_length)
-    wins = 0
+    wins = started = 0
     for k in range(episodes):
         ob, _ = env.reset(seed=k)
+        started += env.task.from_waypoint
         for _ in range(env.task.episode_steps):
             ob, _, _, _, info = env.step(baseline.policy.act(ob))
         wins += bool(info["is_success"])
-    return wins / episodes
+    return wins / episodes, started
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -59,12 +64,15 @@ def main(argv: list[str] | None = None) -> int:
     rows = []
     for i, stage in enumerate(plan.stages):
         starts = [("own start", Stage(stage.name, stage.start, stage.goal))]
-        starts += [(f"waypoint {w.step} ({' '.join(w.action)})", Stage(stage.name, None, stage.goal, (w,)))
+        starts += [(f"waypoint {w.step} ({' '.join(w.action)})", Stage(stage.name, stage.start, stage.goal, (w,)))
                    for w in stage.waypoints]
         for what, st in starts:
-            rate = success_from(checked, b, plan.task, st, args.episodes, plan.episode_length)
-            rows.append({"stage": i + 1, "stage_name": stage.name, "start": what, "success": rate})
-            print(f"stage {i + 1} ({stage.name}), {what}: {100 * rate:.0f} %", flush=True)
+            rate, started = success_from(checked, b, plan.task, st, args.episodes, plan.episode_length)
+            rows.append({"stage": i + 1, "stage_name": stage.name, "start": what, "success": rate,
+                         "from_waypoint": started})
+            fell_back = f" ({args.episodes - started} episodes from the stage's start)" if st.waypoints and \
+                started < args.episodes else ""
+            print(f"stage {i + 1} ({stage.name}), {what}: {100 * rate:.0f} %{fell_back}", flush=True)
     out = {"spec": args.spec, "method": b.method, "task": plan.task, "episodes": args.episodes, "rows": rows,
            "command": f"python bench/baseline_waypoints.py --spec {args.spec} --policy RUNS/{b.method}/"
                       f"{args.policy.name} --episodes {args.episodes}"}

@@ -19,50 +19,75 @@ def _tuning(name: str = "baseline_tuning"):
     return module
 
 
-def _run(root: Path, name: str, evals: list[float], trains: list[float], level: int | None = None) -> None:
+def _run(root: Path, name: str, evals: list[float], trains: list[float], level: int | None = None,
+         settings: tuple[float, float] | None = None) -> None:
+    """A cell's run folder as a training leaves it; `settings` (lr, ratio) default to those its name says."""
     d = root / name / "seed0"
     d.mkdir(parents=True)
     rows = ["env_steps,episodes,updates,eval_success,train_success,critic_loss,actor_loss,wall_s"]
     rows += [f"{20000 * (i + 1)},0,0,{e},{t},0,0,{i}" for i, (e, t) in enumerate(zip(evals, trains))]
     (d / "progress.csv").write_text("\n".join(rows) + "\n")
-    m = {"steps": 20000 * len(evals), "wall_s": 1.0}
+    if settings is None and name.startswith("lr"):
+        lr, ratio = name[2:].split("_ups")
+        settings = (float(lr), float(ratio))
+    lr, ratio = settings or (0.0, 0.0)
+    m = {"steps": 20000 * len(evals), "wall_s": 1.0, "config": {"actor_lr": lr, "critic_lr": lr, "updates_per_step": ratio}}
     if level is not None:
         m["curriculum"] = {"level": level, "history": [{"level": 0, "env_steps": 0}]}
     (d / "manifest.json").write_text(json.dumps(m))
 
 
+def _grid(t, root: Path, lrs: list[str], ratios: list[str], steps: int = 60000) -> tuple[int, dict]:
+    out = root / "grid.json"
+    code = t.main(["--spec", "S", "--method", "cb", "--runs", str(root), "--no-train", "--steps", str(steps),
+                   "--lr", *lrs, "--ratio", *ratios, "--out", str(out)])
+    return code, json.loads(out.read_text())
+
+
 def test_the_grid_is_read_and_the_best_cell_chosen_by_its_order(tmp_path):
     t = _tuning()
     _run(tmp_path, t.cell_name(3e-4, 0.4), [0.0, 0.0, 0.0], [0.0, 0.02, 0.04], level=1)
-    _run(tmp_path, t.cell_name(1e-3, 0.4), [0.0, 0.1, 0.0], [0.0, 0.0, 0.0], level=0)  # a best eval beats stages
+    _run(tmp_path, t.cell_name(1e-3, 0.4), [0.0, 0.0, 0.0], [0.2, 0.2, 0.2], level=0)
     _run(tmp_path, t.cell_name(3e-3, 0.4), [0.0, 0.0, 0.0], [0.1, 0.1, 0.1], level=0)
-    out = tmp_path / "grid.json"
-    assert t.main(["--spec", "S", "--method", "cb", "--runs", str(tmp_path), "--no-train", "--lr", "3e-4", "1e-3",
-                   "3e-3", "--ratio", "0.4", "--out", str(out)]) == 0
-    r = json.loads(out.read_text())
-    assert r["chosen"] == "lr0.001_ups0.4"
+    code, r = _grid(t, tmp_path, ["3e-4", "1e-3", "3e-3"], ["0.4"])
+    assert code == 0 and r["chosen"] == "lr0.0003_ups0.4"  # the stage reached before the training success
     cell = r["grid"]["lr0.0003_ups0.4"]
     assert (cell["stage_reached"], cell["train_success_last3"], cell["last_eval"], cell["steps"]) == (2, 0.02, 0.0, 60000)
-    _run(tmp_path, t.cell_name(1e-3, 0.8), [0.2, 0.3], [0.0, 0.0])  # a last evaluation above every other wins
-    t.main(["--spec", "S", "--method", "cb", "--runs", str(tmp_path), "--no-train", "--lr", "3e-4", "1e-3", "3e-3",
-            "--ratio", "0.4", "0.8", "--out", str(out)])
-    assert json.loads(out.read_text())["chosen"] == "lr0.001_ups0.8" and len(json.loads(out.read_text())["grid"]) == 4
+    _run(tmp_path, t.cell_name(1e-3, 0.8), [0.0, 0.5, 0.0], [0.0, 0.0, 0.0])  # the best evaluation before the stage
+    code, r = _grid(t, tmp_path, ["3e-4", "1e-3", "3e-3"], ["0.4", "0.8"])
+    assert r["chosen"] == "lr0.001_ups0.8" and code == 1 and r["failed"] == ["lr0.0003_ups0.8", "lr0.003_ups0.8"]
+    _run(tmp_path, t.cell_name(1e-3, 0.2), [0.1, 0.1, 0.1], [0.0, 0.0, 0.0])  # the last evaluation before the best
+    assert _grid(t, tmp_path, ["1e-3"], ["0.2", "0.4", "0.8"])[1]["chosen"] == "lr0.001_ups0.2"
 
 
-def test_a_finished_cell_is_not_trained_again_and_a_started_one_resumes(tmp_path, monkeypatch):
+def test_unfinished_mismatched_failed_and_tied_cells_are_not_chosen(tmp_path):
+    t = _tuning()
+    _run(tmp_path, t.cell_name(1e-3, 0.4), [0.0, 0.0], [0.0, 0.0])
+    _run(tmp_path, t.cell_name(3e-3, 0.4), [0.0, 0.0], [0.0, 0.0])
+    code, r = _grid(t, tmp_path, ["1e-3", "3e-3"], ["0.4"], steps=40000)
+    assert code == 0 and r["chosen"] is None and r["tied"] == ["lr0.001_ups0.4", "lr0.003_ups0.4"]  # all zeros
+    _run(tmp_path, t.cell_name(3e-4, 0.4), [0.9], [0.9])  # better, but trained 20k of the 40k asked
+    _run(tmp_path, t.cell_name(3e-4, 0.8), [0.9, 0.9], [0.9, 0.9], settings=(1e-3, 0.8))  # another cell's settings
+    code, r = _grid(t, tmp_path, ["3e-4", "1e-3", "3e-3"], ["0.4", "0.8"], steps=40000)
+    assert not r["grid"]["lr0.0003_ups0.4"]["ranked"] and not r["grid"]["lr0.0003_ups0.8"]["ranked"]
+    assert r["chosen"] is None and code == 1 and r["failed"] == ["lr0.001_ups0.8", "lr0.003_ups0.8"]  # no run
+
+
+def test_a_finished_cell_is_not_trained_again_and_a_failed_one_is_named(tmp_path, monkeypatch):
     t = _tuning()
     _run(tmp_path, "done", [0.0], [0.0])  # its manifest says 20 000 steps
-    calls = []
-    monkeypatch.setattr(t.subprocess, "run", lambda cmd, **kw: calls.append(cmd) or type("R", (), {"returncode": 0})())
+    calls, codes = [], iter([0, 1])
+    monkeypatch.setattr(t.subprocess, "run", lambda cmd, **kw: calls.append(cmd) or type("R", (), {"returncode": next(codes)})())
     assert t.train_cell("S", "cb", tmp_path / "done", 0, 20000, ["eval_every=20000"]) == 0 and calls == []
-    (tmp_path / "done" / "seed0" / "checkpoint.pt").write_bytes(b"")
-    t.train_cell("S", "cb", tmp_path / "done", 0, 40000, t.cell_overrides(1e-3, 0.4, ["start_curriculum=plan"]))
+    assert t.train_cell("S", "cb", tmp_path / "done", 0, 40000, t.cell_overrides(1e-3, 0.4, ["start_curriculum=plan"])) == 0
     assert len(calls) == 1 and "--resume" in calls[0]
     assert calls[0][calls[0].index("--config") + 1:] == ["actor_lr=0.001", "critic_lr=0.001", "updates_per_step=0.4",
                                                           "eval_every=20000", "start_curriculum=plan"]
-    cell = tmp_path / t.cell_name(3e-4, 0.2)
-    t.train_cell("S", "cb", cell, 0, 20000, [])
-    assert (tmp_path / "lr0.0003_ups0.2.log").exists()  # each cell its own log
+    _run(tmp_path, t.cell_name(3e-4, 0.2), [0.0], [0.0])  # trained 20k; asked 40k, its training fails
+    assert t.main(["--spec", "S", "--method", "cb", "--runs", str(tmp_path), "--steps", "40000", "--lr", "3e-4",
+                   "--ratio", "0.2", "--jobs", "1", "--out", str(tmp_path / "g.json")]) == 1
+    assert json.loads((tmp_path / "g.json").read_text())["failed"] == ["lr0.0003_ups0.2"]
+    assert (tmp_path / "lr0.0003_ups0.2.log").exists()  # each cell its own log (its name has dots)
     with pytest.raises(SystemExit):
         t.main(["--spec", "S", "--method", "sic", "--runs", str(tmp_path)])
 
@@ -82,4 +107,4 @@ def test_waypoints_runs_the_policy_from_every_stages_start_and_waypoint(tmp_path
     assert [(r["stage"], r["start"].split(" (")[0]) for r in rows] == [
         (1, "own start"), (1, "waypoint 1"), (1, "waypoint 2"), (2, "own start"), (2, "waypoint 4"), (2, "waypoint 5"),
         (3, "own start")] + [(3, f"waypoint {k}") for k in range(1, 6)]
-    assert all(r["success"] in (0.0, 1.0) for r in rows)
+    assert [r["from_waypoint"] for r in rows] == [0 if r["start"] == "own start" else 1 for r in rows]

@@ -65,7 +65,7 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
     from sicdsl.learning.skillset import parse_overrides
 
     folder = runs / method
-    seeds, widths = {}, set()
+    seeds, widths, trained = {}, set(), {}
     for d in seed_dirs(folder):
         widths.add(tuple(Policy.load(d / "policy.pt").hidden_sizes))
         rows = read_curve(d / "progress.csv")
@@ -75,6 +75,7 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
                          "t80": first_at(rows, 0.8), "final_eval_success": rows[-1]["eval_success"] if rows else None,
                          "wall_s": m.get("wall_s"), "episode_length": m.get("episode_length"), "curve": rows}
         if m:
+            trained = trained or m["config"]  # the first manifest's config, for the recorded command below
             seeds[d.name]["config"] = {k: m["config"][k] for k in ("hidden_sizes", "actor_lr", "critic_lr",
                                                                    "updates_per_step", "relabel_strategy",
                                                                    "clip_target_q")}
@@ -86,8 +87,6 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
     from sicdsl.learning.baselines import baseline_config
 
     default = baseline_config(method)
-    trained = next((m["config"] for m in (json.loads((d / "manifest.json").read_text()) for d in seed_dirs(folder)
-                                          if (d / "manifest.json").exists())), {})
     extra = "".join(f" {k}={trained[k]}" for k in TUNED if k in trained and trained[k] != getattr(default, k))
     tasks = {}
     for task in TASKS:

@@ -60,7 +60,7 @@ from compilers.dmc.sampler import SamplerError
 from compilers.dmc.scene import body_specs
 from compilers.dmc.skillspec import SkillStart
 from compilers.dmc.state import Snapshot, write_obs
-from compilers.dmc.tasks import ACTION_SPEC, EvalTask
+from compilers.dmc.tasks import EvalTask, random_walk
 from sicdsl import ir
 from sicdsl.checked import CheckedSpec
 from sicdsl.errors import SicError
@@ -365,13 +365,8 @@ class MonolithicTask(EvalTask):
         self.desired = self.encoding.sample_desired(self.rt.snap(), rng)
 
     def _random_steps(self, k: int, rng: np.random.Generator) -> None:
-        """`k` control steps of uniformly random actions, then the scene settles (as a reverse curriculum's
-        start is moved away from its state: compilers/dmc/curriculum.py)."""
-        rt = self.rt
-        for a in rng.uniform(-1.0, 1.0, size=(k, ACTION_SPEC.shape[0])):
-            rt.apply_action(a)
-            rt.step_physics()
-        rt.sampler.settle(rt.physics)
+        """`k` random control steps, as a reverse curriculum's start is moved (`random_walk`)."""
+        random_walk(self.rt, k, rng)
         self.state_changed()
 
     def after_step(self, physics=None) -> None:

@@ -53,6 +53,15 @@ DEFAULT_EPISODE_STEPS = 50
 ACTION_SPEC = specs.BoundedArray(shape=(4,), dtype=np.float64, minimum=-1.0, maximum=1.0, name="action")
 
 
+def random_walk(rt, steps: int, rng: np.random.Generator) -> None:
+    """`steps` control steps of uniformly random actions on runtime `rt`, then the scene settles: how a reverse
+    curriculum's start (and a monolithic baseline's waypoint start) is moved away from the state it was built as."""
+    for a in rng.uniform(-1.0, 1.0, size=(steps, ACTION_SPEC.shape[0])):
+        rt.apply_action(a)
+        rt.step_physics()
+    rt.sampler.settle(rt.physics)
+
+
 class ScenePhysics(mjcf.Physics):
     """The Physics of a compiled scene.
 
@@ -406,11 +415,7 @@ class SkillTask(SceneTask):
         self.start, self.rt = st, rt
         self.encoding = self._encoding(st)
         rt.set_goals(pl)
-        actions = np.random.default_rng(noise).uniform(-1.0, 1.0, size=(drawn.steps, ACTION_SPEC.shape[0]))
-        for a in actions:
-            rt.apply_action(a)
-            rt.step_physics()
-        rt.sampler.settle(rt.physics)
+        random_walk(rt, drawn.steps, np.random.default_rng(noise))
         self.state_changed()
         self.desired = self.encoding.sample_desired(rt.snap(), np.random.default_rng(rng.randint(2**31)))
         self.curriculum_start = drawn

@@ -91,6 +91,12 @@ def _start_at(checked: CheckedSpec, task_name: str, step: int, action: tuple[str
     raise AssertionError(f"no start of {action} at step {step} of {task_name}'s plan")  # skill_starts lists every plan step
 
 
+def _waypoints(checked: CheckedSpec, task_name: str, plan: list[tuple[str, ...]], first: int,
+               last: int) -> tuple[SkillStart, ...]:
+    """The skill starts of the plan's states `first` .. `last`-1 (a stage's waypoints)."""
+    return tuple(_start_at(checked, task_name, j, plan[j]) for j in range(first, last))
+
+
 def curriculum_stages(checked: CheckedSpec, task_name: str) -> list[Stage]:
     """CB's stages of `task_name` from its plan's prefixes (see the module docstring)."""
     domain = checked.domain
@@ -104,30 +110,25 @@ def curriculum_stages(checked: CheckedSpec, task_name: str) -> list[Stage]:
         while i > 0 and formulas.holds(f, states[i - 1], {}, objs):
             i -= 1
         placed.append(i)
-    everything = tuple(range(len(task.goal)))
     steps = sorted({p for p in placed if p > 0})
-
-    def along(first: int, last: int) -> tuple[SkillStart, ...]:  # the plan's states first .. last-1
-        return tuple(_start_at(checked, task_name, j, plan[j]) for j in range(first, last))
-
+    whole = task_stage(checked, task_name)
     if len(steps) < 2:
-        return [Stage("whole task", None, everything, along(1, n))]
+        return [whole]
     first = tuple(j for j, p in enumerate(placed) if p <= steps[0])
     before_last = steps[-2]
-    return [Stage("first goal", None, first, along(1, steps[0])),
-            Stage("last goal", _start_at(checked, task_name, before_last, plan[before_last]), everything,
-                  along(before_last + 1, n)),
-            Stage("whole task", None, everything, along(1, n))]
+    return [Stage("first goal", None, first, _waypoints(checked, task_name, plan, 1, steps[0])),
+            Stage("last goal", _start_at(checked, task_name, before_last, plan[before_last]), whole.goal,
+                  _waypoints(checked, task_name, plan, before_last + 1, n)),
+            whole]
 
 
 def task_stage(checked: CheckedSpec, task_name: str) -> Stage:
     """The one stage of a policy trained on the whole task (LR, BP): the task's initial scene, its whole goal,
     and as waypoints the states along its plan but the initial and the final one (what `start_curriculum=plan`
     starts from)."""
-    plan, states = _plan_states(checked, task_name)
+    plan, _ = _plan_states(checked, task_name)
     goal = tuple(range(len(checked.domain.tasks[task_name].goal)))
-    return Stage("whole task", None, goal,
-                 tuple(_start_at(checked, task_name, j, plan[j]) for j in range(1, len(states) - 1)))
+    return Stage("whole task", None, goal, _waypoints(checked, task_name, plan, 1, len(plan)))
 
 
 class MonolithicEnv(SicEnv):

@@ -43,6 +43,11 @@ numbers against 40 and 6 unpadded); the policy must learn the same behaviour for
 the slots (12 for 2 bodies in 4 slots), each slot holds a body in only n/K of the episodes; and it never sees more
 bodies at once than the training task has, so a full evaluation scene is still outside what it was trained on.
 Every body's goal must have the same encoding (`SlotLayout.goal_slices`); a goal literal over no body has no slot.
+
+That rule is `rule="largest"`, the default. `rule="training"` is the paper's fixed input instead (10 + 15 n
+numbers for the training task's n objects): as many slots as the training task has bodies, each body always in
+its own slot (declaration order, never shuffled). It measures what the rule above costs; such a policy can be
+evaluated only on tasks with at most as many bodies.
 """
 
 from __future__ import annotations
@@ -69,6 +74,8 @@ from sicdsl.language.formulas import GroundLiteral, literal_str
 
 RewardKind = Literal["landmarks", "binary", "incremental"]
 REWARDS: tuple[str, ...] = ("landmarks", "binary", "incremental")
+SlotRule = Literal["largest", "training"]
+SLOT_RULES: tuple[str, ...] = ("largest", "training")
 STAGES_FORMAT = "sicdsl-stage-curriculum-1"
 
 
@@ -94,11 +101,19 @@ def _literal_body(lit: GroundLiteral, body_names: set[str]) -> str | None:
 @dataclass(frozen=True)
 class SlotLayout:
     """The fixed input of a monolithic policy (see the module docstring): `n_slots` object slots, each body's
-    goal encoded as `goal_slices` ((kind, size, tolerance) per slice), and `n_landmarks` LR flags."""
+    goal encoded as `goal_slices` ((kind, size, tolerance) per slice), `n_landmarks` LR flags, and the `rule`
+    the slots were sized by (`largest`: training shuffles the bodies among them; `training`: one fixed slot
+    per body of the training task)."""
 
     n_slots: int
     goal_slices: tuple[tuple[str, int, float], ...]
     n_landmarks: int = 0
+    rule: SlotRule = "largest"
+
+    @property
+    def shuffled(self) -> bool:
+        """Whether training puts the bodies into a random choice and order of the slots."""
+        return self.rule == "largest"
 
     @property
     def goal_width(self) -> int:
@@ -124,7 +139,8 @@ class SlotLayout:
     def describe(self) -> dict:
         """Plain data (what a run's metadata records and a loaded policy is checked against)."""
         return {"n_slots": self.n_slots, "goal_slices": [list(s) for s in self.goal_slices],
-                "n_landmarks": self.n_landmarks, "obs_dim": self.obs_dim, "goal_dim": self.goal_dim}
+                "n_landmarks": self.n_landmarks, "obs_dim": self.obs_dim, "goal_dim": self.goal_dim,
+                "rule": self.rule}
 
     # ---- pure, vectorised rewards of (achieved, desired) ---------------------------------------------
     def slot_ok(self, achieved: np.ndarray, desired: np.ndarray) -> np.ndarray:
@@ -156,14 +172,25 @@ class SlotLayout:
         raise MonolithicError(f"unknown monolithic reward `{kind}`: one of {', '.join(REWARDS)}")
 
 
-def slot_layout(checked: CheckedSpec, n_landmarks: int = 0) -> SlotLayout:
+def task_bodies(domain: ir.Domain, task: ir.Task) -> list[str]:
+    """The bodies of `task`'s scene a monolithic policy's slots hold, in declaration order."""
+    return list(dict.fromkeys(b.name for b in body_specs(domain, task)))
+
+
+def slot_layout(checked: CheckedSpec, n_landmarks: int = 0, rule: SlotRule = "largest",
+                task: str | None = None) -> SlotLayout:
     """The slot layout of `checked`'s monolithic policies, from the spec alone (no scene): as many slots as its
-    largest task has bodies; MonolithicError where two bodies' goals are encoded differently or a goal literal
+    largest task has bodies (`rule="largest"`), or as training task `task` has (`rule="training"`, the only task
+    whose goals it reads); MonolithicError where two bodies' goals are encoded differently or a goal literal
     concerns no body."""
     domain = checked.domain
+    if rule not in SLOT_RULES:
+        raise MonolithicError(f"unknown slot rule `{rule}`: one of {', '.join(SLOT_RULES)}")
+    if rule == "training" and task not in domain.tasks:
+        raise MonolithicError(f"slot rule `training` needs the training task, got {task!r}")
     n_slots, signature, first = 0, None, None
-    for task in domain.tasks.values():
-        names = {b.name for b in body_specs(domain, task)}
+    for task in ([domain.tasks[task]] if rule == "training" else domain.tasks.values()):
+        names = set(task_bodies(domain, task))
         n_slots = max(n_slots, len(names))
         per_body: dict[str, list[tuple[str, int, float]]] = {}
         for lit in task_goal_literals(domain, task):
@@ -181,7 +208,7 @@ def slot_layout(checked: CheckedSpec, n_landmarks: int = 0) -> SlotLayout:
                                       f"as {list(signature)}: a monolithic policy's slots need one encoding for every body")
     if n_slots == 0:
         raise MonolithicError(f"{checked.path}: no task has a body to manipulate")
-    return SlotLayout(n_slots, signature or (), n_landmarks)
+    return SlotLayout(n_slots, signature or (), n_landmarks, rule)
 
 
 @dataclass(frozen=True)
@@ -441,12 +468,15 @@ class MonolithicTask(EvalTask):
 
 __all__ = [
     "REWARDS",
+    "SLOT_RULES",
     "MonolithicError",
     "MonolithicTask",
     "RewardKind",
     "SlotLayout",
+    "SlotRule",
     "Stage",
     "StageCurriculum",
     "slot_layout",
+    "task_bodies",
     "task_goal_literals",
 ]

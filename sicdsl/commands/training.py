@@ -29,6 +29,7 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
           jobs: int = 1, threads_per_job: int | None = None, retries: int = 0,
           backend: Literal["local", "ray"] = "local", ray_address: str | None = None,
           method: Literal["sic", "lr", "cb", "bp"] = "sic", task: str | None = None,
+          slots: Literal["largest", "training"] | None = None,
           algorithm: Literal["default", "paper"] = "default") -> int:
     """Train the spec's skill set: every operator's skill until it meets the target (the staged recipe).
 
@@ -72,6 +73,9 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
             (Landmark-Rewarding), `cb` (Curriculum-Based), `bp` (Binary-Policy), one policy for the training task
             trained for --steps (default 600000) into OUT/seed<N>/ (default runs/<spec name>-<method>).
         task: The training task of a baseline (default: the spec's task marked `training`).
+        slots: A baseline's object slots: `largest` (default; one per body of the spec's largest task, the
+            bodies shuffled among them in training, so every task can be evaluated) or `training` (one fixed
+            slot per body of the training task, the paper's input: evaluated on tasks of as many bodies only).
         algorithm: Trainer settings: `default` (DDPG+HER with 3×128 networks, the fastest in wall-clock measured
             here) or `paper` (OpenAI baselines' DDPG+HER exactly, 3×256, as the paper and the shipped skills were
             trained). Like --config, it overrides the spec's `config { }`; --config overrides it.
@@ -94,11 +98,14 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         raise UserError("--resume and --overwrite exclude each other: --resume continues a run, --overwrite replaces it")
     if method != "sic":
         return _train_baselines(spec, method, task, steps, seeds or [seed or 0], out, resume, overwrite,
-                                config or [], progress,
+                                config or [], progress, slots or "largest",
                                 [f for f, v in (("--target", target), ("--chain-target", chain_target),
                                                 ("--chain-measure", chain_measure),
                                                 ("--budget", budget), ("--rounds", rounds), ("--recipe", recipe), ("--handoff", handoff), ("--skills", skills),
                                                 ("--jobs", jobs > 1), ("--backend", backend != "local")) if v])
+    if slots is not None:
+        raise UserError("--slots sizes a baseline's input (with --method lr|cb|bp); a skill observes its own "
+                        "operator's objects")
     if task is not None:
         raise UserError("--task names a baseline's training task (with --method lr|cb|bp); skills train on the tasks "
                         "the spec marks `training`")
@@ -360,9 +367,10 @@ BASELINE_STEPS = 600_000
 
 
 def _train_baselines(spec: Path, method: str, task: str | None, steps: int | None, seeds: list[int], out: Path | None,
-                     resume: bool, overwrite: bool, config: list[str], progress: bool, refused: list[str]) -> int:
+                     resume: bool, overwrite: bool, config: list[str], progress: bool, slots: str,
+                     refused: list[str]) -> int:
     """`sicdsl train SPEC --method lr|cb|bp`: one monolithic policy per seed into OUT/seed<N>/."""
-    from sicdsl.learning.baselines import NAMES, baseline_plan, train_baseline, trainer_config
+    from sicdsl.learning.baselines import NAMES, baseline_plan, refuse_other_slots, train_baseline, trainer_config
     from sicdsl.learning.runlog import claim_run_dir
 
     if refused:
@@ -375,7 +383,7 @@ def _train_baselines(spec: Path, method: str, task: str | None, steps: int | Non
     checked = load_checked(spec)
     if task is not None:
         require_task(checked, task)
-    plan = baseline_plan(checked, method, task)  # a spec the baseline cannot be built for is refused here
+    plan = baseline_plan(checked, method, task, slots)  # a spec the baseline cannot be built for is refused here
     trainer_config(plan, config, seeds[0])  # and a --config value the trainer cannot use
     steps = steps or BASELINE_STEPS
     out = out if out is not None else Path("runs") / f"{Path(spec).stem}-{method}"
@@ -384,11 +392,14 @@ def _train_baselines(spec: Path, method: str, task: str | None, steps: int | Non
     for seed in seeds:  # refuse before anything trains
         run = out / f"seed{seed}"
         claim_run_dir(run, resume, overwrite, has_checkpoint=(run / "checkpoint.pt").exists())
+        if resume:
+            refuse_other_slots(run, slots)
     print(f"{NAMES[method]} on {plan.task}: episodes of {plan.episode_length} steps, {steps} env steps per seed")
     for seed in seeds:
         run = out / f"seed{seed}"
         run.mkdir(parents=True, exist_ok=True)
-        m = train_baseline(checked, str(spec), method, steps, seed, run, config, resume, progress, overwrite, task)
+        m = train_baseline(checked, str(spec), method, steps, seed, run, config, resume, progress, overwrite, task,
+                           slots)
         t80 = "not reached" if m.get("t80") is None else f"{m['t80']} steps"
         print(f"seed {seed}: final success {m.get('final_success')}, t80 {t80}, {m.get('steps')} steps, "
               f"{m.get('wall_s', 0):.0f} s -> {run}")

@@ -17,8 +17,9 @@ Every method also averages its target networks after each skill's rollout batch 
 CB's stage advances when `curriculum_window` episodes of the deterministic policy on the current stage succeed
 at least `curriculum_advance` of the time (the trainer checks every `curriculum_check_every` env steps, which
 CB sets to 10 000 here: a check of 10 episodes of 300 steps costs 3 000 uncounted steps). Training episodes put
-the bodies into shuffled object slots; the trainer's evaluation, and `evaluate_baseline`, run the task itself
-(the whole goal, bodies in the first slots). `--config` overrides (`parse_overrides`) apply on top.
+the bodies into shuffled object slots (slot rule `largest`; with `--slots training` each body has its own slot
+and no other task's bodies fit); the trainer's evaluation, and `evaluate_baseline`, run the task itself (the
+whole goal, bodies in the first slots). `--config` overrides (`parse_overrides`) apply on top.
 
 `--config start_curriculum=plan` (any method; off by default, as in the paper) starts `curriculum_fraction` of
 the training episodes from the training plan's states inside the current stage (its waypoints: for LR and BP,
@@ -49,10 +50,13 @@ import numpy as np
 
 from compilers.dmc.curriculum import ReverseCurriculum
 from compilers.dmc.monolithic import (
+    SLOT_RULES,
     MonolithicError,
     SlotLayout,
+    SlotRule,
     StageCurriculum,
     slot_layout,
+    task_bodies,
 )
 from sicdsl.checked import CheckedSpec
 from sicdsl.errors import SicError
@@ -131,14 +135,22 @@ class BaselinePlan:
     def metadata(self, checked: CheckedSpec) -> dict:
         """What the run records, a resume compares (operator, signature, dims) and a loaded policy is checked by."""
         return {"format": BASELINE_FORMAT, "spec_hash": checked.spec_hash(), "operator": f"baseline:{self.method}",
-                "signature": f"{NAMES[self.method]} on {self.task}", "method": self.method, "task": self.task,
+                "signature": f"{NAMES[self.method]} on {self.task}" + _rule_note(self.layout), "method": self.method, "task": self.task,
                 "obs_dim": self.layout.obs_dim, "goal_dim": self.layout.goal_dim, "layout": self.layout.describe(),
                 "landmarks": [literal_str(lit) for lit in self.landmarks],
                 "stages": [st.describe() for st in self.stages], "episode_length": self.episode_length}
 
 
-def baseline_plan(checked: CheckedSpec, method: str, task: str | None = None) -> BaselinePlan:
-    """Landmarks (LR), stages (CB), the slot layout and the episode length of `method` on the training task."""
+def _rule_note(layout: SlotLayout) -> str:
+    # in the signature a resume compares: two slot rules can give inputs of one size (the training task is the
+    # largest), but one shuffles the bodies and the other does not
+    return "" if layout.rule == "largest" else f" ({layout.rule} slots)"
+
+
+def baseline_plan(checked: CheckedSpec, method: str, task: str | None = None,
+                  slots: SlotRule = "largest") -> BaselinePlan:
+    """Landmarks (LR), stages (CB), the slot layout (by rule `slots`, compilers/dmc/monolithic.py) and the
+    episode length of `method` on the training task."""
     from sicdsl.runtime.monolithic import (
         curriculum_stages,
         monolithic_episode_steps,
@@ -148,10 +160,12 @@ def baseline_plan(checked: CheckedSpec, method: str, task: str | None = None) ->
     )
 
     task = training_task(checked, task)
+    if slots not in SLOT_RULES:
+        raise BaselineError(f"unknown slot rule `{slots}`: one of {', '.join(SLOT_RULES)}")
     landmarks = plan_landmarks(checked, task) if _check_method(method) == "lr" else []
     stages = curriculum_stages(checked, task) if method == "cb" else [task_stage(checked, task)]
     try:
-        layout = slot_layout(checked, len(landmarks))
+        layout = slot_layout(checked, len(landmarks), slots, task)
     except MonolithicError as e:
         raise BaselineError(str(e)) from None
     per_op = plan_episode_steps(checked, task)  # planned once: the episode is their sum
@@ -195,11 +209,12 @@ class BaselineEnvs(NamedTuple):
     """The env factories of one baseline run (each call builds one env, seeded from the run's own stream)."""
 
     train: Callable[[], Any]
-    """Training: the current stage (CB), bodies in shuffled slots, part of the episodes from its waypoints."""
+    """Training: the current stage (CB), bodies in shuffled slots (slot rule `largest`), part of the episodes
+    from its waypoints."""
     evaluate: Callable[[], Any]
     """The trainer's evaluation: the task itself, bodies in the first slots."""
     check: Callable[[], Any]
-    """CB's stage checks: the current stage from its own start, whatever the waypoints, in shuffled slots."""
+    """CB's stage checks: the current stage from its own start, whatever the waypoints, slots as in training."""
 
 
 def baseline_envs(checked: CheckedSpec, plan: BaselinePlan, cfg: DDPGHERConfig, seed: int,
@@ -214,7 +229,8 @@ def baseline_envs(checked: CheckedSpec, plan: BaselinePlan, cfg: DDPGHERConfig, 
 
     def staged(waypoints: float):
         return make_monolithic_env(checked, plan.task, plan.layout, reward, seed=next(env_seeds), landmarks=plan.landmarks,
-                                   stages=plan.stages, curriculum=curriculum, shuffle_slots=True,
+                                   stages=plan.stages, curriculum=curriculum,
+                                   shuffle_slots=plan.layout.shuffled,
                                    episode_length=plan.episode_length, waypoint_fraction=waypoints,
                                    waypoint_horizons=horizons)
 
@@ -225,16 +241,36 @@ def baseline_envs(checked: CheckedSpec, plan: BaselinePlan, cfg: DDPGHERConfig, 
     return BaselineEnvs(lambda: staged(fraction), evaluate, lambda: staged(0.0))
 
 
+def refuse_other_slots(run: Path, slots: SlotRule) -> None:
+    """BaselineError where run directory `run` holds a checkpoint trained with another slot rule than `slots`
+    (checked before a resume, so the message names the flag that continues it)."""
+    from sicdsl.learning.checkpoint import CHECKPOINT_NAME, CheckpointError, load_torch
+
+    path = Path(run) / CHECKPOINT_NAME
+    if not path.exists():
+        return
+    try:
+        state = load_torch(path)
+    except CheckpointError:
+        return  # the trainer's resume reports an unreadable checkpoint
+    layout = (state.get("metadata") or {}).get("layout") if isinstance(state, dict) else None
+    saved = layout.get("rule", "largest") if isinstance(layout, dict) else None
+    if saved is not None and saved != slots:
+        raise BaselineError(f"{run} was trained with --slots {saved}: resume it with --slots {saved}, or train "
+                            "afresh into another --out")
+
+
 def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, steps: int, seed: int, out: Path,
                    overrides: list[str], resume: bool, progress: bool = True, overwrite: bool = False,
-                   task: str | None = None) -> dict:
+                   task: str | None = None, slots: SlotRule = "largest") -> dict:
     """Train (or resume) baseline `method` ('lr', 'cb' or 'bp') on the training task for `steps` env steps into
     run directory `out`, and write its manifest; returns the manifest (`nothing_to_do` where a resume was
-    already there). `overrides` are `key=value` trainer config strings, as `sicdsl train --config` takes."""
+    already there). `overrides` are `key=value` trainer config strings, as `sicdsl train --config` takes;
+    `slots` the slot rule of its input (a resume with another one is refused: the input differs)."""
     from sicdsl.learning.ddpg_her import Trainer
 
     out = Path(out)
-    plan = baseline_plan(checked, method, task)
+    plan = baseline_plan(checked, method, task, slots)
     cfg = trainer_config(plan, overrides, seed)
     meta = plan.metadata(checked)
     curriculum = None
@@ -307,10 +343,13 @@ def load_baseline(directory: str | Path, checked: CheckedSpec | None = None) -> 
         raise BaselineError(f"{p} is not a monolithic baseline's policy (a skill's? skills load with --skills)")
     lay = meta["layout"]
     layout = SlotLayout(int(lay["n_slots"]), tuple((str(k), int(d), float(t)) for k, d, t in lay["goal_slices"]),
-                        int(lay["n_landmarks"]))
+                        int(lay["n_landmarks"]), lay.get("rule", "largest"))
     if checked is not None:
+        if layout.rule == "training" and meta["task"] not in checked.domain.tasks:
+            raise BaselineError(f"baseline {directory} was trained on task `{meta['task']}`, which {checked.path} "
+                                "does not have")
         try:
-            want = slot_layout(checked, layout.n_landmarks)
+            want = slot_layout(checked, layout.n_landmarks, layout.rule, meta["task"])
         except MonolithicError as e:
             raise BaselineError(str(e)) from None
         if want != layout:
@@ -348,6 +387,12 @@ def evaluate_baseline(checked: CheckedSpec, baseline: Baseline | str | Path, tas
         from sicdsl.diagnostics import did_you_mean
 
         raise BaselineError(f"no task `{task}` in {checked.path}{did_you_mean(task, checked.domain.tasks)}")
+    n = len(task_bodies(checked.domain, checked.domain.tasks[task]))
+    if n > baseline.layout.n_slots:
+        raise BaselineError(f"task `{task}` has {n} bodies, but baseline {baseline.directory} sees "
+                            f"{baseline.layout.n_slots} (trained with --slots {baseline.layout.rule}, one slot per "
+                            f"body of {baseline.task}): evaluate it on tasks with at most {baseline.layout.n_slots}, "
+                            "or train with --slots largest to see every task's bodies")
     seeds = list(seeds) if seeds is not None else [seed + k for k in range(episodes)]
     env = make_monolithic_env(checked, task, baseline.layout, REWARD_OF[baseline.method], episode_length=episode_length)
     t = env.task
@@ -375,6 +420,7 @@ __all__ = [
     "baseline_plan",
     "evaluate_baseline",
     "load_baseline",
+    "refuse_other_slots",
     "train_baseline",
     "trainer_config",
     "training_task",

@@ -35,7 +35,8 @@ def success_from(checked, baseline, task: str, stage, episodes: int, episode_len
     from sicdsl.runtime.monolithic import make_monolithic_env
 
     env = make_monolithic_env(checked, task, baseline.layout, REWARD_OF[baseline.method], seed=0, stages=[stage],
-                              waypoint_fraction=1.0 if stage.waypoints else 0.0, shuffle_slots=True,
+                              waypoint_fraction=1.0 if stage.waypoints else 0.0,
+                              shuffle_slots=baseline.layout.shuffled,
                               episode_length=episode_length)
     wins = started = 0
     for k in range(episodes):
@@ -60,7 +61,7 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     checked = check_spec(args.spec)
     b = load_baseline(args.policy, checked)
-    plan = baseline_plan(checked, b.method, b.task)
+    plan = baseline_plan(checked, b.method, b.task, b.layout.rule)
     rows = []
     for i, stage in enumerate(plan.stages):
         starts = [("own start", Stage(stage.name, stage.start, stage.goal))]

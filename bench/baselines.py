@@ -59,15 +59,26 @@ def seed_dirs(folder: Path) -> list[Path]:
                   key=lambda p: int(p.name[4:]))
 
 
+def body_count(spec: str, task: str) -> int:
+    """The bodies of `task`'s scene, each of which a monolithic policy needs a slot for."""
+    from compilers.dmc.monolithic import task_bodies
+    from sicdsl.language.checker import check_spec
+
+    domain = check_spec(spec).domain
+    return len(task_bodies(domain, domain.tasks[task]))
+
+
 def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> dict:
     from sicdsl.learning.ddpg_her import DDPGHERConfig, Policy
     from sicdsl.learning.schedule import ALGORITHMS
     from sicdsl.learning.skillset import parse_overrides
 
     folder = runs / method
-    seeds, widths, trained = {}, set(), {}
+    seeds, widths, trained, slots = {}, set(), {}, {}
     for d in seed_dirs(folder):
-        widths.add(tuple(Policy.load(d / "policy.pt").hidden_sizes))
+        pol = Policy.load(d / "policy.pt")
+        widths.add(tuple(pol.hidden_sizes))
+        slots = slots or pol.metadata["layout"]
         rows = read_curve(d / "progress.csv")
         mpath = d / "manifest.json"  # written when a training ends; a run stopped by a signal has none yet
         m = json.loads(mpath.read_text()) if mpath.exists() else {}
@@ -88,8 +99,15 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
 
     default = baseline_config(method)
     extra = "".join(f" {k}={trained[k]}" for k in TUNED if k in trained and trained[k] != getattr(default, k))
+    rule = slots.get("rule", "largest")
     tasks = {}
     for task in TASKS:
+        bodies = body_count(spec, task)
+        if bodies > slots["n_slots"]:  # `--slots training`: no slot for a third cube
+            tasks[task] = {"success": None, "not_evaluated": f"{bodies} bodies, the policy has {slots['n_slots']} "
+                                                              f"slots (--slots {rule})"}
+            print(f"{method} {task}: not evaluated ({tasks[task]['not_evaluated']})", file=sys.stderr, flush=True)
+            continue
         out = tmp / f"{method}_{task}.json"
         cmd = [sys.executable, "-m", "sicdsl.cli", "eval", spec, "--task", task, "--policy", str(folder),
                "--episodes", str(episodes), "--json-out", str(out)]
@@ -99,10 +117,11 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
                        "first_seed": r["first_seed"], "episodes": r["episodes"],
                        "per_seed": {k: round(100 * v["success"], 1) for k, v in r["runs"].items()}}
         print(f"{method} {task}: {tasks[task]['success']} %", file=sys.stderr, flush=True)
-    return {"name": NAMES[method], "seeds": seeds, "tasks": tasks,
+    slots_flag = "" if rule == "largest" else f" --slots {rule}"
+    return {"name": NAMES[method], "seeds": seeds, "tasks": tasks, "slots": rule,
             "command": f"sicdsl train {spec} --method {method} --seeds {' '.join(s[4:] for s in seeds)} "
                        f"--steps {max(s['steps'] for s in seeds.values())} "
-                       f"--out RUNS/{method} --no-progress{algorithm} --config eval_every=20000{extra}",
+                       f"--out RUNS/{method} --no-progress{slots_flag}{algorithm} --config eval_every=20000{extra}",
             "hidden_sizes": sorted(widths),
             "eval_command": f"sicdsl eval {spec} --task TASK --policy RUNS/{method} --episodes {episodes}"}
 

@@ -322,6 +322,28 @@ def test_evaluation_scene_is_the_chains_and_shows_every_cube(checked):
     assert env.task.episode_steps == monolithic_episode_steps(checked, "InTwoTower") == 12 * 50
 
 
+def test_training_slots_are_the_training_tasks_bodies_each_in_its_own_slot(checked):
+    lay = slot_layout(checked, rule="training", task=TASK)
+    assert (lay.n_slots, lay.obs_dim, lay.goal_dim, lay.shuffled) == (2, 42, 8, False)  # 10 + 2 x 16: the paper's input
+    assert slot_layout(checked).shuffled  # the default rule shuffles
+    plan = baseline_plan(checked, "cb", slots="training")
+    assert plan.layout == lay and plan.metadata(checked)["layout"]["rule"] == "training"
+    assert plan.metadata(checked)["signature"] != baseline_plan(checked, "cb").metadata(checked)["signature"]
+    envs = baseline_envs(checked, plan, trainer_config(plan, [], 0), 0)
+    env = envs.train()
+    a = next(i for i, n in enumerate(env.task.body_names) if n == "a")
+    for k in range(8):  # every training episode: body k in slot k, the slots full
+        ob, _ = env.reset(seed=k)
+        assert env.task.slots == [0, 1]
+        assert [ob["observation"][10 + s * lay.slot_obs] for s in range(2)] == [1.0, 1.0]
+        np.testing.assert_allclose(ob["observation"][10 + a * lay.slot_obs + 1:10 + a * lay.slot_obs + 4],
+                                   env.task.snapshot().points[1 + a], atol=1e-6)
+    with pytest.raises(MonolithicError, match="needs the training task"):
+        slot_layout(checked, rule="training")
+    with pytest.raises(BaselineError, match="unknown slot rule"):
+        baseline_plan(checked, "cb", slots="all")
+
+
 def test_a_spec_whose_goals_are_encoded_differently_has_no_slot_layout(tmp_path):
     spec = tmp_path / "mixed.sic"  # c's goal in InTowerOfThree adds a height slice that a's and b's lack
     spec.write_text(f'import "{SPEC}"\nextend task InTowerOfThree {{\n  goal: in_air(c)\n}}\n')
@@ -403,6 +425,26 @@ def test_a_baseline_trained_along_the_plan_records_it(checked, tmp_path):
                          resume=False, progress=False)
     assert man["steps"] == 100 and man["config"]["start_curriculum"] == "plan"
     assert man["stages"][0]["waypoint_steps"] == [1, 2, 3, 4, 5]
+
+
+def test_a_baseline_of_training_slots_evaluates_where_its_slots_fit_and_resumes_with_them(checked, tmp_path):
+    from sicdsl.learning.baselines import refuse_other_slots
+    from sicdsl.learning.checkpoint import CheckpointError
+
+    out = tmp_path / "cb"
+    train_baseline(checked, str(SPEC), "cb", 100, 0, out, TINY, resume=False, progress=False, slots="training")
+    b = load_baseline(out, checked)
+    assert (b.layout.n_slots, b.layout.rule, b.policy.obs_dim) == (2, "training", 42)
+    assert len(evaluate_baseline(checked, b, TASK, 1, episode_length=5)) == 1
+    with pytest.raises(BaselineError, match="`InPyramid` has 3 bodies, but baseline .* sees 2"):
+        evaluate_baseline(checked, b, "InPyramid", 1, episode_length=5)
+    refuse_other_slots(out, "training")
+    with pytest.raises(BaselineError, match="resume it with --slots training"):
+        refuse_other_slots(out, "largest")
+    with pytest.raises(CheckpointError, match="signature"):  # the trainer refuses it too, without the flag's name
+        train_baseline(checked, str(SPEC), "cb", 200, 0, out, TINY, resume=True, progress=False)
+    man = train_baseline(checked, str(SPEC), "cb", 200, 0, out, TINY, resume=True, progress=False, slots="training")
+    assert man["steps"] == 200 and man["layout"]["rule"] == "training"
 
 
 def test_load_baseline_refuses_what_is_no_baseline(tmp_path, checked):

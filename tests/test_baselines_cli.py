@@ -45,4 +45,6 @@ def test_baseline_flags_that_do_not_apply_are_one_line(tmp_path):
         sicdsl("train", SPEC, "--method", "cb", "--config", "start_curriculum=reverse", cwd=tmp_path))
     assert "a skill starts there already" in one_error_line(
         sicdsl("train", SPEC, "--retrain", "--config", "start_curriculum=plan", cwd=tmp_path))
+    assert "--slots sizes a baseline's input" in one_error_line(
+        sicdsl("train", SPEC, "--slots", "training", "--steps", "10", cwd=tmp_path))
     assert not (tmp_path / "runs").exists()

@@ -1,5 +1,6 @@
-"""bench/baseline_tuning.py (a grid of baseline runs summarised and one cell chosen, finished cells left alone) and
-bench/baseline_waypoints.py (a baseline's success from every start along its plan)."""
+"""bench/baseline_tuning.py (a grid of baseline runs summarised and one cell chosen, finished cells left alone),
+bench/baseline_waypoints.py (a baseline's success from every start along its plan) and bench/baselines.py's
+tasks that a policy has no slots for."""
 
 from __future__ import annotations
 
@@ -108,3 +109,26 @@ def test_waypoints_runs_the_policy_from_every_stages_start_and_waypoint(tmp_path
         (1, "own start"), (1, "waypoint 1"), (1, "waypoint 2"), (2, "own start"), (2, "waypoint 4"), (2, "waypoint 5"),
         (3, "own start")] + [(3, f"waypoint {k}") for k in range(1, 6)]
     assert [r["from_waypoint"] for r in rows] == [0 if r["start"] == "own start" else 1 for r in rows]
+
+
+def test_baselines_table_leaves_out_the_tasks_a_training_slots_policy_has_no_slots_for(tmp_path):
+    from sicdsl.language.checker import check_spec
+    from sicdsl.learning.baselines import train_baseline
+
+    spec = ROOT / "specs" / "blocks.sic"
+    tiny = ["hidden_sizes=(16,16)", "batch_size=32", "n_envs=1", "eval_every=0", "eval_episodes=1",
+            "curriculum_check_every=1000", "checkpoint_seconds=0"]
+    train_baseline(check_spec(spec), str(spec), "cb", 50, 0, tmp_path / "cb" / "seed0", tiny, resume=False,
+                   progress=False, slots="training")
+    out = tmp_path / "b.json"
+    assert _tuning("baselines").main(["--spec", str(spec), "--runs", str(tmp_path), "--methods", "cb",
+                                      "--sic", str(ROOT / "sicdsl" / "skills" / "blocks"), "--episodes", "1",
+                                      "--table3", str(tmp_path / "none.json"), "--out", str(out),
+                                      "--plot", str(tmp_path / "b.png")]) == 0
+    cb = json.loads(out.read_text())["baselines"]["cb"]
+    assert cb["slots"] == "training" and "--slots training" in cb["command"]
+    assert cb["tasks"]["InTowerOfTwo"]["episodes"] == 1 and cb["tasks"]["InTowerOfTwo"]["success"] in (0.0, 100.0)
+    assert {t: r.get("not_evaluated") for t, r in cb["tasks"].items() if t != "InTowerOfTwo"} == {
+        "InPyramid": "3 bodies, the policy has 2 slots (--slots training)",
+        "InTowerOfThree": "3 bodies, the policy has 2 slots (--slots training)",
+        "InTwoTower": "4 bodies, the policy has 2 slots (--slots training)"}

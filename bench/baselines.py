@@ -20,7 +20,8 @@ four tasks,
     sicdsl eval SPEC --task TASK --policy RUNS/<method> --episodes EPISODES --json-out ...
 
 (episodes from seeds 0 .. EPISODES-1, the scenes the SIC rows of bench/table3.py chain skills from: the same
-episode seeds and count per training seed). SIC's side comes from the shipped set `--sic`: each skill's t80 and
+episode seeds and count per training seed; a policy trained with `--slots training` only on the tasks with as
+many bodies as its training task, the others recorded as not evaluated). SIC's side comes from the shipped set `--sic`: each skill's t80 and
 evaluation curve from its manifest and progress.csv (5 000-step evaluations on fresh L⁻¹ samples), and its
 open-loop success per task from bench/table3.py's results (`--table3`, default bench/results/table3.json, row
 `--row`, default "SIC (open loop)"; for a set trained elsewhere: `bench/table3.py --spec SPEC --skills DIR
@@ -59,26 +60,19 @@ def seed_dirs(folder: Path) -> list[Path]:
                   key=lambda p: int(p.name[4:]))
 
 
-def body_count(spec: str, task: str) -> int:
-    """The bodies of `task`'s scene, each of which a monolithic policy needs a slot for."""
+def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> dict:
     from compilers.dmc.monolithic import task_bodies
     from sicdsl.language.checker import check_spec
-
-    domain = check_spec(spec).domain
-    return len(task_bodies(domain, domain.tasks[task]))
-
-
-def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> dict:
     from sicdsl.learning.ddpg_her import DDPGHERConfig, Policy
     from sicdsl.learning.schedule import ALGORITHMS
     from sicdsl.learning.skillset import parse_overrides
 
     folder = runs / method
-    seeds, widths, trained, slots = {}, set(), {}, {}
+    seeds, widths, trained, layouts = {}, set(), {}, {}
     for d in seed_dirs(folder):
         pol = Policy.load(d / "policy.pt")
         widths.add(tuple(pol.hidden_sizes))
-        slots = slots or pol.metadata["layout"]
+        layouts[d.name] = pol.metadata["layout"]
         rows = read_curve(d / "progress.csv")
         mpath = d / "manifest.json"  # written when a training ends; a run stopped by a signal has none yet
         m = json.loads(mpath.read_text()) if mpath.exists() else {}
@@ -99,12 +93,17 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
 
     default = baseline_config(method)
     extra = "".join(f" {k}={trained[k]}" for k in TUNED if k in trained and trained[k] != getattr(default, k))
-    rule = slots.get("rule", "largest")
+    rules = {(lay.get("rule", "largest"), lay["n_slots"]) for lay in layouts.values()}
+    if len(rules) > 1:
+        raise SystemExit(f"the seeds in {folder} were trained with different slot rules ({sorted(rules)}): one "
+                         "folder per rule")
+    (rule, n_slots), = rules
+    domain = check_spec(spec).domain
     tasks = {}
     for task in TASKS:
-        bodies = body_count(spec, task)
-        if bodies > slots["n_slots"]:  # `--slots training`: no slot for a third cube
-            tasks[task] = {"success": None, "not_evaluated": f"{bodies} bodies, the policy has {slots['n_slots']} "
+        bodies = len(task_bodies(domain, domain.tasks[task]))
+        if bodies > n_slots or (rule == "training" and bodies != n_slots):  # `sicdsl eval` refuses these
+            tasks[task] = {"success": None, "not_evaluated": f"{bodies} bodies, the policy has {n_slots} "
                                                               f"slots (--slots {rule})"}
             print(f"{method} {task}: not evaluated ({tasks[task]['not_evaluated']})", file=sys.stderr, flush=True)
             continue

@@ -428,23 +428,57 @@ def test_a_baseline_trained_along_the_plan_records_it(checked, tmp_path):
 
 
 def test_a_baseline_of_training_slots_evaluates_where_its_slots_fit_and_resumes_with_them(checked, tmp_path):
-    from sicdsl.learning.baselines import refuse_other_slots
+    from sicdsl.learning.baselines import resolve_slots, trained_slots
     from sicdsl.learning.checkpoint import CheckpointError
 
-    out = tmp_path / "cb"
+    out = tmp_path / "cb" / "seed0"
     train_baseline(checked, str(SPEC), "cb", 100, 0, out, TINY, resume=False, progress=False, slots="training")
     b = load_baseline(out, checked)
-    assert (b.layout.n_slots, b.layout.rule, b.policy.obs_dim) == (2, "training", 42)
+    assert (b.layout.n_slots, b.layout.rule, b.policy.obs_dim, trained_slots(out)) == (2, "training", 42, "training")
     assert len(evaluate_baseline(checked, b, TASK, 1, episode_length=5)) == 1
     with pytest.raises(BaselineError, match="`InPyramid` has 3 bodies, but baseline .* sees 2"):
         evaluate_baseline(checked, b, "InPyramid", 1, episode_length=5)
-    refuse_other_slots(out, "training")
+    # the folder's rule: taken where --slots is not given, refused where another is, for a resume or a new seed
+    assert resolve_slots(out.parent, [0], None, resume=True, overwrite=False) == "training"
+    assert resolve_slots(out.parent, [1], None, resume=False, overwrite=False) == "training"
     with pytest.raises(BaselineError, match="resume it with --slots training"):
-        refuse_other_slots(out, "largest")
+        resolve_slots(out.parent, [0], "largest", resume=True, overwrite=False)
+    with pytest.raises(BaselineError, match="train with --slots training"):
+        resolve_slots(out.parent, [1], "largest", resume=False, overwrite=False)
+    assert resolve_slots(out.parent, [0], "largest", resume=False, overwrite=True) == "largest"  # replaced: no conflict
     with pytest.raises(CheckpointError, match="signature"):  # the trainer refuses it too, without the flag's name
         train_baseline(checked, str(SPEC), "cb", 200, 0, out, TINY, resume=True, progress=False)
     man = train_baseline(checked, str(SPEC), "cb", 200, 0, out, TINY, resume=True, progress=False, slots="training")
     assert man["steps"] == 200 and man["layout"]["rule"] == "training"
+
+
+def test_a_training_slots_policy_is_refused_on_a_task_with_fewer_bodies(checked, tmp_path):
+    out = tmp_path / "cb"  # trained on InPyramid's three cubes, every slot always full
+    train_baseline(checked, str(SPEC), "cb", 50, 0, out, TINY, resume=False, progress=False, task="InPyramid",
+                   slots="training")
+    b = load_baseline(out, checked)
+    assert b.layout.n_slots == 3
+    with pytest.raises(BaselineError, match="`InTowerOfTwo` has 2 bodies, but baseline .* all its 3 slots full"):
+        evaluate_baseline(checked, b, TASK, 1, episode_length=5)
+    assert len(evaluate_baseline(checked, b, "InTowerOfThree", 1, episode_length=5)) == 1
+
+
+def test_a_run_from_before_the_slot_rule_loads_and_resumes_as_largest(checked, tmp_path):
+    import torch
+
+    from sicdsl.learning.baselines import resolve_slots, trained_slots
+
+    out = tmp_path / "bp" / "seed0"
+    train_baseline(checked, str(SPEC), "bp", 100, 0, out, TINY, resume=False, progress=False)
+    for name in ("policy.pt", "checkpoint.pt"):  # as a run trained before the rule existed recorded its layout
+        state = torch.load(out / name, weights_only=True)
+        assert state["metadata"]["layout"].pop("rule") == "largest"
+        torch.save(state, out / name)
+    assert trained_slots(out) == "largest" and load_baseline(out, checked).layout.rule == "largest"
+    assert resolve_slots(out.parent, [0], None, resume=True, overwrite=False) == "largest"
+    with pytest.raises(BaselineError, match="trained with --slots largest"):
+        resolve_slots(out.parent, [0], "training", resume=True, overwrite=False)
+    assert train_baseline(checked, str(SPEC), "bp", 200, 0, out, TINY, resume=True, progress=False)["steps"] == 200
 
 
 def test_load_baseline_refuses_what_is_no_baseline(tmp_path, checked):

@@ -33,6 +33,18 @@ def test_a_baseline_trains_and_evaluates_on_every_task_from_the_spec(tmp_path, m
         assert result["episode_steps"] == steps and len(result["runs"]["seed0"]["episodes"]) == 2
 
 
+def test_a_training_slots_run_says_in_one_line_where_it_does_not_fit(tmp_path):
+    r = sicdsl("train", SPEC, "--method", "cb", "--slots", "training", "--out", str(tmp_path / "cb"), "--steps", "50",
+               "--no-progress", "--config", "hidden_sizes=16,16", "eval_every=0", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "2 fixed object slots (--slots training)" in r.stdout
+    assert "resume it with --slots training" in one_error_line(
+        sicdsl("train", SPEC, "--method", "cb", "--slots", "largest", "--resume", "--out", str(tmp_path / "cb"),
+               "--steps", "60", cwd=tmp_path))
+    assert "`InPyramid` has 3 bodies" in one_error_line(
+        sicdsl("eval", SPEC, "--task", "InPyramid", "--policy", str(tmp_path / "cb"), "--episodes", "1", cwd=tmp_path))
+
+
 def test_baseline_flags_that_do_not_apply_are_one_line(tmp_path):
     assert "--target is not a setting of a monolithic baseline" in one_error_line(
         sicdsl("train", SPEC, "--method", "bp", "--target", "90%", cwd=tmp_path))

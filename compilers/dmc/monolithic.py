@@ -44,10 +44,11 @@ the slots (12 for 2 bodies in 4 slots), each slot holds a body in only n/K of th
 bodies at once than the training task has, so a full evaluation scene is still outside what it was trained on.
 Every body's goal must have the same encoding (`SlotLayout.goal_slices`); a goal literal over no body has no slot.
 
-That rule is `rule="largest"`, the default. `rule="training"` is the paper's fixed input instead (10 + 15 n
-numbers for the training task's n objects): as many slots as the training task has bodies, each body always in
-its own slot (declaration order, never shuffled). It measures what the rule above costs; such a policy can be
-evaluated only on tasks with at most as many bodies.
+That rule is `rule="largest"`, the default. `rule="training"` is the paper's fixed input instead (its 10 + 15 n
+numbers for the training task's n objects, plus each slot's presence and wanted flags, which are then always 1
+and normalise to 0): as many slots as the training task has bodies, each body always in its own slot
+(declaration order, never shuffled). It measures what the rule above costs; such a policy is evaluated only on
+tasks with as many bodies (an empty slot, or a missing one, is an input it never saw).
 """
 
 from __future__ import annotations
@@ -189,25 +190,26 @@ def slot_layout(checked: CheckedSpec, n_landmarks: int = 0, rule: SlotRule = "la
     if rule == "training" and task not in domain.tasks:
         raise MonolithicError(f"slot rule `training` needs the training task, got {task!r}")
     n_slots, signature, first = 0, None, None
-    for task in ([domain.tasks[task]] if rule == "training" else domain.tasks.values()):
-        names = set(task_bodies(domain, task))
+    for t in ([domain.tasks[task]] if rule == "training" else domain.tasks.values()):
+        names = set(task_bodies(domain, t))
         n_slots = max(n_slots, len(names))
         per_body: dict[str, list[tuple[str, int, float]]] = {}
-        for lit in task_goal_literals(domain, task):
+        for lit in task_goal_literals(domain, t):
             body = _literal_body(lit, names)
             if body is None:
-                raise MonolithicError(f"task `{task.name}`: goal literal `{literal_str(lit)}` concerns no body, so a "
+                raise MonolithicError(f"task `{t.name}`: goal literal `{literal_str(lit)}` concerns no body, so a "
                                       "monolithic policy's object slots have no place for it")
             per_body.setdefault(body, []).extend(
                 (d["kind"], d["slice"][1] - d["slice"][0], float(d["tol"])) for d in goal_layout(domain, [lit]))
         for body, sig in per_body.items():
             if signature is None:
-                signature, first = tuple(sig), f"`{body}` in `{task.name}`"
+                signature, first = tuple(sig), f"`{body}` in `{t.name}`"
             elif tuple(sig) != signature:
-                raise MonolithicError(f"the goal of `{body}` in task `{task.name}` is encoded as {sig}, that of {first} "
+                raise MonolithicError(f"the goal of `{body}` in task `{t.name}` is encoded as {sig}, that of {first} "
                                       f"as {list(signature)}: a monolithic policy's slots need one encoding for every body")
     if n_slots == 0:
-        raise MonolithicError(f"{checked.path}: no task has a body to manipulate")
+        raise MonolithicError(f"{checked.path}: " + ("no task has a body to manipulate" if rule == "largest" else
+                                                    f"training task `{task}` has no body to manipulate"))
     return SlotLayout(n_slots, signature or (), n_landmarks, rule)
 
 

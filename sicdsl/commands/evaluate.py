@@ -104,7 +104,7 @@ def _eval_baseline(checked, policy: Path, task: str, episodes: int, seed: int, j
     """Success of a monolithic baseline (each seed<N>/ run of `policy`, or `policy` itself) on `task`."""
     import statistics
 
-    from sicdsl.learning.baselines import NAMES, evaluate_baseline, load_baseline
+    from sicdsl.learning.baselines import NAMES, evaluate_baseline, load_baseline, refuse_unfit
     from sicdsl.runtime.monolithic import monolithic_episode_steps
 
     if not policy.is_dir():
@@ -112,8 +112,10 @@ def _eval_baseline(checked, policy: Path, task: str, episodes: int, seed: int, j
     runs = sorted((p for p in policy.iterdir() if p.is_dir() and (p / "policy.pt").exists() and p.name.startswith("seed")),
                   key=lambda p: (len(p.name), p.name)) or [policy]
     rates, per_run = [], {}
-    for run in runs:
-        base = load_baseline(run, checked)
+    bases = [load_baseline(run, checked) for run in runs]
+    for base in bases:  # every run fits the task, before any evaluates
+        refuse_unfit(checked, base, task)
+    for run, base in zip(runs, bases):
         wins = evaluate_baseline(checked, base, task, episodes, seed=seed)
         rates.append(sum(wins) / len(wins))
         per_run[run.name] = {"method": base.method, "trained_on": base.task, "success": rates[-1],

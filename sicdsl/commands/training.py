@@ -98,7 +98,7 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         raise UserError("--resume and --overwrite exclude each other: --resume continues a run, --overwrite replaces it")
     if method != "sic":
         return _train_baselines(spec, method, task, steps, seeds or [seed or 0], out, resume, overwrite,
-                                config or [], progress, slots or "largest",
+                                config or [], progress, slots,
                                 [f for f, v in (("--target", target), ("--chain-target", chain_target),
                                                 ("--chain-measure", chain_measure),
                                                 ("--budget", budget), ("--rounds", rounds), ("--recipe", recipe), ("--handoff", handoff), ("--skills", skills),
@@ -367,10 +367,10 @@ BASELINE_STEPS = 600_000
 
 
 def _train_baselines(spec: Path, method: str, task: str | None, steps: int | None, seeds: list[int], out: Path | None,
-                     resume: bool, overwrite: bool, config: list[str], progress: bool, slots: str,
+                     resume: bool, overwrite: bool, config: list[str], progress: bool, slots: str | None,
                      refused: list[str]) -> int:
     """`sicdsl train SPEC --method lr|cb|bp`: one monolithic policy per seed into OUT/seed<N>/."""
-    from sicdsl.learning.baselines import NAMES, baseline_plan, refuse_other_slots, train_baseline, trainer_config
+    from sicdsl.learning.baselines import NAMES, baseline_plan, resolve_slots, train_baseline, trainer_config
     from sicdsl.learning.runlog import claim_run_dir
 
     if refused:
@@ -383,18 +383,18 @@ def _train_baselines(spec: Path, method: str, task: str | None, steps: int | Non
     checked = load_checked(spec)
     if task is not None:
         require_task(checked, task)
-    plan = baseline_plan(checked, method, task, slots)  # a spec the baseline cannot be built for is refused here
-    trainer_config(plan, config, seeds[0])  # and a --config value the trainer cannot use
     steps = steps or BASELINE_STEPS
     out = out if out is not None else Path("runs") / f"{Path(spec).stem}-{method}"
     if out.exists() and not out.is_dir():
         raise UserError(f"--out {out} is a file; give a directory for the run")
+    slots = resolve_slots(out, seeds, slots, resume, overwrite)  # --slots, else what the folder's runs have
+    plan = baseline_plan(checked, method, task, slots)  # a spec the baseline cannot be built for is refused here
+    trainer_config(plan, config, seeds[0])  # and a --config value the trainer cannot use
     for seed in seeds:  # refuse before anything trains
         run = out / f"seed{seed}"
         claim_run_dir(run, resume, overwrite, has_checkpoint=(run / "checkpoint.pt").exists())
-        if resume:
-            refuse_other_slots(run, slots)
-    print(f"{NAMES[method]} on {plan.task}: episodes of {plan.episode_length} steps, {steps} env steps per seed")
+    seen = "" if slots == "largest" else f", {plan.layout.n_slots} fixed object slots (--slots {slots})"
+    print(f"{NAMES[method]} on {plan.task}: episodes of {plan.episode_length} steps, {steps} env steps per seed{seen}")
     for seed in seeds:
         run = out / f"seed{seed}"
         run.mkdir(parents=True, exist_ok=True)

@@ -142,8 +142,9 @@ class BaselinePlan:
 
 
 def _rule_note(layout: SlotLayout) -> str:
-    # in the signature a resume compares: two slot rules can give inputs of one size (the training task is the
-    # largest), but one shuffles the bodies and the other does not
+    """The slot rule's part of the signature a resume compares: two rules can give inputs of one size (where the
+    training task is the largest), but one shuffles the bodies and the other does not. Empty for `largest`, so
+    runs trained before there was a choice keep their signature."""
     return "" if layout.rule == "largest" else f" ({layout.rule} slots)"
 
 
@@ -241,23 +242,47 @@ def baseline_envs(checked: CheckedSpec, plan: BaselinePlan, cfg: DDPGHERConfig, 
     return BaselineEnvs(lambda: staged(fraction), evaluate, lambda: staged(0.0))
 
 
-def refuse_other_slots(run: Path, slots: SlotRule) -> None:
-    """BaselineError where run directory `run` holds a checkpoint trained with another slot rule than `slots`
-    (checked before a resume, so the message names the flag that continues it)."""
+def trained_slots(run: Path) -> SlotRule | None:
+    """The slot rule run directory `run` was trained with (its checkpoint's, else its policy's metadata; a run
+    from before the choice existed: `largest`), or None where it holds neither or they cannot be read."""
     from sicdsl.learning.checkpoint import CHECKPOINT_NAME, CheckpointError, load_torch
 
-    path = Path(run) / CHECKPOINT_NAME
-    if not path.exists():
-        return
-    try:
-        state = load_torch(path)
-    except CheckpointError:
-        return  # the trainer's resume reports an unreadable checkpoint
-    layout = (state.get("metadata") or {}).get("layout") if isinstance(state, dict) else None
-    saved = layout.get("rule", "largest") if isinstance(layout, dict) else None
-    if saved is not None and saved != slots:
-        raise BaselineError(f"{run} was trained with --slots {saved}: resume it with --slots {saved}, or train "
-                            "afresh into another --out")
+    for name, key in ((CHECKPOINT_NAME, "metadata"), ("policy.pt", "metadata")):
+        path = Path(run) / name
+        if not path.exists():
+            continue
+        try:
+            state = load_torch(path)
+        except CheckpointError:
+            continue  # the trainer's resume, or loading the policy, reports an unreadable file
+        layout = (state.get(key) or {}).get("layout") if isinstance(state, dict) else None
+        if isinstance(layout, dict):
+            return layout.get("rule", "largest")
+    return None
+
+
+def resolve_slots(out: Path, seeds: list[int], slots: SlotRule | None, resume: bool, overwrite: bool) -> SlotRule:
+    """The slot rule to train `seeds` into run folder `out` with: `slots`, or where it is not given the one the
+    folder's runs were trained with (default `largest`). BaselineError where `slots` differs from a run that
+    the command would continue, or from another seed's in the folder (one folder, one input: `sicdsl eval
+    --policy OUT` averages its seeds)."""
+    replaced = {f"seed{s}" for s in seeds} if overwrite else set()
+    kept = [] if not Path(out).is_dir() else sorted(
+        (d for d in Path(out).iterdir() if d.is_dir() and d.name.startswith("seed") and d.name not in replaced),
+        key=lambda d: (len(d.name), d.name))
+    if not resume:
+        kept = [d for d in kept if d.name not in {f"seed{s}" for s in seeds}]  # claim_run_dir refuses those
+    rules = {d: r for d in kept if (r := trained_slots(d)) is not None}
+    if slots is None:
+        found = sorted(set(rules.values()))
+        return found[0] if len(found) == 1 else "largest"
+    for d, rule in rules.items():
+        if rule != slots:
+            resumed = resume and d.name in {f"seed{s}" for s in seeds}
+            raise BaselineError(f"{d} was trained with --slots {rule}: "
+                                + (f"resume it with --slots {rule}" if resumed else f"train with --slots {rule}")
+                                + " (or without --slots), or into another --out")
+    return slots
 
 
 def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, steps: int, seed: int, out: Path,
@@ -373,6 +398,19 @@ def _holds_after_settle(task, settle_window: int) -> bool:
     return True
 
 
+def refuse_unfit(checked: CheckedSpec, baseline: Baseline, task: str) -> None:
+    """BaselineError where `baseline`'s slots do not fit `task`'s bodies: more bodies than slots, or, for one
+    trained with `--slots training` (every slot always full), fewer: an empty slot is an input it never saw."""
+    n = len(task_bodies(checked.domain, checked.domain.tasks[task]))
+    k, rule = baseline.layout.n_slots, baseline.layout.rule
+    if n > k or (rule == "training" and n != k):
+        raise BaselineError(f"task `{task}` has {n} bodies, but baseline {baseline.directory} "
+                            + (f"sees {k}" if n > k else f"was trained with all its {k} slots full")
+                            + f" (--slots {rule}: one slot per body of {baseline.task}): evaluate it on tasks of "
+                            + (f"{k} bodies" if rule == "training" else f"at most {k} bodies")
+                            + ", or train with --slots largest to see every task's bodies")
+
+
 def evaluate_baseline(checked: CheckedSpec, baseline: Baseline | str | Path, task: str, episodes: int,
                       seed: int = 0, seeds: list[int] | None = None, episode_length: int | None = None) -> list[bool]:
     """Success of each episode of `baseline` on `task`: episode k from seed `seed + k` (or `seeds`), the scene a
@@ -387,12 +425,7 @@ def evaluate_baseline(checked: CheckedSpec, baseline: Baseline | str | Path, tas
         from sicdsl.diagnostics import did_you_mean
 
         raise BaselineError(f"no task `{task}` in {checked.path}{did_you_mean(task, checked.domain.tasks)}")
-    n = len(task_bodies(checked.domain, checked.domain.tasks[task]))
-    if n > baseline.layout.n_slots:
-        raise BaselineError(f"task `{task}` has {n} bodies, but baseline {baseline.directory} sees "
-                            f"{baseline.layout.n_slots} (trained with --slots {baseline.layout.rule}, one slot per "
-                            f"body of {baseline.task}): evaluate it on tasks with at most {baseline.layout.n_slots}, "
-                            "or train with --slots largest to see every task's bodies")
+    refuse_unfit(checked, baseline, task)
     seeds = list(seeds) if seeds is not None else [seed + k for k in range(episodes)]
     env = make_monolithic_env(checked, task, baseline.layout, REWARD_OF[baseline.method], episode_length=episode_length)
     t = env.task
@@ -420,8 +453,10 @@ __all__ = [
     "baseline_plan",
     "evaluate_baseline",
     "load_baseline",
-    "refuse_other_slots",
+    "refuse_unfit",
+    "resolve_slots",
     "train_baseline",
+    "trained_slots",
     "trainer_config",
     "training_task",
     "waypoint_horizons",

@@ -12,6 +12,13 @@ goal holds under L at its last step (the training's success; `sicdsl eval` also 
 scene settle first). A waypoint that L⁻¹ cannot realise gives its episode the stage's start, as in training:
 each row counts the episodes that did start from its waypoint. Writes JSON to --out and prints one line per
 start.
+
+Where a policy never succeeds, each row also says how far it gets: the mean number of the stage goal's formulas
+that hold at the last step (`goal_held`, of `goal_formulas`), and the mean number of the training plan's
+landmarks (LR's, for every method: the plan's effect literals that do not hold at its start, sicdsl/runtime/
+monolithic.py) that held at some step of the episode (`landmarks`, of `landmarks_total`; `landmarks_new`: those of them that
+did not hold at its first step, what the policy achieved), with how often each landmark was reached
+(`landmark_rate`). Both are read under L at every step, not by the policy's reward.
 """
 
 from __future__ import annotations
@@ -22,15 +29,19 @@ import os
 import sys
 from pathlib import Path
 
+import numpy as np
+
 ROOT = Path(__file__).resolve().parents[1]
 if str(ROOT) not in sys.path:
     sys.path.insert(0, str(ROOT))
 os.environ.setdefault("MUJOCO_GL", "egl")
 
 
-def success_from(checked, baseline, task: str, stage, episodes: int, episode_length: int) -> tuple[float, int]:
-    """Success of `baseline` on `stage` from its own start (`stage.waypoints` empty) or from its one waypoint, and
-    how many episodes started from that waypoint."""
+def success_from(checked, baseline, task: str, stage, episodes: int, episode_length: int, landmarks: list) -> dict:
+    """Success of `baseline` on `stage` from its own start (`stage.waypoints` empty) or from its one waypoint, how
+    many episodes started from that waypoint, and how far the episodes got (module docstring)."""
+    from sicdsl.language import formulas
+    from sicdsl.language.formulas import literal_str
     from sicdsl.learning.baselines import REWARD_OF
     from sicdsl.runtime.monolithic import make_monolithic_env
 
@@ -38,20 +49,39 @@ def success_from(checked, baseline, task: str, stage, episodes: int, episode_len
                               waypoint_fraction=1.0 if stage.waypoints else 0.0,
                               shuffle_slots=baseline.layout.shuffled,
                               episode_length=episode_length)
-    wins = started = 0
+    t = env.task
+    wins = started = held = 0
+    reached = np.zeros(len(landmarks))
+    n_reached = n_new = 0
     for k in range(episodes):
         ob, _ = env.reset(seed=k)
-        started += env.task.from_waypoint
-        for _ in range(env.task.episode_steps):
+        started += t.from_waypoint
+        seen = np.zeros(len(landmarks), bool)
+        for step in range(t.episode_steps + 1):
+            state = t.rt.state(t.snapshot())
+            now = np.array([((lit[0], lit[1]) in state) == lit[2] for lit in landmarks], bool)
+            if step == 0:
+                at_start = now
+            seen |= now
+            if step == t.episode_steps:
+                break
             ob, _, _, _, info = env.step(baseline.policy.act(ob))
         wins += bool(info["is_success"])
-    return wins / episodes, started
+        held += sum(formulas.holds(t.rt.task.goal[i], state, {}, t.rt.objs) for i in stage.goal)
+        reached += seen
+        n_reached += int(seen.sum())
+        n_new += int((seen & ~at_start).sum())
+    return {"success": wins / episodes, "from_waypoint": started, "goal_held": held / episodes,
+            "goal_formulas": len(stage.goal), "landmarks": n_reached / episodes,
+            "landmarks_new": n_new / episodes, "landmarks_total": len(landmarks),
+            "landmark_rate": {literal_str(lit): reached[j] / episodes for j, lit in enumerate(landmarks)}}
 
 
 def main(argv: list[str] | None = None) -> int:
     from compilers.dmc.monolithic import Stage
     from sicdsl.language.checker import check_spec
     from sicdsl.learning.baselines import baseline_plan, load_baseline
+    from sicdsl.runtime.monolithic import plan_landmarks
 
     ap = argparse.ArgumentParser(description=__doc__.split("\n")[0])
     ap.add_argument("--spec", required=True)
@@ -62,18 +92,21 @@ def main(argv: list[str] | None = None) -> int:
     checked = check_spec(args.spec)
     b = load_baseline(args.policy, checked)
     plan = baseline_plan(checked, b.method, b.task, b.layout.rule)
+    landmarks = plan_landmarks(checked, plan.task)
     rows = []
     for i, stage in enumerate(plan.stages):
         starts = [("own start", Stage(stage.name, stage.start, stage.goal))]
         starts += [(f"waypoint {w.step} ({' '.join(w.action)})", Stage(stage.name, stage.start, stage.goal, (w,)))
                    for w in stage.waypoints]
         for what, st in starts:
-            rate, started = success_from(checked, b, plan.task, st, args.episodes, plan.episode_length)
-            rows.append({"stage": i + 1, "stage_name": stage.name, "start": what, "success": rate,
-                         "from_waypoint": started})
+            r = success_from(checked, b, plan.task, st, args.episodes, plan.episode_length, landmarks)
+            rate, started = r["success"], r["from_waypoint"]
+            rows.append({"stage": i + 1, "stage_name": stage.name, "start": what, **r})
             fell_back = f" ({args.episodes - started} episodes from the stage's start)" if st.waypoints and \
                 started < args.episodes else ""
-            print(f"stage {i + 1} ({stage.name}), {what}: {100 * rate:.0f} %{fell_back}", flush=True)
+            print(f"stage {i + 1} ({stage.name}), {what}: {100 * rate:.0f} %{fell_back}; goal formulas held "
+                  f"{r['goal_held']:.2f}/{r['goal_formulas']}, landmarks reached {r['landmarks']:.1f}/"
+                  f"{r['landmarks_total']} ({r['landmarks_new']:.1f} not held at the start)", flush=True)
     out = {"spec": args.spec, "method": b.method, "task": plan.task, "episodes": args.episodes, "rows": rows,
            "command": f"python bench/baseline_waypoints.py --spec {args.spec} --policy RUNS/{b.method}/"
                       f"{args.policy.name} --episodes {args.episodes}"}

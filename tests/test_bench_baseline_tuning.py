@@ -109,6 +109,12 @@ def test_waypoints_runs_the_policy_from_every_stages_start_and_waypoint(tmp_path
         (1, "own start"), (1, "waypoint 1"), (1, "waypoint 2"), (2, "own start"), (2, "waypoint 4"), (2, "waypoint 5"),
         (3, "own start")] + [(3, f"waypoint {k}") for k in range(1, 6)]
     assert [r["from_waypoint"] for r in rows] == [0 if r["start"] == "own start" else 1 for r in rows]
+    for r in rows:  # how far each episode got: the stage goal's formulas at the end, the plan's landmarks reached
+        assert r["goal_formulas"] == (1 if r["stage"] == 1 else 2) and 0 <= r["goal_held"] <= r["goal_formulas"]
+        assert r["landmarks_total"] == len(r["landmark_rate"]) == 11  # blocks.sic's InTowerOfTwo plan
+        assert 0 <= r["landmarks_new"] <= r["landmarks"] == sum(r["landmark_rate"].values())
+    last = next(r for r in rows if r["start"].startswith("waypoint 5"))  # StackOn(b): a placed, b held
+    assert last["landmark_rate"]["in_goal(a)"] == 1.0 and last["landmarks"] >= 4
 
 
 def test_baselines_table_leaves_out_the_tasks_a_training_slots_policy_has_no_slots_for(tmp_path):

@@ -63,16 +63,17 @@ def seed_dirs(folder: Path) -> list[Path]:
 def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> dict:
     from compilers.dmc.monolithic import task_bodies
     from sicdsl.language.checker import check_spec
-    from sicdsl.learning.ddpg_her import DDPGHERConfig, Policy
+    from sicdsl.learning.baselines import baseline_config, load_baseline
+    from sicdsl.learning.ddpg_her import DDPGHERConfig
     from sicdsl.learning.schedule import ALGORITHMS
     from sicdsl.learning.skillset import parse_overrides
 
     folder = runs / method
     seeds, widths, trained, layouts = {}, set(), {}, {}
     for d in seed_dirs(folder):
-        pol = Policy.load(d / "policy.pt")
-        widths.add(tuple(pol.hidden_sizes))
-        layouts[d.name] = pol.metadata["layout"]
+        b = load_baseline(d)
+        widths.add(tuple(b.policy.hidden_sizes))
+        layouts[d.name] = b.layout
         rows = read_curve(d / "progress.csv")
         mpath = d / "manifest.json"  # written when a training ends; a run stopped by a signal has none yet
         m = json.loads(mpath.read_text()) if mpath.exists() else {}
@@ -89,20 +90,18 @@ def baseline(spec: str, runs: Path, method: str, episodes: int, tmp: Path) -> di
     paper = tuple(parse_overrides(list(ALGORITHMS["paper"]), DDPGHERConfig()).hidden_sizes)
     algorithm = " --algorithm paper" if widths == {paper} else ""
     # the --config items the runs were trained with beyond the method's defaults (from the first manifest)
-    from sicdsl.learning.baselines import baseline_config
-
     default = baseline_config(method)
     extra = "".join(f" {k}={trained[k]}" for k in TUNED if k in trained and trained[k] != getattr(default, k))
-    rules = {(lay.get("rule", "largest"), lay["n_slots"]) for lay in layouts.values()}
-    if len(rules) > 1:
-        raise SystemExit(f"the seeds in {folder} were trained with different slot rules ({sorted(rules)}): one "
-                         "folder per rule")
-    (rule, n_slots), = rules
+    if len(set(layouts.values())) > 1:
+        raise SystemExit(f"the seeds in {folder} were trained with different inputs "
+                         f"({sorted({(lay.rule, lay.n_slots) for lay in layouts.values()})}): one folder per rule")
+    layout = next(iter(layouts.values()))
+    rule, n_slots = layout.rule, layout.n_slots
     domain = check_spec(spec).domain
     tasks = {}
     for task in TASKS:
         bodies = len(task_bodies(domain, domain.tasks[task]))
-        if bodies > n_slots or (rule == "training" and bodies != n_slots):  # `sicdsl eval` refuses these
+        if not layout.fits(bodies):  # `sicdsl eval` refuses these
             tasks[task] = {"success": None, "not_evaluated": f"{bodies} bodies, the policy has {n_slots} "
                                                               f"slots (--slots {rule})"}
             print(f"{method} {task}: not evaluated ({tasks[task]['not_evaluated']})", file=sys.stderr, flush=True)

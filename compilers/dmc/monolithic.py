@@ -116,6 +116,11 @@ class SlotLayout:
         """Whether training puts the bodies into a random choice and order of the slots."""
         return self.rule == "largest"
 
+    def fits(self, n_bodies: int) -> bool:
+        """Whether a task of `n_bodies` bodies is an input this policy was trained on: no more bodies than slots,
+        and for `training` exactly as many (every slot was always full; an empty one is an input it never saw)."""
+        return n_bodies <= self.n_slots and (self.shuffled or n_bodies == self.n_slots)
+
     @property
     def goal_width(self) -> int:
         """Numbers of one body's goal encoding (without its wanted flag)."""

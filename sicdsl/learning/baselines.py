@@ -50,7 +50,6 @@ import numpy as np
 
 from compilers.dmc.curriculum import ReverseCurriculum
 from compilers.dmc.monolithic import (
-    SLOT_RULES,
     MonolithicError,
     SlotLayout,
     SlotRule,
@@ -161,8 +160,6 @@ def baseline_plan(checked: CheckedSpec, method: str, task: str | None = None,
     )
 
     task = training_task(checked, task)
-    if slots not in SLOT_RULES:
-        raise BaselineError(f"unknown slot rule `{slots}`: one of {', '.join(SLOT_RULES)}")
     landmarks = plan_landmarks(checked, task) if _check_method(method) == "lr" else []
     stages = curriculum_stages(checked, task) if method == "cb" else [task_stage(checked, task)]
     try:
@@ -247,7 +244,7 @@ def trained_slots(run: Path) -> SlotRule | None:
     from before the choice existed: `largest`), or None where it holds neither or they cannot be read."""
     from sicdsl.learning.checkpoint import CHECKPOINT_NAME, CheckpointError, load_torch
 
-    for name, key in ((CHECKPOINT_NAME, "metadata"), ("policy.pt", "metadata")):
+    for name in (CHECKPOINT_NAME, "policy.pt"):
         path = Path(run) / name
         if not path.exists():
             continue
@@ -255,7 +252,7 @@ def trained_slots(run: Path) -> SlotRule | None:
             state = load_torch(path)
         except CheckpointError:
             continue  # the trainer's resume, or loading the policy, reports an unreadable file
-        layout = (state.get(key) or {}).get("layout") if isinstance(state, dict) else None
+        layout = (state.get("metadata") or {}).get("layout") if isinstance(state, dict) else None
         if isinstance(layout, dict):
             return layout.get("rule", "largest")
     return None
@@ -403,7 +400,7 @@ def refuse_unfit(checked: CheckedSpec, baseline: Baseline, task: str) -> None:
     trained with `--slots training` (every slot always full), fewer: an empty slot is an input it never saw."""
     n = len(task_bodies(checked.domain, checked.domain.tasks[task]))
     k, rule = baseline.layout.n_slots, baseline.layout.rule
-    if n > k or (rule == "training" and n != k):
+    if not baseline.layout.fits(n):
         raise BaselineError(f"task `{task}` has {n} bodies, but baseline {baseline.directory} "
                             + (f"sees {k}" if n > k else f"was trained with all its {k} slots full")
                             + f" (--slots {rule}: one slot per body of {baseline.task}): evaluate it on tasks of "

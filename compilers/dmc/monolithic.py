@@ -49,11 +49,21 @@ numbers for the training task's n objects, plus each slot's presence and wanted 
 and normalise to 0): as many slots as the training task has bodies, each body always in its own slot
 (declaration order, never shuffled). It measures what the rule above costs; such a policy is evaluated only on
 tasks with as many bodies (an empty slot, or a missing one, is an input it never saw).
+
+`rule="objects"` sees every cube without either cost: one slot per body of the task at hand (the training
+task's in training, each evaluation task's own there, never empty, never shuffled), read by networks shared
+across the slots (sicdsl/learning/ddpg_her.py `ObjectNet`: one embedding per object, self-attention between
+them, a mean over them) and normalised with statistics shared by the slots (`SlotNormalizer`). The input then
+does not grow with the spec's largest task, holds no placement to learn, and a scene of four cubes is read as
+each of the two of training was. The env says its input is so (`SlotLayout.object_input`); the policy's input
+width follows the task (`SlotLayout.for_bodies`). What it cannot give a policy trained on two cubes is
+experience of a third: how it acts among more cubes is what the evaluation on the larger tasks measures.
 """
 
 from __future__ import annotations
 
 import collections
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Literal
@@ -75,8 +85,8 @@ from sicdsl.language.formulas import GroundLiteral, literal_str
 
 RewardKind = Literal["landmarks", "binary", "incremental"]
 REWARDS: tuple[str, ...] = ("landmarks", "binary", "incremental")
-SlotRule = Literal["largest", "training"]
-SLOT_RULES: tuple[str, ...] = ("largest", "training")
+SlotRule = Literal["largest", "training", "objects"]
+SLOT_RULES: tuple[str, ...] = ("largest", "training", "objects")
 STAGES_FORMAT = "sicdsl-stage-curriculum-1"
 
 
@@ -117,9 +127,26 @@ class SlotLayout:
         return self.rule == "largest"
 
     def fits(self, n_bodies: int) -> bool:
-        """Whether a task of `n_bodies` bodies is an input this policy was trained on: no more bodies than slots,
-        and for `training` exactly as many (every slot was always full; an empty one is an input it never saw)."""
+        """Whether a task of `n_bodies` bodies is an input this policy can read: for `objects` any number of one
+        or more (one slot each); else no more bodies than slots, and for `training` exactly as many (every slot
+        was always full; an empty one is an input it never saw)."""
+        if self.rule == "objects":
+            return n_bodies >= 1
         return n_bodies <= self.n_slots and (self.shuffled or n_bodies == self.n_slots)
+
+    def for_bodies(self, n_bodies: int) -> "SlotLayout":
+        """The layout of this policy's input on a task of `n_bodies` bodies: for `objects` one slot per body, for
+        the fixed rules this one."""
+        return dataclasses.replace(self, n_slots=int(n_bodies)) if self.rule == "objects" else self
+
+    @property
+    def object_input(self) -> dict | None:
+        """For `objects`, how the input is made of slots (sicdsl/learning/ddpg_her.py `ObjectInput`); else None
+        (a fixed input, read by plain MLPs)."""
+        if self.rule != "objects":
+            return None
+        return {"obs_head": GRIPPER_OBS, "obs_slot": self.slot_obs, "goal_slot": self.slot_goal,
+                "goal_tail": self.n_landmarks}
 
     @property
     def goal_width(self) -> int:
@@ -187,17 +214,18 @@ def slot_layout(checked: CheckedSpec, n_landmarks: int = 0, rule: SlotRule = "la
                 task: str | None = None) -> SlotLayout:
     """The slot layout of `checked`'s monolithic policies, from the spec alone (no scene): as many slots as its
     largest task has bodies (`rule="largest"`), or as training task `task` has (`rule="training"`, the only task
-    whose goals it reads); MonolithicError where two bodies' goals are encoded differently or a goal literal
-    concerns no body."""
+    whose goals it reads; `rule="objects"`, whose slots follow each task's bodies); MonolithicError where two
+    bodies' goals are encoded differently or a goal literal concerns no body."""
     domain = checked.domain
     if rule not in SLOT_RULES:
         raise MonolithicError(f"unknown slot rule `{rule}`: one of {', '.join(SLOT_RULES)}")
-    if rule == "training" and task not in domain.tasks:
-        raise MonolithicError(f"slot rule `training` needs the training task, got {task!r}")
+    if rule != "largest" and task not in domain.tasks:
+        raise MonolithicError(f"slot rule `{rule}` needs the training task, got {task!r}")
     n_slots, signature, first = 0, None, None
     for t in ([domain.tasks[task]] if rule == "training" else domain.tasks.values()):
         names = set(task_bodies(domain, t))
-        n_slots = max(n_slots, len(names))
+        if rule == "largest" or t.name == task:
+            n_slots = max(n_slots, len(names))
         per_body: dict[str, list[tuple[str, int, float]]] = {}
         for lit in task_goal_literals(domain, t):
             body = _literal_body(lit, names)

@@ -29,7 +29,7 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
           jobs: int = 1, threads_per_job: int | None = None, retries: int = 0,
           backend: Literal["local", "ray"] = "local", ray_address: str | None = None,
           method: Literal["sic", "lr", "cb", "bp"] = "sic", task: str | None = None,
-          slots: Literal["largest", "training"] | None = None,
+          slots: Literal["largest", "training", "objects"] | None = None,
           algorithm: Literal["default", "paper"] = "default") -> int:
     """Train the spec's skill set: every operator's skill until it meets the target (the staged recipe).
 
@@ -75,7 +75,8 @@ def train(spec: Path, /, skills: list[str] | None = None, steps: int | None = No
         task: The training task of a baseline (default: the spec's task marked `training`).
         slots: A baseline's object slots: `largest` (default; one per body of the spec's largest task, the
             bodies shuffled among them in training, so every task can be evaluated) or `training` (one fixed
-            slot per body of the training task, the paper's input: evaluated on tasks of as many bodies only).
+            slot per body of the training task, the paper's input: evaluated on tasks of as many bodies only) or
+            `objects` (one slot per body of each task, read by networks shared across objects: any task).
         algorithm: Trainer settings: `default` (DDPG+HER with 3×128 networks, the fastest in wall-clock measured
             here) or `paper` (OpenAI baselines' DDPG+HER exactly, 3×256, as the paper and the shipped skills were
             trained). Like --config, it overrides the spec's `config { }`; --config overrides it.
@@ -393,7 +394,8 @@ def _train_baselines(spec: Path, method: str, task: str | None, steps: int | Non
     for seed in seeds:  # refuse before anything trains
         run = out / f"seed{seed}"
         claim_run_dir(run, resume, overwrite, has_checkpoint=(run / "checkpoint.pt").exists())
-    seen = "" if slots == "largest" else f", {plan.layout.n_slots} fixed object slots (--slots {slots})"
+    seen = {"largest": "", "training": f", {plan.layout.n_slots} fixed object slots (--slots training)",
+            "objects": ", one slot per body, networks shared across objects (--slots objects)"}[slots]
     print(f"{NAMES[method]} on {plan.task}: episodes of {plan.episode_length} steps, {steps} env steps per seed{seen}")
     for seed in seeds:
         run = out / f"seed{seed}"

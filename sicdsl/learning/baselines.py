@@ -367,7 +367,7 @@ def load_baseline(directory: str | Path, checked: CheckedSpec | None = None) -> 
     layout = SlotLayout(int(lay["n_slots"]), tuple((str(k), int(d), float(t)) for k, d, t in lay["goal_slices"]),
                         int(lay["n_landmarks"]), lay.get("rule", "largest"))
     if checked is not None:
-        if layout.rule == "training" and meta["task"] not in checked.domain.tasks:
+        if layout.rule != "largest" and meta["task"] not in checked.domain.tasks:
             raise BaselineError(f"baseline {directory} was trained on task `{meta['task']}`, which {checked.path} "
                                 "does not have")
         try:
@@ -397,15 +397,19 @@ def _holds_after_settle(task, settle_window: int) -> bool:
 
 def refuse_unfit(checked: CheckedSpec, baseline: Baseline, task: str) -> None:
     """BaselineError where `baseline`'s slots do not fit `task`'s bodies: more bodies than slots, or, for one
-    trained with `--slots training` (every slot always full), fewer: an empty slot is an input it never saw."""
+    trained with `--slots training` (every slot always full), fewer: an empty slot is an input it never saw; for
+    `--slots objects`, a task without bodies."""
     n = len(task_bodies(checked.domain, checked.domain.tasks[task]))
     k, rule = baseline.layout.n_slots, baseline.layout.rule
+    if rule == "objects" and not baseline.layout.fits(n):
+        raise BaselineError(f"task `{task}` has no body for baseline {baseline.directory} to see (--slots objects: "
+                            "one slot per body of the task)")
     if not baseline.layout.fits(n):
         raise BaselineError(f"task `{task}` has {n} bodies, but baseline {baseline.directory} "
                             + (f"sees {k}" if n > k else f"was trained with all its {k} slots full")
                             + f" (--slots {rule}: one slot per body of {baseline.task}): evaluate it on tasks of "
                             + (f"{k} bodies" if rule == "training" else f"at most {k} bodies")
-                            + ", or train with --slots largest to see every task's bodies")
+                            + ", or train with --slots objects (or largest) to see every task's bodies")
 
 
 def evaluate_baseline(checked: CheckedSpec, baseline: Baseline | str | Path, task: str, episodes: int,
@@ -424,7 +428,8 @@ def evaluate_baseline(checked: CheckedSpec, baseline: Baseline | str | Path, tas
         raise BaselineError(f"no task `{task}` in {checked.path}{did_you_mean(task, checked.domain.tasks)}")
     refuse_unfit(checked, baseline, task)
     seeds = list(seeds) if seeds is not None else [seed + k for k in range(episodes)]
-    env = make_monolithic_env(checked, task, baseline.layout, REWARD_OF[baseline.method], episode_length=episode_length)
+    layout = baseline.layout.for_bodies(len(task_bodies(checked.domain, checked.domain.tasks[task])))
+    env = make_monolithic_env(checked, task, layout, REWARD_OF[baseline.method], episode_length=episode_length)
     t = env.task
     window = int(checked.setting("settle_steps", 10))
     out = []

@@ -77,6 +77,12 @@ __all__ = [
     "her_indices",
     "relabel_batch",
     "build_mlp",
+    "build_actor",
+    "build_critic",
+    "ObjectInput",
+    "ObjectNet",
+    "SlotNormalizer",
+    "normalizer_from_state",
     "Policy",
     "Trainer",
     "CheckpointError",
@@ -293,6 +299,103 @@ class Normalizer:
         return norm
 
 
+class SlotNormalizer:
+    """A ``Normalizer`` for an input made of object slots: ``[head | n x slot | tail]`` (the gripper's numbers,
+    one block per object, then numbers about none of them). The statistics of a slot's features are shared by
+    every slot (each row updates them once per slot), so that the normalisation of an object does not depend on
+    which slot holds it, and one of an input with any number of slots (``normalize`` reads it off the width) is
+    defined: a policy trained with two objects normalises a scene of four as it normalised each of the two.
+
+    ``size``, ``mean`` and ``inv_std`` are those of the input of ``n_slots`` slots (the trainer's, whose
+    replay rows are that wide)."""
+
+    def __init__(self, head: int, slot: int, tail: int, n_slots: int, eps: float = 0.01, clip: float = 5.0,
+                 clip_obs: float = 200.0):
+        if slot < 1 or n_slots < 1 or head < 0 or tail < 0:
+            raise ValueError(f"a slot input needs slots of at least one number: head {head}, slot {slot}, "
+                             f"tail {tail}, {n_slots} slots")
+        self.head, self.slot, self.tail, self.n_slots = int(head), int(slot), int(tail), int(n_slots)
+        self.parts = [Normalizer(d, eps, clip, clip_obs) for d in (self.head, self.slot, self.tail)]
+        self.eps, self.clip, self.clip_obs = float(eps), float(clip), float(clip_obs)
+        self.size = self.width(self.n_slots)
+        self._expanded: dict[int, tuple[np.ndarray, np.ndarray]] = {}
+
+    def width(self, n_slots: int) -> int:
+        return self.head + n_slots * self.slot + self.tail
+
+    def slots_of(self, width: int) -> int:
+        """The number of slots of an input `width` numbers wide (ValueError where no number of slots gives it)."""
+        k, rest = divmod(width - self.head - self.tail, self.slot)
+        if rest or k < 1:
+            raise ValueError(f"an input of {width} numbers is not {self.head} + k x {self.slot} + {self.tail}")
+        return k
+
+    @property
+    def count(self) -> int:
+        return self.parts[0].count if self.head else self.parts[1].count // self.n_slots
+
+    def expanded(self, n_slots: int) -> tuple[np.ndarray, np.ndarray]:
+        """(mean, inv_std) of an input of `n_slots` slots (float32, cached until the next update)."""
+        if n_slots not in self._expanded:
+            h, s, t = self.parts
+            self._expanded[n_slots] = (np.concatenate([h.mean, np.tile(s.mean, n_slots), t.mean]),
+                                       np.concatenate([h.inv_std, np.tile(s.inv_std, n_slots), t.inv_std]))
+        return self._expanded[n_slots]
+
+    @property
+    def mean(self) -> np.ndarray:
+        return self.expanded(self.n_slots)[0]
+
+    @property
+    def inv_std(self) -> np.ndarray:
+        return self.expanded(self.n_slots)[1]
+
+    def update(self, x: np.ndarray) -> None:
+        x = np.asarray(x, np.float64).reshape(-1, self.size)
+        h, k = self.head, self.n_slots * self.slot
+        for part, cols in zip(self.parts, (x[:, :h], x[:, h:h + k].reshape(-1, self.slot), x[:, h + k:])):
+            if part.size:
+                part.update(cols)
+        self._expanded.clear()
+
+    def normalize(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """As ``Normalizer.normalize``, for an input of any number of slots."""
+        if out is None:
+            out = np.empty(np.shape(x), np.float32)
+        mean, inv = self.expanded(self.slots_of(np.shape(x)[-1]))
+        np.minimum(x, self.clip_obs, out=out)
+        np.maximum(out, -self.clip_obs, out=out)
+        out -= mean
+        out *= inv
+        np.minimum(out, self.clip, out=out)
+        np.maximum(out, -self.clip, out=out)
+        return out
+
+    def state_dict(self) -> dict:
+        return {"slots": [self.head, self.slot, self.tail, self.n_slots],
+                "parts": [p.state_dict() for p in self.parts], "eps": self.eps, "clip": self.clip,
+                "clip_obs": self.clip_obs}
+
+    def load_state_dict(self, state: dict) -> None:
+        if [int(v) for v in state["slots"]] != [self.head, self.slot, self.tail, self.n_slots]:
+            raise ValueError(f"slot normaliser {list(state['slots'])} != {[self.head, self.slot, self.tail, self.n_slots]}")
+        for part, sd in zip(self.parts, state["parts"], strict=True):
+            part.load_state_dict(sd)
+        self._expanded.clear()
+
+    @classmethod
+    def from_state_dict(cls, state: dict) -> "SlotNormalizer":
+        head, slot, tail, n = (int(v) for v in state["slots"])
+        norm = cls(head, slot, tail, n, state["eps"], state["clip"], state["clip_obs"])
+        norm.load_state_dict(state)
+        return norm
+
+
+def normalizer_from_state(state: dict) -> Normalizer | SlotNormalizer:
+    """The normaliser a state dict describes: a ``SlotNormalizer``'s has its slot structure (``slots``)."""
+    return SlotNormalizer.from_state_dict(state) if "slots" in state else Normalizer.from_state_dict(state)
+
+
 # ----------------------------------------------------------------------------------------------
 # Hindsight replay
 # ----------------------------------------------------------------------------------------------
@@ -472,16 +575,124 @@ class EnsembleMLP(nn.Module):
         return h
 
 
+@dataclass(frozen=True)
+class ObjectInput:
+    """How a flat ``[observation, goal]`` input is made of object slots, for networks shared across objects:
+    the observation is ``[obs_head | n x obs_slot]`` (the gripper's numbers, then one block per object), the goal
+    ``[n x goal_slot | goal_tail]`` (one block per object, then numbers about none of them, e.g. LR's landmark
+    flags). An env says its input is so with ``env.unwrapped.object_input`` (a dict of these four numbers)."""
+
+    obs_head: int
+    obs_slot: int
+    goal_slot: int
+    goal_tail: int = 0
+
+    @classmethod
+    def from_dict(cls, d: dict) -> "ObjectInput":
+        return cls(int(d["obs_head"]), int(d["obs_slot"]), int(d["goal_slot"]), int(d.get("goal_tail", 0)))
+
+    def describe(self) -> dict:
+        return dataclasses.asdict(self)
+
+    def n_slots(self, obs_dim: int) -> int:
+        k, rest = divmod(obs_dim - self.obs_head, self.obs_slot)
+        if rest or k < 1:
+            raise ValueError(f"an observation of {obs_dim} numbers is not {self.obs_head} + k x {self.obs_slot}")
+        return k
+
+    def normalizers(self, obs_dim: int, eps: float, clip: float, clip_obs: float) -> tuple[SlotNormalizer, SlotNormalizer]:
+        """Observation and goal normalisers of an input with ``n_slots(obs_dim)`` slots."""
+        k = self.n_slots(obs_dim)
+        return (SlotNormalizer(self.obs_head, self.obs_slot, 0, k, eps, clip, clip_obs),
+                SlotNormalizer(0, self.goal_slot, self.goal_tail, k, eps, clip, clip_obs))
+
+
+class ObjectNet(nn.Module):
+    """A network shared across objects (Deep Sets, Zaheer et al. 2017, with one round of context): each object
+    slot's numbers, with the gripper's (and, for a critic, the action) beside them, go through one embedding
+    layer shared by all slots (``hidden[0]`` wide); a second shared layer (``hidden[1]``) reads each embedding
+    beside the maximum over all of them, so that an object is seen in the context of the others (which cube is
+    placed, which is next); the maximum over the slots of that, with the gripper's numbers and the goal's tail,
+    goes through the head MLP (``hidden[2:]``) to the output: as many hidden layers as the plain MLP of the same
+    ``hidden_sizes``. The maximum, not the mean or the sum: the features of the one cube that matters pass
+    unscaled whatever the number of cubes.
+
+    The output depends on neither the slots' number nor their order, so a policy trained on two cubes acts on a
+    scene of four with every cube seen, and no slot is empty or ever fixed. ``forward`` takes the flat normalised
+    input ``[observation, goal(, action)]`` of any number of slots, with any leading batch shape. (A
+    self-attention layer in place of the context round cost 1.5-2.5 times as much per update on this machine's
+    CPU at two slots, for want of which the baselines would see far fewer env steps in the same time.)"""
+
+    def __init__(self, spec: ObjectInput, hidden: tuple[int, ...], out_dim: int, act_dim: int = 0,
+                 tanh: bool = False):
+        super().__init__()
+        if len(hidden) < 2:
+            raise ValueError(f"a network shared across objects needs two or more hidden sizes, not {list(hidden)}")
+        self.spec, self.act_dim = spec, int(act_dim)
+        d0, d1 = int(hidden[0]), int(hidden[1])
+        self.embed = nn.Linear(spec.obs_head + spec.obs_slot + spec.goal_slot + self.act_dim, d0)
+        self.own, self.others = nn.Linear(d0, d1), nn.Linear(d0, d1, bias=False)  # [e, max e] @ W, in two products
+        self.head = build_mlp(d1 + spec.obs_head + spec.goal_tail + self.act_dim, tuple(hidden[2:]), out_dim, tanh)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        sp, lead = self.spec, x.shape[:-1]
+        x = x.reshape(-1, x.shape[-1])
+        k = (x.shape[-1] - sp.obs_head - sp.goal_tail - self.act_dim) // (sp.obs_slot + sp.goal_slot)
+        o_end = sp.obs_head + k * sp.obs_slot
+        g_end = o_end + k * sp.goal_slot
+        gripper, tail, action = x[:, :sp.obs_head], x[:, g_end:g_end + sp.goal_tail], x[:, g_end + sp.goal_tail:]
+        parts = [gripper.unsqueeze(1).expand(-1, k, -1), x[:, sp.obs_head:o_end].reshape(-1, k, sp.obs_slot),
+                 x[:, o_end:g_end].reshape(-1, k, sp.goal_slot)]
+        if self.act_dim:
+            parts.append(action.unsqueeze(1).expand(-1, k, -1))
+        e = torch.relu(self.embed(torch.cat(parts, dim=-1)))
+        e = torch.relu(self.own(e) + self.others(e.amax(dim=1, keepdim=True)))
+        out = self.head(torch.cat([e.amax(dim=1), gripper, tail, action], dim=-1))
+        return out.reshape(*lead, out.shape[-1])
+
+
+class ObjectEnsemble(nn.Module):
+    """``n`` ObjectNets evaluated together: ``forward(x)`` maps ``(B, in)`` to ``(n, B, out)``, as EnsembleMLP."""
+
+    def __init__(self, n: int, spec: ObjectInput, hidden: tuple[int, ...], out_dim: int, act_dim: int = 0):
+        super().__init__()
+        self.members = nn.ModuleList(ObjectNet(spec, hidden, out_dim, act_dim) for _ in range(n))
+        self.n = int(n)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.stack([m(x) for m in self.members])
+
+
+def build_actor(in_dim: int, hidden: tuple[int, ...], act_dim: int, objects: ObjectInput | None = None) -> nn.Module:
+    """The actor: an MLP over the flat input, or with `objects` a network shared across its object slots."""
+    return build_mlp(in_dim, hidden, act_dim, tanh=True) if objects is None else \
+        ObjectNet(objects, hidden, act_dim, tanh=True)
+
+
+def build_critic(in_dim: int, hidden: tuple[int, ...], act_dim: int, n_critics: int = 1,
+                 objects: ObjectInput | None = None) -> nn.Module:
+    """The critic of ``[observation, goal, action]`` (``in_dim`` without the action): one, or an ensemble."""
+    if objects is None:
+        return build_mlp(in_dim + act_dim, hidden, 1) if n_critics == 1 else \
+            EnsembleMLP(n_critics, in_dim + act_dim, hidden, 1)
+    return ObjectNet(objects, hidden, 1, act_dim) if n_critics == 1 else \
+        ObjectEnsemble(n_critics, objects, hidden, 1, act_dim)
+
+
 def _obs_arrays(obs: dict) -> tuple[np.ndarray, np.ndarray]:
     return np.asarray(obs["observation"], np.float32), np.asarray(obs["desired_goal"], np.float32)
 
 
 class Policy:
-    """Deterministic actor plus normalisers (no optimiser): ``Policy.load(path).act(obs_dict)``."""
+    """Deterministic actor plus normalisers (no optimiser): ``Policy.load(path).act(obs_dict)``.
 
-    def __init__(self, actor: nn.Module, o_norm: Normalizer, g_norm: Normalizer, action_low: np.ndarray,
-                 action_high: np.ndarray, hidden_sizes: tuple[int, ...], metadata: dict | None = None):
-        self.actor, self.o_norm, self.g_norm = actor.eval(), o_norm, g_norm
+    With `objects` the actor is an ``ObjectNet`` and the normalisers ``SlotNormalizer``s: the policy acts on
+    inputs of any number of object slots (``obs_dim``, ``goal_dim`` are those it was trained with)."""
+
+    def __init__(self, actor: nn.Module, o_norm: Normalizer | SlotNormalizer, g_norm: Normalizer | SlotNormalizer,
+                 action_low: np.ndarray, action_high: np.ndarray, hidden_sizes: tuple[int, ...],
+                 metadata: dict | None = None, objects: ObjectInput | None = None):
+        self.actor, self.o_norm, self.g_norm, self.objects = actor.eval(), o_norm, g_norm, objects
         self.action_low = np.asarray(action_low, np.float32)
         self.action_high = np.asarray(action_high, np.float32)
         self.hidden_sizes = tuple(int(h) for h in hidden_sizes)
@@ -491,9 +702,10 @@ class Policy:
         self._unit_box = bool(np.all(self.action_low == -1.0) and np.all(self.action_high == 1.0))
 
     def normalized_input(self, observation: np.ndarray, goal: np.ndarray) -> np.ndarray:
-        x = np.empty(observation.shape[:-1] + (self.obs_dim + self.goal_dim,), np.float32)
-        self.o_norm.normalize(observation, out=x[..., : self.obs_dim])
-        self.g_norm.normalize(goal, out=x[..., self.obs_dim:])
+        od = observation.shape[-1]
+        x = np.empty(observation.shape[:-1] + (od + goal.shape[-1],), np.float32)
+        self.o_norm.normalize(observation, out=x[..., :od])
+        self.g_norm.normalize(goal, out=x[..., od:])
         return x
 
     def act_unit(self, observation: np.ndarray, goal: np.ndarray) -> np.ndarray:
@@ -517,7 +729,8 @@ class Policy:
         return {"format": POLICY_FORMAT, "actor": self.actor.state_dict(), "hidden_sizes": list(self.hidden_sizes),
                 "o_norm": self.o_norm.state_dict(), "g_norm": self.g_norm.state_dict(),
                 "action_low": torch.from_numpy(self.action_low.copy()),
-                "action_high": torch.from_numpy(self.action_high.copy()), "metadata": self.metadata}
+                "action_high": torch.from_numpy(self.action_high.copy()), "metadata": self.metadata,
+                **({"objects": self.objects.describe()} if self.objects is not None else {})}
 
     def save(self, path: str | os.PathLike) -> pathlib.Path:
         return save_torch(self.state_dict(), path)
@@ -528,12 +741,13 @@ class Policy:
         if not isinstance(state, dict) or state.get("format") != POLICY_FORMAT:
             raise CheckpointError(f"{path} is not a sicdsl DDPG+HER policy file")
         try:
-            o_norm, g_norm = Normalizer.from_state_dict(state["o_norm"]), Normalizer.from_state_dict(state["g_norm"])
+            o_norm, g_norm = normalizer_from_state(state["o_norm"]), normalizer_from_state(state["g_norm"])
             low = state["action_low"].numpy()
-            actor = build_mlp(o_norm.size + g_norm.size, tuple(state["hidden_sizes"]), low.shape[0], tanh=True)
+            objects = ObjectInput.from_dict(state["objects"]) if state.get("objects") else None
+            actor = build_actor(o_norm.size + g_norm.size, tuple(state["hidden_sizes"]), low.shape[0], objects)
             actor.load_state_dict(state["actor"])
             return cls(actor, o_norm, g_norm, low, state["action_high"].numpy(), state["hidden_sizes"],
-                       state["metadata"])
+                       state["metadata"], objects)
         except (KeyError, ValueError, RuntimeError, TypeError, AttributeError):
             raise CheckpointError(f"policy file {path} is corrupt or truncated: its contents are incomplete; "
                                   "delete it or retrain") from None
@@ -643,9 +857,11 @@ class Trainer:
         torch.manual_seed(cfg.seed)
         D = self.obs_dim + self.goal_dim
         hidden = tuple(cfg.hidden_sizes)
-        self.actor = build_mlp(D, hidden, self.act_dim, tanh=True)
-        self.critic = (build_mlp(D + self.act_dim, hidden, 1) if cfg.n_critics == 1
-                       else EnsembleMLP(cfg.n_critics, D + self.act_dim, hidden, 1))
+        # An env whose input is a set of object slots says so; its networks are then shared across objects.
+        described = getattr(env0.unwrapped, "object_input", None)
+        self.objects = ObjectInput.from_dict(described) if described else None
+        self.actor = build_actor(D, hidden, self.act_dim, self.objects)
+        self.critic = build_critic(D, hidden, self.act_dim, cfg.n_critics, self.objects)
         self.actor_targ, self.critic_targ = copy.deepcopy(self.actor), copy.deepcopy(self.critic)
         for p in [*self.actor_targ.parameters(), *self.critic_targ.parameters()]:
             p.requires_grad_(False)
@@ -654,10 +870,16 @@ class Trainer:
         self._targ_params = list(self.actor_targ.parameters()) + list(self.critic_targ.parameters())
         self.actor_opt = torch.optim.Adam(self.actor.parameters(), lr=cfg.actor_lr, fused=True)
         self.critic_opt = torch.optim.Adam(self.critic.parameters(), lr=cfg.critic_lr, fused=True)
-        self.o_norm = Normalizer(self.obs_dim, cfg.norm_eps, cfg.norm_clip, cfg.clip_obs)
-        self.g_norm = Normalizer(self.goal_dim, cfg.norm_eps, cfg.norm_clip, cfg.clip_obs)
+        if self.objects is None:
+            self.o_norm = Normalizer(self.obs_dim, cfg.norm_eps, cfg.norm_clip, cfg.clip_obs)
+            self.g_norm = Normalizer(self.goal_dim, cfg.norm_eps, cfg.norm_clip, cfg.clip_obs)
+        else:
+            self.o_norm, self.g_norm = self.objects.normalizers(self.obs_dim, cfg.norm_eps, cfg.norm_clip, cfg.clip_obs)
+            if self.g_norm.size != self.goal_dim:
+                raise ValueError(f"the goal of {self.goal_dim} numbers is not {self.o_norm.n_slots} slots of "
+                                 f"{self.objects.goal_slot} and {self.objects.goal_tail} more")
         self._refresh_norm_cache()
-        self.policy = Policy(self.actor, self.o_norm, self.g_norm, low, high, hidden, self.metadata)
+        self.policy = Policy(self.actor, self.o_norm, self.g_norm, low, high, hidden, self.metadata, self.objects)
         self.actor.train()  # Policy() put it in eval mode; no dropout/batchnorm, so only cosmetic.
 
         # Replay and the exploration / sampling RNG.

@@ -136,6 +136,12 @@ class MonolithicEnv(SicEnv):
 
     task: MonolithicTask
 
+    @property
+    def object_input(self) -> dict | None:
+        """How the input is made of object slots where the layout's rule reads them with shared networks
+        (`SlotLayout.object_input`; the trainer builds its networks by it), else None."""
+        return self.task.layout.object_input
+
     def _observe(self):
         task = self.task
         s = task.snapshot()

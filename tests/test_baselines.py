@@ -452,6 +452,45 @@ def test_a_baseline_of_training_slots_evaluates_where_its_slots_fit_and_resumes_
     assert man["steps"] == 200 and man["layout"]["rule"] == "training"
 
 
+def test_object_slots_are_each_tasks_own_bodies_read_by_shared_networks(checked):
+    lay = slot_layout(checked, rule="objects", task=TASK)
+    assert (lay.n_slots, lay.obs_dim, lay.goal_dim, lay.shuffled) == (2, 42, 8, False)
+    assert lay.object_input == {"obs_head": 10, "obs_slot": 16, "goal_slot": 4, "goal_tail": 0}
+    assert slot_layout(checked).object_input is None and slot_layout(checked, rule="training", task=TASK).object_input is None
+    assert all(lay.fits(n) for n in (1, 2, 3, 4, 9)) and not lay.fits(0)
+    four = lay.for_bodies(4)
+    assert (four.n_slots, four.obs_dim, four.rule) == (4, 74, "objects") and slot_layout(checked).for_bodies(2).n_slots == 4
+    env = make_monolithic_env(checked, "InTwoTower", four, "binary")
+    assert env.object_input == lay.object_input
+    env.task.reseed(0)
+    env.task.initialize_episode()
+    ob = env.task.get_observation()
+    assert [ob["observation"][10 + s * 16] for s in range(4)] == [1.0] * 4 and ob["desired_goal"].shape == (16,)
+    lr = baseline_plan(checked, "lr", slots="objects")
+    assert lr.layout.object_input["goal_tail"] == len(lr.landmarks) == 11
+    with pytest.raises(MonolithicError, match="slot rule `objects` needs the training task"):
+        slot_layout(checked, rule="objects")
+
+
+def test_a_baseline_of_object_slots_trains_with_shared_networks_and_evaluates_on_every_task(checked, tmp_path):
+    from sicdsl.learning.baselines import resolve_slots, trained_slots
+    from sicdsl.learning.ddpg_her import ObjectNet, SlotNormalizer
+
+    out = tmp_path / "lr" / "seed0"
+    man = train_baseline(checked, str(SPEC), "lr", 100, 0, out, TINY, resume=False, progress=False, slots="objects")
+    assert man["layout"]["rule"] == "objects" and man["layout"]["n_slots"] == 2
+    b = load_baseline(out, checked)
+    assert isinstance(b.policy.actor, ObjectNet) and isinstance(b.policy.o_norm, SlotNormalizer)
+    assert (b.layout.rule, b.policy.obs_dim, trained_slots(out)) == ("objects", 42, "objects")
+    for task in checked.domain.tasks:  # two to four cubes, each in its own slot
+        assert len(evaluate_baseline(checked, b, task, 1, seed=2, episode_length=5)) == 1
+    assert resolve_slots(out.parent, [0], None, resume=True, overwrite=False) == "objects"
+    with pytest.raises(BaselineError, match="resume it with --slots objects"):
+        resolve_slots(out.parent, [0], "largest", resume=True, overwrite=False)
+    again = train_baseline(checked, str(SPEC), "lr", 200, 0, out, TINY, resume=True, progress=False, slots="objects")
+    assert again["steps"] == 200 and again["history"][0]["steps"] == 100
+
+
 def test_a_training_slots_policy_is_refused_on_a_task_with_fewer_bodies(checked, tmp_path):
     out = tmp_path / "cb"  # trained on InPyramid's three cubes, every slot always full
     train_baseline(checked, str(SPEC), "cb", 50, 0, out, TINY, resume=False, progress=False, task="InPyramid",

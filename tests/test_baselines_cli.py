@@ -45,6 +45,20 @@ def test_a_training_slots_run_says_in_one_line_where_it_does_not_fit(tmp_path):
         sicdsl("eval", SPEC, "--task", "InPyramid", "--policy", str(tmp_path / "cb"), "--episodes", "1", cwd=tmp_path))
 
 
+def test_an_object_slots_run_evaluates_on_a_task_of_more_cubes(tmp_path):
+    r = sicdsl("train", SPEC, "--method", "bp", "--slots", "objects", "--out", str(tmp_path / "bp"), "--steps", "50",
+               "--no-progress", "--config", "hidden_sizes=16,16", "eval_every=0", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "one slot per body, networks shared across objects (--slots objects)" in r.stdout
+    r = sicdsl("eval", SPEC, "--task", "InTwoTower", "--policy", str(tmp_path / "bp"), "--episodes", "1", "--json-out",
+               str(tmp_path / "e.json"), cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert len(json.loads((tmp_path / "e.json").read_text())["runs"]["seed0"]["episodes"]) == 1
+    assert "need two or more hidden layers" in one_error_line(
+        sicdsl("train", SPEC, "--method", "bp", "--slots", "objects", "--out", str(tmp_path / "bp2"), "--steps", "50",
+               "--config", "hidden_sizes=16", cwd=tmp_path))
+
+
 def test_baseline_flags_that_do_not_apply_are_one_line(tmp_path):
     assert "--target is not a setting of a monolithic baseline" in one_error_line(
         sicdsl("train", SPEC, "--method", "bp", "--target", "90%", cwd=tmp_path))

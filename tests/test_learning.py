@@ -28,9 +28,14 @@ from sicdsl.learning.ddpg_her import (  # noqa: E402
     DDPGHERConfig,
     HerReplayBuffer,
     Normalizer,
+    ObjectInput,
+    ObjectNet,
     Policy,
+    SlotNormalizer,
     Trainer,
+    build_critic,
     her_indices,
+    normalizer_from_state,
 )
 
 T = 25
@@ -154,6 +159,86 @@ def test_normalizer_state_round_trip():
     copy = Normalizer.from_state_dict(norm.state_dict())
     x = np.random.default_rng(4).normal(size=(6, 4))
     np.testing.assert_array_equal(copy.normalize(x), norm.normalize(x))
+
+
+# ------------------------------------------------------------------------------------------ object slots
+OBJ = ObjectInput(obs_head=3, obs_slot=4, goal_slot=2, goal_tail=1)
+
+
+def _slot_rows(rng, n, k):
+    """Rows of an input [head 3 | k x 4] and goals [k x 2 | tail 1] whose slots hold differently spread objects."""
+    o = np.concatenate([rng.normal(0, 1, (n, 3))] + [rng.normal(s, 1 + s, (n, 4)) for s in range(k)], axis=1)
+    g = np.concatenate([rng.normal(-s, 2, (n, 2)) for s in range(k)] + [rng.normal(0, 3, (n, 1))], axis=1)
+    return o, g
+
+
+def test_slot_normaliser_shares_each_slots_statistics_and_reads_any_number_of_slots():
+    rng = np.random.default_rng(0)
+    o_norm, g_norm = OBJ.normalizers(3 + 2 * 4, 0.01, 5.0, 200.0)
+    assert (o_norm.size, g_norm.size, o_norm.n_slots) == (11, 5, 2)
+    o, g = _slot_rows(rng, 400, 2)
+    o_norm.update(o)
+    g_norm.update(g)
+    pooled = np.concatenate([o[:, 3:7], o[:, 7:11]])  # both slots' rows: one object's statistics
+    np.testing.assert_allclose(o_norm.mean[3:7], pooled.mean(0), rtol=1e-6)
+    np.testing.assert_allclose(o_norm.mean[7:11], pooled.mean(0), rtol=1e-6)
+    np.testing.assert_allclose(o_norm.mean[:3], o[:, :3].mean(0), rtol=1e-5, atol=1e-7)
+    np.testing.assert_allclose(g_norm.mean[4], g[:, 4].mean(), rtol=1e-5)  # the tail keeps its own
+    assert o_norm.count == 400 and g_norm.count == 400
+    # four slots: each normalised as one of the two was, whichever slot holds it
+    o4 = np.concatenate([o[:5, :3], o[:5, 7:11], o[:5, 3:7], o[:5, 7:11], o[:5, 3:7]], axis=1)
+    n4, n2 = o_norm.normalize(o4), o_norm.normalize(o[:5])
+    np.testing.assert_array_equal(n4[:, 3:7], n2[:, 7:11])
+    np.testing.assert_array_equal(n4[:, 15:19], n2[:, 3:7])
+    with pytest.raises(ValueError, match="is not 3 \\+ k x 4"):
+        o_norm.normalize(np.zeros((1, 12)))
+    again = normalizer_from_state(o_norm.state_dict())
+    assert isinstance(again, SlotNormalizer) and isinstance(normalizer_from_state(Normalizer(3).state_dict()), Normalizer)
+    np.testing.assert_array_equal(again.normalize(o4), n4)
+
+
+def test_a_network_shared_across_objects_ignores_their_order_and_reads_any_number():
+    torch.manual_seed(0)
+    net = ObjectNet(OBJ, (16, 16, 16), 2, tanh=True)
+    critic = build_critic(0, (16, 16, 16), 2, n_critics=3, objects=OBJ)
+    rng = np.random.default_rng(1)
+    for k in (1, 2, 4):
+        o, g = _slot_rows(rng, 6, k)
+        perm = rng.permutation(k)
+        o_p = np.concatenate([o[:, :3]] + [o[:, 3 + 4 * j:7 + 4 * j] for j in perm], axis=1)
+        g_p = np.concatenate([g[:, 2 * j:2 * j + 2] for j in perm] + [g[:, -1:]], axis=1)
+        x, x_p = (torch.tensor(np.concatenate(p, axis=1), dtype=torch.float32) for p in ((o, g), (o_p, g_p)))
+        with torch.no_grad():
+            torch.testing.assert_close(net(x), net(x_p))
+            assert net(x).shape == (6, 2) and net(x[0]).shape == (2,) and net(x.reshape(2, 3, -1)).shape == (2, 3, 2)
+            a = torch.rand(6, 2)
+            q, q_p = critic(torch.cat([x, a], 1)), critic(torch.cat([x_p, a], 1))
+            assert q.shape == (3, 6, 1)
+            torch.testing.assert_close(q, q_p)
+    with torch.no_grad():  # a second object changes what the first one's features mean (the context round)
+        o, g = _slot_rows(rng, 1, 2)
+        one = torch.tensor(np.concatenate([o[:, :7], g[:, :2], g[:, -1:]], 1), dtype=torch.float32)
+        two = torch.tensor(np.concatenate([o, g], 1), dtype=torch.float32)
+        assert not torch.allclose(net(one), net(two))
+    with pytest.raises(ValueError, match="two or more hidden sizes"):
+        ObjectNet(OBJ, (16,), 2)
+
+
+def test_a_policy_shared_across_objects_saves_loads_and_acts_on_more_objects(tmp_path):
+    rng = np.random.default_rng(2)
+    o_norm, g_norm = OBJ.normalizers(11, 0.01, 5.0, 200.0)
+    o, g = _slot_rows(rng, 100, 2)
+    o_norm.update(o)
+    g_norm.update(g)
+    pol = Policy(ObjectNet(OBJ, (8, 8), 2, tanh=True), o_norm, g_norm, -np.ones(2), np.ones(2), (8, 8), {"m": 1}, OBJ)
+    pol.save(tmp_path / "p.pt")
+    back = Policy.load(tmp_path / "p.pt")
+    assert back.objects == OBJ and (back.obs_dim, back.goal_dim) == (11, 5)
+    for k in (2, 3):
+        o, g = _slot_rows(rng, 4, k)
+        np.testing.assert_array_equal(back.act({"observation": o, "desired_goal": g}),
+                                      pol.act({"observation": o, "desired_goal": g}))
+        assert back.act({"observation": o[0], "desired_goal": g[0]}).shape == (2,)
 
 
 # ------------------------------------------------------------------------------------------ checkpoints

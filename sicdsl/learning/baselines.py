@@ -18,7 +18,8 @@ CB's stage advances when `curriculum_window` episodes of the deterministic polic
 at least `curriculum_advance` of the time (the trainer checks every `curriculum_check_every` env steps, which
 CB sets to 10 000 here: a check of 10 episodes of 300 steps costs 3 000 uncounted steps). Training episodes put
 the bodies into shuffled object slots (slot rule `largest`; with `--slots training` each body has its own slot
-and no other task's bodies fit); the trainer's evaluation, and `evaluate_baseline`, run the task itself (the
+and no other task's bodies fit; with `--slots objects` each body of whichever task has its own slot, read by
+networks shared across objects); the trainer's evaluation, and `evaluate_baseline`, run the task itself (the
 whole goal, bodies in the first slots). `--config` overrides (`parse_overrides`) apply on top.
 
 `--config start_curriculum=plan` (any method; off by default, as in the paper) starts `curriculum_fraction` of
@@ -187,6 +188,9 @@ def trainer_config(plan: BaselinePlan, overrides: list[str], seed: int) -> DDPGH
                             "the states along the training plan)")
     if cfg.start_curriculum == "plan":
         waypoint_horizons(cfg)
+    if plan.layout.object_input is not None and len(cfg.hidden_sizes) < 2:
+        raise BaselineError(f"hidden_sizes={tuple(cfg.hidden_sizes)}: networks shared across objects (--slots objects) "
+                            "need two or more hidden layers (one per object, one over them)")
     if cfg.target_update != "cycle" or any(o.split("=", 1)[0].strip() == "target_cycle_steps" for o in overrides):
         return cfg
     return dataclasses.replace(cfg, target_cycle_steps=cfg.n_envs * plan.operator_steps)

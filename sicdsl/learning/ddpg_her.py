@@ -17,6 +17,10 @@ gradient updates run (fractions carry over), followed by one target-network upda
 baselines' cycle of 2 rollouts and 40 batches; ``target_cycle_steps`` keeps that cycle for
 longer episodes.
 
+An env whose input is a set of object slots (``env.unwrapped.object_input``: a monolithic baseline's
+``--slots objects``) gets networks shared across the objects (``ObjectNet``) and normalisers whose statistics
+the slots share (``SlotNormalizer``), so that its policy acts on scenes of any number of objects.
+
 Two options beyond baselines, both off by default: n-step targets (``n_step``: the rewards of the next n
 steps of the stored episode against the relabelled goal, then the bootstrap) and an ensemble of critics
 (``n_critics``, ``critic_subset``: REDQ's minimum over a random subset of target critics, evaluated as one
@@ -619,9 +623,9 @@ class ObjectNet(nn.Module):
 
     The output depends on neither the slots' number nor their order, so a policy trained on two cubes acts on a
     scene of four with every cube seen, and no slot is empty or ever fixed. ``forward`` takes the flat normalised
-    input ``[observation, goal(, action)]`` of any number of slots, with any leading batch shape. (A
-    self-attention layer in place of the context round cost 1.5-2.5 times as much per update on this machine's
-    CPU at two slots, for want of which the baselines would see far fewer env steps in the same time.)"""
+    input ``[observation, goal(, action)]`` of any number of slots, with any leading batch shape. The context
+    round is two products (own embedding, and the maximum's, broadcast) rather than a self-attention layer,
+    whose extra products would make every update of the CPU-bound trainer dearer still."""
 
     def __init__(self, spec: ObjectInput, hidden: tuple[int, ...], out_dim: int, act_dim: int = 0,
                  tanh: bool = False):

@@ -195,6 +195,13 @@ def test_slot_normaliser_shares_each_slots_statistics_and_reads_any_number_of_sl
     again = normalizer_from_state(o_norm.state_dict())
     assert isinstance(again, SlotNormalizer) and isinstance(normalizer_from_state(Normalizer(3).state_dict()), Normalizer)
     np.testing.assert_array_equal(again.normalize(o4), n4)
+    # the expanded statistics follow every update and load (a resume loads into a normaliser that has normalised)
+    fresh, _ = OBJ.normalizers(11, 0.01, 5.0, 200.0)
+    before = fresh.normalize(o4).copy()
+    fresh.update(o[:50] * 3.0)
+    assert not np.array_equal(fresh.normalize(o4), before)
+    fresh.load_state_dict(o_norm.state_dict())
+    np.testing.assert_array_equal(fresh.normalize(o4), n4)
 
 
 def test_a_network_shared_across_objects_ignores_their_order_and_reads_any_number():
@@ -215,7 +222,7 @@ def test_a_network_shared_across_objects_ignores_their_order_and_reads_any_numbe
             q, q_p = critic(torch.cat([x, a], 1)), critic(torch.cat([x_p, a], 1))
             assert q.shape == (3, 6, 1)
             torch.testing.assert_close(q, q_p)
-    with torch.no_grad():  # a second object changes what the first one's features mean (the context round)
+    with torch.no_grad():  # a second object changes the output: every slot is read
         o, g = _slot_rows(rng, 1, 2)
         one = torch.tensor(np.concatenate([o[:, :7], g[:, :2], g[:, -1:]], 1), dtype=torch.float32)
         two = torch.tensor(np.concatenate([o, g], 1), dtype=torch.float32)
@@ -239,6 +246,10 @@ def test_a_policy_shared_across_objects_saves_loads_and_acts_on_more_objects(tmp
         np.testing.assert_array_equal(back.act({"observation": o, "desired_goal": g}),
                                       pol.act({"observation": o, "desired_goal": g}))
         assert back.act({"observation": o[0], "desired_goal": g[0]}).shape == (2,)
+    o, _ = _slot_rows(rng, 1, 2)
+    _, g = _slot_rows(rng, 1, 3)
+    with pytest.raises(ValueError, match="2 object slots with a goal of 3"):
+        back.act({"observation": o, "desired_goal": g})
 
 
 # ------------------------------------------------------------------------------------------ checkpoints

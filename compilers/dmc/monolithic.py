@@ -52,8 +52,8 @@ tasks with as many bodies (an empty slot, or a missing one, is an input it never
 
 `rule="objects"` sees every cube without either cost: one slot per body of the task at hand (the training
 task's in training, each evaluation task's own there, never empty, never shuffled), read by networks shared
-across the slots (sicdsl/learning/ddpg_her.py `ObjectNet`: one embedding per object, self-attention between
-them, a mean over them) and normalised with statistics shared by the slots (`SlotNormalizer`). The input then
+across the slots (sicdsl/learning/ddpg_her.py `ObjectNet`: a layer per object, a second that reads each object
+beside the maximum over all of them, the maximum over the objects, then the head) and normalised with statistics shared by the slots (`SlotNormalizer`). The input then
 does not grow with the spec's largest task, holds no placement to learn, and a scene of four cubes is read as
 each of the two of training was. The env says its input is so (`SlotLayout.object_input`); the policy's input
 width follows the task (`SlotLayout.for_bodies`). What it cannot give a policy trained on two cubes is
@@ -111,10 +111,11 @@ def _literal_body(lit: GroundLiteral, body_names: set[str]) -> str | None:
 
 @dataclass(frozen=True)
 class SlotLayout:
-    """The fixed input of a monolithic policy (see the module docstring): `n_slots` object slots, each body's
-    goal encoded as `goal_slices` ((kind, size, tolerance) per slice), `n_landmarks` LR flags, and the `rule`
-    the slots were sized by (`largest`: training shuffles the bodies among them; `training`: one fixed slot
-    per body of the training task)."""
+    """The input of a monolithic policy (see the module docstring): `n_slots` object slots, each body's goal
+    encoded as `goal_slices` ((kind, size, tolerance) per slice), `n_landmarks` LR flags, and the `rule` the
+    slots were sized by (`largest`: the largest task's, training shuffles the bodies among them; `training`: one
+    fixed slot per body of the training task; `objects`: one per body of the task at hand, `for_bodies`, read by
+    networks shared across objects)."""
 
     n_slots: int
     goal_slices: tuple[tuple[str, int, float], ...]

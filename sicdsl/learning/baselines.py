@@ -190,7 +190,7 @@ def trainer_config(plan: BaselinePlan, overrides: list[str], seed: int) -> DDPGH
         waypoint_horizons(cfg)
     if plan.layout.object_input is not None and len(cfg.hidden_sizes) < 2:
         raise BaselineError(f"hidden_sizes={tuple(cfg.hidden_sizes)}: networks shared across objects (--slots objects) "
-                            "need two or more hidden layers (one per object, one over them)")
+                            "need two or more hidden layers (an embedding per object, then one that reads it beside all of them)")
     if cfg.target_update != "cycle" or any(o.split("=", 1)[0].strip() == "target_cycle_steps" for o in overrides):
         return cfg
     return dataclasses.replace(cfg, target_cycle_steps=cfg.n_envs * plan.operator_steps)

@@ -385,6 +385,7 @@ class SlotNormalizer:
             raise ValueError(f"slot normaliser {list(state['slots'])} != {[self.head, self.slot, self.tail, self.n_slots]}")
         for part, sd in zip(self.parts, state["parts"], strict=True):
             part.load_state_dict(sd)
+        self.eps, self.clip, self.clip_obs = float(state["eps"]), float(state["clip"]), float(state["clip_obs"])
         self._expanded.clear()
 
     @classmethod
@@ -635,13 +636,16 @@ class ObjectNet(nn.Module):
         self.spec, self.act_dim = spec, int(act_dim)
         d0, d1 = int(hidden[0]), int(hidden[1])
         self.embed = nn.Linear(spec.obs_head + spec.obs_slot + spec.goal_slot + self.act_dim, d0)
-        self.own, self.others = nn.Linear(d0, d1), nn.Linear(d0, d1, bias=False)  # [e, max e] @ W, in two products
+        # [e, max over all slots of e (this one's included)] @ W, in two products; `others` names the pooled half
+        self.own, self.others = nn.Linear(d0, d1), nn.Linear(d0, d1, bias=False)
         self.head = build_mlp(d1 + spec.obs_head + spec.goal_tail + self.act_dim, tuple(hidden[2:]), out_dim, tanh)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         sp, lead = self.spec, x.shape[:-1]
         x = x.reshape(-1, x.shape[-1])
-        k = (x.shape[-1] - sp.obs_head - sp.goal_tail - self.act_dim) // (sp.obs_slot + sp.goal_slot)
+        k, rest = divmod(x.shape[-1] - sp.obs_head - sp.goal_tail - self.act_dim, sp.obs_slot + sp.goal_slot)
+        if rest or k < 1:
+            raise ValueError(f"an input of {x.shape[-1]} numbers is no whole number of object slots")
         o_end = sp.obs_head + k * sp.obs_slot
         g_end = o_end + k * sp.goal_slot
         gripper, tail, action = x[:, :sp.obs_head], x[:, g_end:g_end + sp.goal_tail], x[:, g_end + sp.goal_tail:]
@@ -656,7 +660,8 @@ class ObjectNet(nn.Module):
 
 
 class ObjectEnsemble(nn.Module):
-    """``n`` ObjectNets evaluated together: ``forward(x)`` maps ``(B, in)`` to ``(n, B, out)``, as EnsembleMLP."""
+    """``n`` ObjectNets, one after the other (not batched as EnsembleMLP's products are): ``forward(x)`` maps
+    ``(B, in)`` to ``(n, B, out)``, EnsembleMLP's shape, so the trainer's ensemble code serves both."""
 
     def __init__(self, n: int, spec: ObjectInput, hidden: tuple[int, ...], out_dim: int, act_dim: int = 0):
         super().__init__()
@@ -707,6 +712,9 @@ class Policy:
 
     def normalized_input(self, observation: np.ndarray, goal: np.ndarray) -> np.ndarray:
         od = observation.shape[-1]
+        if self.objects is not None and self.o_norm.slots_of(od) != self.g_norm.slots_of(goal.shape[-1]):
+            raise ValueError(f"an observation of {self.o_norm.slots_of(od)} object slots with a goal of "
+                             f"{self.g_norm.slots_of(goal.shape[-1])}")
         x = np.empty(observation.shape[:-1] + (od + goal.shape[-1],), np.float32)
         self.o_norm.normalize(observation, out=x[..., :od])
         self.g_norm.normalize(goal, out=x[..., od:])

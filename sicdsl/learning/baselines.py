@@ -405,15 +405,16 @@ def refuse_unfit(checked: CheckedSpec, baseline: Baseline, task: str) -> None:
     `--slots objects`, a task without bodies."""
     n = len(task_bodies(checked.domain, checked.domain.tasks[task]))
     k, rule = baseline.layout.n_slots, baseline.layout.rule
-    if rule == "objects" and not baseline.layout.fits(n):
+    if baseline.layout.fits(n):
+        return
+    if rule == "objects":
         raise BaselineError(f"task `{task}` has no body for baseline {baseline.directory} to see (--slots objects: "
                             "one slot per body of the task)")
-    if not baseline.layout.fits(n):
-        raise BaselineError(f"task `{task}` has {n} bodies, but baseline {baseline.directory} "
-                            + (f"sees {k}" if n > k else f"was trained with all its {k} slots full")
-                            + f" (--slots {rule}: one slot per body of {baseline.task}): evaluate it on tasks of "
-                            + (f"{k} bodies" if rule == "training" else f"at most {k} bodies")
-                            + ", or train with --slots objects (or largest) to see every task's bodies")
+    raise BaselineError(f"task `{task}` has {n} bodies, but baseline {baseline.directory} "
+                        + (f"sees {k}" if n > k else f"was trained with all its {k} slots full")
+                        + f" (--slots {rule}: one slot per body of {baseline.task}): evaluate it on tasks of "
+                        + (f"{k} bodies" if rule == "training" else f"at most {k} bodies")
+                        + ", or train with --slots objects (or largest) to see every task's bodies")
 
 
 def evaluate_baseline(checked: CheckedSpec, baseline: Baseline | str | Path, task: str, episodes: int,

@@ -223,6 +223,21 @@ class DDPGHERConfig:
 # ----------------------------------------------------------------------------------------------
 # Normaliser
 # ----------------------------------------------------------------------------------------------
+def _normalize(x: np.ndarray, mean: np.ndarray, inv_std: np.ndarray, clip_obs: float, clip: float,
+               out: np.ndarray | None) -> np.ndarray:
+    """``clip((clip(x, -clip_obs, clip_obs) - mean) * inv_std, -clip, clip)`` in float32, into ``out`` if given."""
+    if out is None:
+        out = np.empty(np.shape(x), np.float32)
+    # ufuncs directly: np.clip's Python wrapper costs more than the arithmetic at these sizes.
+    np.minimum(x, clip_obs, out=out)
+    np.maximum(out, -clip_obs, out=out)
+    out -= mean
+    out *= inv_std
+    np.minimum(out, clip, out=out)
+    np.maximum(out, -clip, out=out)
+    return out
+
+
 class Normalizer:
     """Running mean/std (parallel Welford in float64) with baselines' clipping.
 
@@ -271,16 +286,7 @@ class Normalizer:
 
     def normalize(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """Normalise ``x`` (float32 result); writes into ``out`` (may be a strided view) when given."""
-        if out is None:
-            out = np.empty(np.shape(x), np.float32)
-        # ufuncs directly: np.clip's Python wrapper costs more than the arithmetic at these sizes.
-        np.minimum(x, self.clip_obs, out=out)
-        np.maximum(out, -self.clip_obs, out=out)
-        out -= self.mean
-        out *= self.inv_std
-        np.minimum(out, self.clip, out=out)
-        np.maximum(out, -self.clip, out=out)
-        return out
+        return _normalize(x, self.mean, self.inv_std, self.clip_obs, self.clip, out)
 
     def state_dict(self) -> dict:
         return {"count": int(self.count), "mean": torch.from_numpy(self.mean64.copy()), "m2": torch.from_numpy(self.m2.copy()),
@@ -364,16 +370,8 @@ class SlotNormalizer:
 
     def normalize(self, x: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
         """As ``Normalizer.normalize``, for an input of any number of slots."""
-        if out is None:
-            out = np.empty(np.shape(x), np.float32)
         mean, inv = self.expanded(self.slots_of(np.shape(x)[-1]))
-        np.minimum(x, self.clip_obs, out=out)
-        np.maximum(out, -self.clip_obs, out=out)
-        out -= mean
-        out *= inv
-        np.minimum(out, self.clip, out=out)
-        np.maximum(out, -self.clip, out=out)
-        return out
+        return _normalize(x, mean, inv, self.clip_obs, self.clip, out)
 
     def state_dict(self) -> dict:
         return {"slots": [self.head, self.slot, self.tail, self.n_slots],
@@ -712,9 +710,10 @@ class Policy:
 
     def normalized_input(self, observation: np.ndarray, goal: np.ndarray) -> np.ndarray:
         od = observation.shape[-1]
-        if self.objects is not None and self.o_norm.slots_of(od) != self.g_norm.slots_of(goal.shape[-1]):
-            raise ValueError(f"an observation of {self.o_norm.slots_of(od)} object slots with a goal of "
-                             f"{self.g_norm.slots_of(goal.shape[-1])}")
+        if self.objects is not None:
+            k_obs, k_goal = self.o_norm.slots_of(od), self.g_norm.slots_of(goal.shape[-1])
+            if k_obs != k_goal:
+                raise ValueError(f"an observation of {k_obs} object slots with a goal of {k_goal}")
         x = np.empty(observation.shape[:-1] + (od + goal.shape[-1],), np.float32)
         self.o_norm.normalize(observation, out=x[..., :od])
         self.g_norm.normalize(goal, out=x[..., od:])

@@ -169,6 +169,39 @@ def test_cb_stages_from_the_plans_prefixes(checked):
     assert [w.step for w in task_stage(checked, TASK).waypoints] == [1, 2, 3, 4, 5]  # LR's and BP's one stage
 
 
+def test_each_stage_can_run_the_time_its_span_of_the_plan_gives(checked, tmp_path):
+    from sicdsl.learning.ddpg_her import Trainer
+
+    stages = curriculum_stages(checked, TASK)  # six 50-step operators: Reach, LiftUp, StackOn a, then b
+    assert [s.episode_steps for s in stages] == [150, 150, None]  # the whole task: its own 300
+    plan = baseline_plan(checked, "cb")
+    assert [s.episode_steps for s in plan.for_config(DDPGHERConfig()).stages] == [None] * 3  # the default: 'task'
+    overrides = [o for o in TINY if not o.startswith("episode_length")] + ["stage_episodes=plan", "curriculum_window=1"]
+    cfg = trainer_config(plan, overrides, 0)
+    cur = StageCurriculum(3, advance=0.0, window=1, check_every=40)
+    envs = baseline_envs(checked, plan, cfg, 0, cur)
+    env = envs.train()
+    for level, steps in ((0, 150), (1, 150), (2, 300)):
+        cur.level = level
+        assert env.unwrapped.next_episode_length == steps and env.episode_length == 300
+        env.reset(seed=level)
+        truncated = [env.step(np.zeros(4))[3] for _ in range(steps)]
+        assert truncated[-1] and not any(truncated[:-1])
+    cur.level = 0
+    meta = plan.for_config(cfg).metadata(checked)
+    assert [s.get("episode_steps") for s in meta["stages"]] == [150, 150, None]
+    with Trainer(envs.train, cfg, tmp_path, meta, progress=False, eval_env_fn=envs.evaluate, curriculum=cur,
+                 curriculum_env_fn=envs.check) as tr:
+        tr.train(450)  # advance 0: each check moves on a stage, so the episodes run 150, 150, then 300 steps
+        assert tr.buffer.length[:tr.buffer.n_stored].tolist() == [150, 150, 300] and tr.env_steps == 600
+    with pytest.raises(BaselineError, match="stage_episodes=plan sets the episode length of a curriculum"):
+        trainer_config(baseline_plan(checked, "lr"), ["stage_episodes=plan"], 0)
+    with pytest.raises(SkillSetError, match="stage_episodes=plan"):
+        start_curriculum(DDPGHERConfig(stage_episodes="plan"))
+    with pytest.raises(ValueError, match="stage_episodes must be"):
+        DDPGHERConfig(stage_episodes="stage")
+
+
 def test_stage_curriculum_advances_as_declared():
     cur = StageCurriculum(3, advance=0.8, window=5, check_every=100)
     assert not cur.judge([1, 1, 1, 0, 0], 100) and cur.level == 0  # 0.6 < 0.8

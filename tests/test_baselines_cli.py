@@ -74,3 +74,18 @@ def test_baseline_flags_that_do_not_apply_are_one_line(tmp_path):
     assert "--slots sizes a baseline's input" in one_error_line(
         sicdsl("train", SPEC, "--slots", "training", "--steps", "10", cwd=tmp_path))
     assert not (tmp_path / "runs").exists()
+
+
+def test_a_cb_run_with_stage_episodes_says_each_stages_length_and_the_others_refuse_it(tmp_path):
+    r = sicdsl("train", SPEC, "--method", "cb", "--out", str(tmp_path / "cb"), "--steps", "100", "--no-progress",
+               "--config", "hidden_sizes=16,16", "eval_every=0", "n_envs=1", "stage_episodes=plan", cwd=tmp_path)
+    assert r.returncode == 0, r.stderr
+    assert "episodes of 150 / 150 / 300 steps in its 3 stages (stage_episodes=plan)" in r.stdout
+    manifest = json.loads((tmp_path / "cb" / "seed0" / "manifest.json").read_text())
+    assert manifest["steps"] == 150 and [s.get("episode_steps") for s in manifest["stages"]] == [150, 150, None]
+    assert "Landmark-Rewarding trains on one stage, the task" in one_error_line(
+        sicdsl("train", SPEC, "--method", "lr", "--out", str(tmp_path / "lr"), "--steps", "50",
+               "--config", "stage_episodes=plan", cwd=tmp_path))
+    assert "a skill's episode is its operator's" in one_error_line(
+        sicdsl("train", SPEC, "--skills", "Reach", "--out", str(tmp_path / "set"), "--steps", "50",
+               "--config", "stage_episodes=plan", cwd=tmp_path))

@@ -110,6 +110,115 @@ def test_her_future_index_distribution_uniform_over_remaining_steps():
         assert counts.min() / counts.max() > 0.9  # uniform over t+1..T
 
 
+def _mixed_buffer(T_=5):
+    """A buffer of T_-step episodes holding two of T_ steps and three of 2, every achieved goal distinct."""
+    env = make_env()
+    buf = HerReplayBuffer(2, 2, 2, T_, 10_000, lambda ag, g: env.compute_reward(ag, g, {}), future_p=0.8)
+    rng = np.random.default_rng(3)
+    episodes = []
+    for n, L in ((2, T_), (3, 2)):
+        ag = rng.uniform(-1, 1, size=(n, L + 1, 2)).astype(np.float32)
+        g = rng.uniform(-1, 1, size=(n, L, 2)).astype(np.float32)
+        a = rng.uniform(-1, 1, size=(n, L, 2)).astype(np.float32)
+        buf.store(ag + 5.0, ag, g, a)
+        episodes += [(ag[i] + 5.0, ag[i], g[i], a[i]) for i in range(n)]
+    return env, buf, episodes
+
+
+def test_episodes_of_different_lengths_are_sampled_by_their_own_steps():
+    env, buf, episodes = _mixed_buffer()
+    assert buf.length[:buf.n_stored].tolist() == [5, 5, 2, 2, 2] and len(buf) == 16
+    assert not buf.o[2:5, 3:].any() and not buf.a[2:5, 2:].any()  # a short episode's rows past its end: zeros
+    idx = buf.sample_indices(64_000, np.random.default_rng(4))
+    L = buf.length[idx.ep]
+    assert (idx.t < L).all() and (idx.future_t > idx.t).all() and (idx.future_t <= L).all()
+    counts = np.bincount(idx.ep, minlength=5) / len(idx.ep)  # uniform over the 16 transitions, not the 5 episodes
+    np.testing.assert_allclose(counts, [5 / 16, 5 / 16, 2 / 16, 2 / 16, 2 / 16], atol=0.01)
+    for step in range(2):  # a short episode's future step: uniform over its own remaining steps
+        short = (idx.ep >= 2) & (idx.t == step)
+        assert np.unique(idx.future_t[short]).tolist() == list(range(step + 1, 3))
+    batch = buf.gather(idx)
+    for i in range(0, 64_000, 997):
+        o, ag, g, a = episodes[idx.ep[i]]
+        t = idx.t[i]
+        np.testing.assert_array_equal(batch.observations[i], o[t])
+        np.testing.assert_array_equal(batch.next_observations[i], o[t + 1])
+        np.testing.assert_array_equal(batch.goals[i], ag[idx.future_t[i]] if idx.relabel[i] else g[t])
+    gamma, n = 0.9, 3
+    nb = buf.gather_n_step(idx, n, gamma)
+    for i in range(0, 64_000, 997):  # n-step sums stop at the sample's own episode's end
+        o, ag, _, _ = episodes[idx.ep[i]]
+        t = idx.t[i]
+        m = min(n, len(ag) - 1 - t)
+        want = sum(gamma**k * env.compute_reward(ag[t + 1 + k], nb.goals[i], {}) for k in range(m))
+        assert nb.rewards[i] == pytest.approx(float(want), abs=1e-6) and nb.discounts[i] == pytest.approx(gamma**m)
+        np.testing.assert_array_equal(nb.next_observations[i], o[t + m])
+    with pytest.raises(ValueError, match="does not fit"):
+        buf.store(*(np.zeros((1, 7 + k, 2), np.float32) for k in (1, 1, 0, 0)))
+
+
+def test_episodes_of_one_length_are_sampled_as_without_lengths():
+    _, buf, _ = _filled_buffer()
+    plain = her_indices(buf.n_stored, T, 512, 0.8, np.random.default_rng(9))
+    for got, want in zip(buf.sample_indices(512, np.random.default_rng(9)), plain):
+        np.testing.assert_array_equal(got, want)
+
+
+def test_the_episodes_lengths_are_kept_in_the_buffers_state():
+    env, buf, _ = _mixed_buffer()
+    arrays = buf.state_arrays()
+    again = HerReplayBuffer(2, 2, 2, 5, 10_000, buf.reward_fn, 0.8)
+    again.load_state_arrays(arrays)
+    assert again.length[:again.n_stored].tolist() == [5, 5, 2, 2, 2]
+    old = {k: v for k, v in arrays.items() if k != "length"}  # a file from before lengths were kept: all T
+    again.load_state_arrays(old)
+    assert again.length[:again.n_stored].tolist() == [5] * 5
+    with pytest.raises(ValueError, match="length"):
+        again.load_state_arrays({**arrays, "length": np.array([5, 5, 2, 2, 9])})
+
+
+class StagedReach(PointReachEnv):
+    """Point reach whose next episode's length a shared schedule sets, as a curriculum's stages do."""
+
+    schedule = {"length": T}
+
+    @property
+    def next_episode_length(self) -> int:
+        return self.schedule["length"]
+
+
+def test_a_trainer_plays_the_length_its_envs_declare_and_resumes_exactly(tmp_path):
+    def run(out, split: bool):
+        StagedReach.schedule["length"] = 10
+        tr = make_trainer(out, env_fn=lambda: StagedReach(episode_length=T), checkpoint_seconds=0)
+        tr.train(200)  # ten rollout batches of 2 x 10 steps
+        assert (tr.env_steps, tr.episodes) == (200, 20)
+        if split:
+            tr.close()
+            tr = make_trainer(out, resume=True, env_fn=lambda: StagedReach(episode_length=T), checkpoint_seconds=0)
+            assert tr.buffer.length[:tr.buffer.n_stored].tolist() == [10] * 20  # the lengths came back
+        StagedReach.schedule["length"] = T
+        tr.train(400)
+        assert (tr.env_steps, tr.episodes) == (400, 28)
+        assert tr.buffer.length[:tr.buffer.n_stored].tolist() == [10] * 20 + [T] * 8
+        tr.close()
+        return tr
+
+    split, whole = run(tmp_path / "split", True), run(tmp_path / "whole", False)
+    _state_equal(split.actor.state_dict(), whole.actor.state_dict())
+    _state_equal(split.critic_targ.state_dict(), whole.critic_targ.state_dict())
+    StagedReach.schedule["length"] = T + 1
+    long = make_trainer(tmp_path / "long", env_fn=lambda: StagedReach(episode_length=T))
+    with pytest.raises(ValueError, match="at most the 25 steps"):
+        long.train(100)
+    long.close()
+    StagedReach.schedule["length"] = 10
+    fixed = make_trainer(tmp_path / "fixed", env_fn=lambda: StagedReach(episode_length=T), episode_length=T)
+    fixed.train(50)  # a configured episode length is every episode's
+    assert fixed.env_steps == 50 and fixed.buffer.length[:2].tolist() == [T, T]
+    fixed.close()
+
+
 def test_no_relabelling_strategy_keeps_goals():
     env, buf, (o, ag, g, a) = _filled_buffer()
     buf.future_p = 0.0

@@ -252,17 +252,22 @@ class Stage:
     """One stage of a curriculum: where its episodes start (`start`: a state along the training plan, realised
     with L⁻¹; None: the task's own initial scene), which of the task's goal formulas it asks for (`goal`: their
     indices in `task.goal`), and the plan's states inside it (`waypoints`, realised like `start`), from which a
-    `waypoint_fraction` of the training episodes start instead."""
+    `waypoint_fraction` of the training episodes start instead. `episode_steps` is the stage's own episode
+    length where it has one (None: the task's)."""
 
     name: str
     start: SkillStart | None
     goal: tuple[int, ...]
     waypoints: tuple[SkillStart, ...] = ()
+    episode_steps: int | None = None
 
     def describe(self) -> dict:
-        return {"name": self.name, "start_step": None if self.start is None else self.start.step,
-                "start_literals": [] if self.start is None else [literal_str(lit) for lit in self.start.literals],
-                "goal": list(self.goal), "waypoint_steps": [w.step for w in self.waypoints]}
+        out = {"name": self.name, "start_step": None if self.start is None else self.start.step,
+               "start_literals": [] if self.start is None else [literal_str(lit) for lit in self.start.literals],
+               "goal": list(self.goal), "waypoint_steps": [w.step for w in self.waypoints]}
+        if self.episode_steps is not None:  # absent where the stage runs the task's episode, as in runs before
+            out["episode_steps"] = self.episode_steps
+        return out
 
 
 @dataclass
@@ -303,7 +308,9 @@ class MonolithicTask(EvalTask):
     """A whole task as one monolithic policy's MDP: slot observation and goal, one of three rewards, optional
     curriculum stages (see the module docstring).
 
-    `episode_steps` is the episode length (the runtime layer gives the time the task's plan gives its skills).
+    `episode_steps` is the episode length (the runtime layer gives the time the task's plan gives its skills), the
+    longest: a stage with an `episode_steps` of its own runs that many steps (`next_episode_steps` before a reset,
+    `current_episode_steps` after it), no more than `episode_steps`.
     `landmarks` are LR's (may be empty where the layout has flags: evaluation of an LR policy on another task,
     where only success counts). Without `stages` an episode is the task itself; with them, the episode's stage is
     `curriculum.level` (the last stage without a curriculum). With `waypoint_fraction` > 0 that fraction of the
@@ -357,6 +364,9 @@ class MonolithicTask(EvalTask):
         for st in self.stages:
             if st.start is not None and st.start.task != task_name:
                 raise MonolithicError(f"stage `{st.name}` starts in task `{st.start.task}`, not `{task_name}`")
+            if st.episode_steps is not None and not 1 <= st.episode_steps <= self.episode_steps:
+                raise MonolithicError(f"stage `{st.name}` asks for episodes of {st.episode_steps} steps: 1 .. the "
+                                      f"{self.episode_steps} of the task")
         self.curriculum = curriculum
         self.stage = self.stages[-1]
         self.from_waypoint = False
@@ -372,6 +382,19 @@ class MonolithicTask(EvalTask):
         if self.curriculum is None:
             return self.stages[-1]
         return self.stages[min(self.curriculum.level, len(self.stages) - 1)]
+
+    def _steps_of(self, stage: Stage) -> int:
+        return self.episode_steps if stage.episode_steps is None else stage.episode_steps
+
+    @property
+    def next_episode_steps(self) -> int:
+        """The length of the next episode: its stage's (`current_stage`)."""
+        return self._steps_of(self.current_stage())
+
+    @property
+    def current_episode_steps(self) -> int:
+        """The length of the episode that the last reset began: its stage's."""
+        return self._steps_of(self.stage)
 
     def initialize_episode(self, physics=None) -> None:
         """Draw the stage's start, or one of its waypoints (`waypoint_fraction`; these draws are taken only where

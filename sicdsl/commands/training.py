@@ -390,13 +390,16 @@ def _train_baselines(spec: Path, method: str, task: str | None, steps: int | Non
         raise UserError(f"--out {out} is a file; give a directory for the run")
     slots = resolve_slots(out, seeds, slots, resume, overwrite)  # --slots, else what the folder's runs have
     plan = baseline_plan(checked, method, task, slots)  # a spec the baseline cannot be built for is refused here
-    trainer_config(plan, config, seeds[0])  # and a --config value the trainer cannot use
+    staged = plan.for_config(trainer_config(plan, config, seeds[0]))  # and a --config value the trainer cannot use
     for seed in seeds:  # refuse before anything trains
         run = out / f"seed{seed}"
         claim_run_dir(run, resume, overwrite, has_checkpoint=(run / "checkpoint.pt").exists())
     seen = {"largest": "", "training": f", {plan.layout.n_slots} fixed object slots (--slots training)",
             "objects": ", one slot per body, networks shared across objects (--slots objects)"}[slots]
-    print(f"{NAMES[method]} on {plan.task}: episodes of {plan.episode_length} steps, {steps} env steps per seed{seen}")
+    lengths = [plan.episode_length if st.episode_steps is None else st.episode_steps for st in staged.stages]
+    episodes = f"episodes of {plan.episode_length} steps" if len(set(lengths)) == 1 else \
+        f"episodes of {' / '.join(map(str, lengths))} steps in its {len(lengths)} stages (stage_episodes=plan)"
+    print(f"{NAMES[method]} on {plan.task}: {episodes}, {steps} env steps per seed{seen}")
     for seed in seeds:
         run = out / f"seed{seed}"
         run.mkdir(parents=True, exist_ok=True)

@@ -32,6 +32,12 @@ them like those the reverse start curriculum gave its skills (not those after th
 final state is no waypoint). An LR episode from a waypoint counts the landmarks the plan achieved before it.
 CB's checks still run from the stage's own start, so a stage advances on what it asks for.
 
+`--config stage_episodes=plan` (CB only; off by default) gives each stage its own episode length, the time the
+training plan gives the skills of its span (sicdsl/runtime/monolithic.py `curriculum_stages`), in training and
+in its checks, where by default every stage runs the task's: as a curriculum over tasks of growing size gives
+each its own episode. Placing the first cube then takes episodes of two operators' time, not of the whole
+plan's, so a stage's episodes start over from its starts and waypoints as often as that time allows.
+
 A run directory holds the trainer's files (policy.pt, checkpoint, progress.csv, train.log, summary.json) and
 `manifest.json` (method, task, spec, seed, steps, t80, success, config, layout, landmarks, stages).
 """
@@ -127,10 +133,19 @@ class BaselinePlan:
     layout: SlotLayout
     landmarks: list
     stages: list
-    """CB's stages; LR's and BP's one stage, the whole task (both with the plan's states inside as waypoints)."""
+    """CB's stages; LR's and BP's one stage, the whole task (both with the plan's states inside as waypoints).
+    Each CB stage carries the episode length its span of the plan gives (`for_config` keeps it only where the
+    config asks for `stage_episodes=plan`)."""
     episode_length: int
     operator_steps: int
     """The planned operators' mean episode length: a skill's episode, the unit of the trainer's cycle."""
+
+    def for_config(self, cfg: DDPGHERConfig) -> "BaselinePlan":
+        """The plan a run of trainer config `cfg` trains by: its stages run the task's episode unless `cfg` asks
+        for each stage's own (`stage_episodes=plan`)."""
+        if cfg.stage_episodes == "plan":
+            return self
+        return dataclasses.replace(self, stages=[dataclasses.replace(st, episode_steps=None) for st in self.stages])
 
     def metadata(self, checked: CheckedSpec) -> dict:
         """What the run records, a resume compares (operator, signature, dims) and a loaded policy is checked by."""
@@ -188,6 +203,9 @@ def trainer_config(plan: BaselinePlan, overrides: list[str], seed: int) -> DDPGH
                             "the states along the training plan)")
     if cfg.start_curriculum == "plan":
         waypoint_horizons(cfg)
+    if cfg.stage_episodes != "task" and plan.method != "cb":
+        raise BaselineError(f"stage_episodes={cfg.stage_episodes} sets the episode length of a curriculum's stages "
+                            f"(--method cb); {NAMES[plan.method]} trains on one stage, the task")
     if plan.layout.object_input is not None and len(cfg.hidden_sizes) < 2:
         raise BaselineError(f"hidden_sizes={tuple(cfg.hidden_sizes)}: networks shared across objects (--slots objects) "
                             "need two or more hidden layers (an embedding per object, then one that reads it beside all of them)")
@@ -221,8 +239,11 @@ class BaselineEnvs(NamedTuple):
 
 def baseline_envs(checked: CheckedSpec, plan: BaselinePlan, cfg: DDPGHERConfig, seed: int,
                   curriculum: StageCurriculum | None = None) -> BaselineEnvs:
-    """The envs `train_baseline` trains, evaluates and checks with (module docstring)."""
+    """The envs `train_baseline` trains, evaluates and checks with (module docstring); the stages' episodes as
+    `cfg` asks (`BaselinePlan.for_config`)."""
     from sicdsl.runtime.monolithic import make_monolithic_env
+
+    plan = plan.for_config(cfg)
 
     reward = REWARD_OF[plan.method]
     fraction = cfg.curriculum_fraction if cfg.start_curriculum == "plan" else 0.0
@@ -298,6 +319,7 @@ def train_baseline(checked: CheckedSpec, spec_path: str | Path, method: str, ste
     out = Path(out)
     plan = baseline_plan(checked, method, task, slots)
     cfg = trainer_config(plan, overrides, seed)
+    plan = plan.for_config(cfg)
     meta = plan.metadata(checked)
     curriculum = None
     if method == "cb":

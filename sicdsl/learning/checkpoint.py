@@ -298,7 +298,8 @@ class _ReplayIndex:
             raise CheckpointError(f"checkpoint file {path} is corrupt or truncated: its counts do not agree; "
                                   "delete it or retrain")
         out = {"o": np.zeros((n, T + 1, od), np.float32), "ag": np.zeros((n, T + 1, gd), np.float32),
-               "g": np.zeros((n, T, gd), np.float32), "a": np.zeros((n, T, ad), np.float32)}
+               "g": np.zeros((n, T, gd), np.float32), "a": np.zeros((n, T, ad), np.float32),
+               "length": np.full(n, T, np.int64)}
         live_from = E - n
         covered = live_from
         for name, first, count in self.segments:
@@ -321,6 +322,11 @@ class _ReplayIndex:
                 if src is None or src.shape != (count,) + shape:
                     raise _unreadable(seg_path, "checkpoint file")
                 out[key][slots] = src[lo - first:hi - first]
+            length = seg.get("length")  # segments of runs from before episodes differed in length: all T
+            if length is not None:
+                if length.shape != (count,):
+                    raise _unreadable(seg_path, "checkpoint file")
+                out["length"][slots] = length[lo - first:hi - first]
             covered = max(covered, hi)
         if covered != E:
             raise CheckpointError(f"checkpoint file {path} is corrupt or truncated: its segments end at episode "
@@ -360,7 +366,8 @@ class _ReplayWriter:
         if E > start:
             slots = np.arange(start, E) % cap
             name = f"{start:012d}-{E:012d}.npz"
-            seg = {"o": buffer.o[slots], "ag": buffer.ag[slots], "g": buffer.g[slots], "a": buffer.a[slots]}
+            seg = {"o": buffer.o[slots], "ag": buffer.ag[slots], "g": buffer.g[slots], "a": buffer.a[slots],
+                   "length": buffer.length[slots]}
             self.directory.mkdir(exist_ok=True)
             written.append(self.directory / name)
             save_arrays(self.directory / name, seg)

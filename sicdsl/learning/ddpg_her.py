@@ -30,7 +30,10 @@ Environment contract: gymnasium goal env (dict observation with ``observation``,
 ``achieved_goal``, ``desired_goal``), actions in a Box (rescaled from [-1, 1]),
 ``env.unwrapped.compute_reward(achieved, desired, info)`` vectorised over a leading
 axis, ``info["is_success"]`` at the final step defines success.  ``terminated`` is
-ignored: every episode runs exactly ``episode_length`` steps.
+ignored: every episode runs exactly ``episode_length`` steps, or, for an env whose episodes differ in length
+(a curriculum's stages: ``env.unwrapped.next_episode_length``), the length it declares for the next one, never
+more than ``episode_length``; the replay buffer keeps each episode's length and samples its transitions
+uniformly.
 
 Process-wide side effects of constructing a Trainer: ``torch.set_num_threads(torch_threads)``,
 ``torch.set_flush_denormal(flush_denormal)`` and ``torch.manual_seed(seed)`` (network init).
@@ -207,6 +210,10 @@ class DDPGHERConfig:
     """Episodes per check."""
     curriculum_advance: float = 0.8
     """Success of a check at which the level rises."""
+    stage_episodes: Literal["task", "plan"] = "task"
+    """A staged monolithic baseline's (CB's) episode length in each stage: 'task', the task's monolithic episode
+    in every stage; 'plan', each stage the time the training plan gives the skills of its span (the sum of their
+    episode lengths), as a curriculum of tasks of growing size gives each its own episode. Only CB has stages."""
 
     def __post_init__(self) -> None:
         """Refuse values no run can use (a ValueError naming the field, which `--config` reports as one line)."""
@@ -217,6 +224,8 @@ class DDPGHERConfig:
                 raise ValueError(f"{name} must be >= {low}, not {getattr(self, name)}")
         if self.n_critics > 1 and not 1 <= self.critic_subset <= self.n_critics:
             raise ValueError(f"critic_subset must lie in 1 .. n_critics ({self.n_critics}), not {self.critic_subset}")
+        if self.stage_episodes not in ("task", "plan"):
+            raise ValueError(f"stage_episodes must be 'task' or 'plan', not {self.stage_episodes!r}")
 
 
 
@@ -408,9 +417,9 @@ class HerIndices(NamedTuple):
     ep: np.ndarray
     """Episode index of each sample."""
     t: np.ndarray
-    """Time step in [0, T) of each sample."""
+    """Time step in [0, L) of each sample, L its episode's length (T where every episode is as long)."""
     future_t: np.ndarray
-    """A future time step in [t+1, T]: an index into the episode's T+1 achieved goals."""
+    """A future time step in [t+1, L]: an index into the episode's L+1 achieved goals."""
     relabel: np.ndarray
     """Mask of the samples whose goal becomes ``achieved_goal[ep, future_t]``."""
 
@@ -434,13 +443,26 @@ class ReplaySamples(NamedTuple):
     """An n-step sample's ``gamma^m`` for the bootstrap at ``next_observations`` (None: one step, ``gamma``)."""
 
 
-def her_indices(n_episodes: int, T: int, batch_size: int, future_p: float, rng: np.random.Generator) -> HerIndices:
+def her_indices(n_episodes: int, T: int, batch_size: int, future_p: float, rng: np.random.Generator,
+                lengths: np.ndarray | None = None) -> HerIndices:
     """Vectorised 'future' sampling as in baselines' her_sampler: uniform episodes and steps, a future step
-    uniform in [t+1, T] for each, relabelled with probability ``future_p``."""
-    ep = rng.integers(0, n_episodes, size=batch_size)
-    t = rng.integers(0, T, size=batch_size)
+    uniform in [t+1, T] for each, relabelled with probability ``future_p``.
+
+    With ``lengths`` (each episode's length, some shorter than T) the transitions are drawn uniformly over all the
+    episodes' steps, so that each stored transition is as likely as with episodes of one length, and the
+    future step uniformly in [t+1, L] of its own episode."""
+    if lengths is None:
+        ep = rng.integers(0, n_episodes, size=batch_size)
+        t = rng.integers(0, T, size=batch_size)
+        L: int | np.ndarray = T
+    else:
+        ends = np.cumsum(np.asarray(lengths[:n_episodes], np.int64))
+        k = rng.integers(0, ends[-1], size=batch_size)
+        ep = np.searchsorted(ends, k, side="right")
+        L = np.asarray(lengths, np.int64)[ep]
+        t = k - (ends[ep] - L)
     relabel = rng.random(batch_size) < future_p
-    future_t = t + 1 + (rng.random(batch_size) * (T - t)).astype(np.int64)
+    future_t = t + 1 + (rng.random(batch_size) * (L - t)).astype(np.int64)
     return HerIndices(ep, t, future_t, relabel)
 
 
@@ -453,7 +475,9 @@ def relabel_batch(o, ag, g, a, idx: HerIndices) -> ReplaySamples:
 
 
 class HerReplayBuffer:
-    """Whole episodes in arrays ``o[N, T+1, od]``, ``ag[N, T+1, gd]``, ``g[N, T, gd]``, ``a[N, T, ad]`` (FIFO).
+    """Whole episodes in arrays ``o[N, T+1, od]``, ``ag[N, T+1, gd]``, ``g[N, T, gd]``, ``a[N, T, ad]`` (FIFO),
+    and each one's length in ``length[N]``: T, or fewer steps for an episode shorter than the longest (the rest of
+    its rows zeros, never sampled). The capacity counts episodes of T steps.
 
     ``reward_fn(achieved_goal, desired_goal) -> rewards`` (vectorised) recomputes rewards for
     relabelled goals at sample time.  Episode number ``k`` (counting every episode ever stored,
@@ -471,25 +495,40 @@ class HerReplayBuffer:
         self.ag = np.zeros((self.capacity, T + 1, goal_dim), np.float32)
         self.g = np.zeros((self.capacity, T, goal_dim), np.float32)
         self.a = np.zeros((self.capacity, T, act_dim), np.float32)
+        self.length = np.full(self.capacity, self.T, np.int64)
         self.n_stored = 0
         self.ptr = 0
         self.n_added = 0
 
     def __len__(self) -> int:
-        return self.n_stored * self.T
+        return int(self.length[:self.n_stored].sum())
+
+    def _lengths(self) -> np.ndarray | None:
+        """The stored episodes' lengths where some are shorter than T, else None (one length: the plain draw)."""
+        held = self.length[:self.n_stored]
+        return None if bool((held == self.T).all()) else held
 
     def store(self, o: np.ndarray, ag: np.ndarray, g: np.ndarray, a: np.ndarray) -> None:
-        """Store a batch of whole episodes (leading axis = episodes)."""
-        n = o.shape[0]
+        """Store a batch of whole episodes (leading axis = episodes) of one length, T or fewer steps."""
+        n, L = o.shape[0], a.shape[1]
+        if not 1 <= L <= self.T:
+            raise ValueError(f"an episode of {L} steps does not fit a replay buffer of {self.T}-step episodes")
         idx = (self.ptr + np.arange(n)) % self.capacity
-        self.o[idx], self.ag[idx], self.g[idx], self.a[idx] = o, ag, g, a
+        if L == self.T:
+            self.o[idx], self.ag[idx], self.g[idx], self.a[idx] = o, ag, g, a
+        else:
+            for arr, new, steps in ((self.o, o, L + 1), (self.ag, ag, L + 1), (self.g, g, L), (self.a, a, L)):
+                block = np.zeros((n,) + arr.shape[1:], np.float32)
+                block[:, :steps] = new
+                arr[idx] = block
+        self.length[idx] = L
         self.ptr = int((self.ptr + n) % self.capacity)
         self.n_stored = int(min(self.capacity, self.n_stored + n))
         self.n_added += n
 
     # Sampling, in three steps: which transitions, gather them with relabelled goals, recompute rewards.
     def sample_indices(self, batch_size: int, rng: np.random.Generator) -> HerIndices:
-        return her_indices(self.n_stored, self.T, batch_size, self.future_p, rng)
+        return her_indices(self.n_stored, self.T, batch_size, self.future_p, rng, self._lengths())
 
     def gather(self, idx: HerIndices) -> ReplaySamples:
         batch = relabel_batch(self.o, self.ag, self.g, self.a, idx)
@@ -497,13 +536,15 @@ class HerReplayBuffer:
         return batch._replace(rewards=rewards)
 
     def gather_n_step(self, idx: HerIndices, n_step: int, gamma: float) -> ReplaySamples:
-        """``gather`` with n-step returns: the rewards of steps t .. t+m-1 (m = min(n_step, T - t)) against the
-        sample's goal, discounted and summed; ``next_observations`` is ``o[ep, t + m]``, ``discounts`` gamma^m."""
+        """``gather`` with n-step returns: the rewards of steps t .. t+m-1 (m = min(n_step, L - t), L the episode's
+        length) against the sample's goal, discounted and summed; ``next_observations`` is ``o[ep, t + m]``,
+        ``discounts`` gamma^m."""
         batch = relabel_batch(self.o, self.ag, self.g, self.a, idx)
         B, n = idx.t.shape[0], int(n_step)
-        m = np.minimum(n, self.T - idx.t)
+        L = self.length[idx.ep]
+        m = np.minimum(n, L - idx.t)
         k = np.arange(n)
-        steps = np.minimum(idx.t[:, None] + 1 + k[None, :], self.T)  # (B, n) into the T+1 achieved goals
+        steps = np.minimum(idx.t[:, None] + 1 + k[None, :], L[:, None])  # (B, n) into the L+1 achieved goals
         achieved = self.ag[idx.ep[:, None], steps].reshape(B * n, -1)
         r = np.asarray(self.reward_fn(achieved, np.repeat(batch.goals, n, axis=0)), np.float32).reshape(B, n)
         weights = np.where(k[None, :] < m[:, None], np.float32(gamma) ** k[None, :].astype(np.float32), 0.0)
@@ -520,7 +561,7 @@ class HerReplayBuffer:
     def state_arrays(self) -> dict[str, np.ndarray]:
         """The filled part only, in storage order, plus the write pointer and counts."""
         n = self.n_stored
-        return {"o": self.o[:n], "ag": self.ag[:n], "g": self.g[:n], "a": self.a[:n],
+        return {"o": self.o[:n], "ag": self.ag[:n], "g": self.g[:n], "a": self.a[:n], "length": self.length[:n],
                 "ptr": np.array(self.ptr, np.int64), "n_stored": np.array(n, np.int64),
                 "n_added": np.array(self.n_added, np.int64)}
 
@@ -533,6 +574,11 @@ class HerReplayBuffer:
             if src.shape != (n,) + dst.shape[1:]:
                 raise ValueError(f"replay array {key!r} has shape {src.shape}, expected {(n,) + dst.shape[1:]}")
             dst[:n] = src
+        # Files of runs from before episodes could differ in length hold none: every episode had T steps.
+        length = np.asarray(arrays["length"], np.int64) if "length" in arrays else np.full(n, self.T, np.int64)
+        if length.shape != (n,) or n and not ((length >= 1) & (length <= self.T)).all():
+            raise ValueError(f"replay array 'length' has shape {length.shape} or lengths outside 1 .. {self.T}")
+        self.length[:n], self.length[n:] = length, self.T
         self.n_stored, self.ptr = n, int(arrays["ptr"])
         # Files without the count (whole-buffer files of older runs): the smallest count that fits the ring.
         self.n_added = int(arrays["n_added"]) if "n_added" in arrays else (n if n < self.capacity else n + self.ptr)
@@ -961,9 +1007,21 @@ class Trainer:
             u = self._noisy(u)
         return self.policy.to_env_action(u[0])
 
+    def _next_length(self, envs: list) -> int:
+        """The length of the next episode of every one of ``envs``: T, unless ``episode_length`` is not set in the
+        config and they declare a length of their own (``next_episode_length``: a curriculum's stage), which
+        they must agree on (they run in lock-step) and which the replay buffer must hold."""
+        if self.cfg.episode_length:
+            return self.T
+        lengths = {int(getattr(env.unwrapped, "next_episode_length", self.T)) for env in envs}
+        if len(lengths) != 1 or not 1 <= min(lengths) <= self.T:
+            raise ValueError(f"environments stepped together declare next episodes of {sorted(lengths)} steps; "
+                             f"they must agree, at most the {self.T} steps of the longest")
+        return lengths.pop()
+
     def _run_episodes(self, envs: list, seeds: list[int], explore: bool):
         """One episode in each of ``envs`` in lock-step; returns episode arrays and final successes."""
-        n, T = len(envs), self.T
+        n, T = len(envs), self._next_length(envs)
         o = np.empty((n, T + 1, self.obs_dim), np.float32)
         ag = np.empty((n, T + 1, self.goal_dim), np.float32)
         g = np.empty((n, T, self.goal_dim), np.float32)
@@ -1001,8 +1059,8 @@ class Trainer:
     def _store(self, o, ag, g, a) -> None:
         self.buffer.store(o, ag, g, a)
         # Baselines: update the normalisers from relabelled samples of the new episodes.
-        n = o.shape[0]
-        batch = relabel_batch(o, ag, g, None, her_indices(n, self.T, n * self.T, self.future_p, self.rng))
+        n, T = a.shape[:2]
+        batch = relabel_batch(o, ag, g, None, her_indices(n, T, n * T, self.future_p, self.rng))
         self.o_norm.update(batch.observations)
         self.g_norm.update(batch.goals)
         self._refresh_norm_cache()
@@ -1088,9 +1146,9 @@ class Trainer:
     def _rollout_batch(self) -> None:
         """One episode per environment, stored, then the gradient updates they buy."""
         cfg = self.cfg
-        steps_per_batch = cfg.n_envs * self.T
         seeds = [_seed(cfg.seed, 0, self.episodes + i) for i in range(cfg.n_envs)]
         o, ag, g, a, success = self._run_episodes(self.envs, seeds, explore=True)
+        steps_per_batch = a.shape[0] * a.shape[1]
         self._store(o, ag, g, a)
         self._recent_success.extend(success.tolist())
         self.env_steps += steps_per_batch

@@ -261,9 +261,13 @@ def train_skill(checked: CheckedSpec, spec_path: str, op_name: str, steps: int, 
 
 def start_curriculum(cfg: DDPGHERConfig) -> ReverseCurriculum | None:
     """The start curriculum trainer config `cfg` asks for (`start_curriculum`, `curriculum_*` fields): a fresh
-    `ReverseCurriculum` for 'reverse', None for 'none'; SkillSetError for another name or a bad setting."""
+    `ReverseCurriculum` for 'reverse', None for 'none'; SkillSetError for another name, a bad setting, or a
+    monolithic baseline's curriculum setting (`start_curriculum=plan`, `stage_episodes=plan`)."""
     from compilers.dmc.curriculum import ReverseCurriculum
 
+    if cfg.stage_episodes != "task":
+        raise SkillSetError(f"stage_episodes={cfg.stage_episodes} sets the episode length of a curriculum-based "
+                            "baseline's stages (--method cb); a skill's episode is its operator's")
     if cfg.start_curriculum == "none":
         return None
     if cfg.start_curriculum == "plan":

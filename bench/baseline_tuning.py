@@ -14,10 +14,15 @@ training failed or a cell has no run, naming it (its output is in RUNS/<cell>.lo
 Each cell is then summarised from its progress.csv and manifest: the trainer's evaluations on the training task
 (20 000 env steps apart; 20 episodes of the deterministic policy from the task's own scenes), t80, the best
 and the last evaluation, the training episodes' success (the mean of the last three rows' `train_success`: the
-one signal that moves while every evaluation reads 0), and for CB the stage reached. Only cells that trained
+one signal that moves while every evaluation reads 0), for CB the stage reached, and how far the cell's
+deterministic policy gets from the training task's own scene where it does not solve it (`from_scene`, over
+`--scene-episodes` episodes, reset seeds 0 .., bench/baseline_waypoints.py's measure: the mean number of the
+task's goal formulas that hold at the last step, and of the training plan's landmarks reached that did not hold
+at the start), the one signal left where no training episode ever succeeds (LR and BP). Only cells that trained
 all of `--steps` with this cell's learning rate and update ratio are ranked; the chosen cell is the best by
-(last evaluation, best evaluation, stage reached, training success), in that order. Where several cells tie on
-all four, none is chosen over the others: `chosen` is null and `tied` lists them. Writes JSON to --out.
+(last evaluation, best evaluation, stage reached, training success, goal formulas held, landmarks reached), in
+that order. Where several cells tie on all six, none is chosen over the others: `chosen` is null and `tied`
+lists them. Writes JSON to --out.
 """
 
 from __future__ import annotations
@@ -76,9 +81,37 @@ def summarise(run: Path, seed: int, lr: float, ratio: float) -> dict:
     return out
 
 
+_CHECKED: dict[str, object] = {}
+
+
+def from_scene(spec: str, run: Path, seed: int, episodes: int) -> dict | None:
+    """How far cell `run`'s deterministic policy gets on the training task from its own scene (module docstring);
+    None where the cell has no policy yet or `episodes` is 0."""
+    d = run / f"seed{seed}"
+    if episodes <= 0 or not (d / "policy.pt").exists():
+        return None
+    from baseline_waypoints import success_from
+
+    from compilers.dmc.monolithic import Stage
+    from sicdsl.language.checker import check_spec
+    from sicdsl.learning.baselines import baseline_plan, load_baseline
+    from sicdsl.runtime.monolithic import plan_landmarks
+
+    checked = _CHECKED.get(spec) or _CHECKED.setdefault(spec, check_spec(spec))
+    b = load_baseline(d, checked)
+    plan = baseline_plan(checked, b.method, b.task, b.layout.rule)
+    whole = plan.stages[-1]  # every method's last stage is the task itself
+    r = success_from(checked, b, plan.task, Stage(whole.name, whole.start, whole.goal), episodes, plan.episode_length,
+                     plan_landmarks(checked, plan.task))
+    return {"episodes": episodes, "success": r["success"], "goal_held": r["goal_held"],
+            "goal_formulas": r["goal_formulas"], "landmarks_new": r["landmarks_new"],
+            "landmarks_total": r["landmarks_total"]}
+
+
 def rank_key(cell: dict) -> tuple:
+    scene = cell.get("from_scene") or {}
     return (cell["last_eval"] or 0.0, cell["best_eval"] or 0.0, cell.get("stage_reached", 0),
-            cell["train_success_last3"] or 0.0)
+            cell["train_success_last3"] or 0.0, scene.get("goal_held", 0.0), scene.get("landmarks_new", 0.0))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -92,6 +125,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--jobs", type=int, default=2)
     ap.add_argument("--config", nargs="*", default=[], help="more --config items of every cell")
+    ap.add_argument("--scene-episodes", type=int, default=20,
+                    help="episodes of each cell's policy from the task's own scene (0: not measured)")
     ap.add_argument("--no-train", action="store_true", help="only summarise the runs there are")
     ap.add_argument("--out", type=Path, default=ROOT / "bench" / "results" / "baselines_tuning.json")
     args = ap.parse_args(argv)
@@ -113,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         if (run / f"seed{args.seed}" / "progress.csv").exists():
             cell = {"actor_lr": lr, "critic_lr": lr, "updates_per_step": ratio, **summarise(run, args.seed, lr, ratio)}
             cell["ranked"] = cell["settings_match"] and cell["steps"] >= args.steps
+            if cell["ranked"]:
+                cell["from_scene"] = from_scene(spec, run, args.seed, args.scene_episodes)
             grid[cell_name(lr, ratio)] = cell
         else:
             failed.append(cell_name(lr, ratio))
@@ -127,12 +164,16 @@ def main(argv: list[str] | None = None) -> int:
               "command": f"python bench/baseline_tuning.py --spec {args.spec} --method {args.method} --runs RUNS "
                          f"--steps {args.steps} --lr {' '.join(f'{x:g}' for x in args.lr)} "
                          f"--ratio {' '.join(f'{x:g}' for x in args.ratio)} --seed {args.seed}"
-                         + (f" --config {' '.join(args.config)}" if args.config else "")}
+                         + (f" --config {' '.join(args.config)}" if args.config else "")
+                         + (f" --scene-episodes {args.scene_episodes}" if args.scene_episodes != 20 else "")}
     args.out.parent.mkdir(parents=True, exist_ok=True)
     args.out.write_text(json.dumps(result, indent=1) + "\n")
     for k, c in grid.items():
         print(f"{k}: steps {c['steps']}, last eval {c['last_eval']}, best {c['best_eval']}, stage "
               f"{c.get('stage_reached', '-')}, train success {c['train_success_last3']}"
+              + (f", from the scene: goal formulas held {c['from_scene']['goal_held']:.2f}/"
+                 f"{c['from_scene']['goal_formulas']}, landmarks reached {c['from_scene']['landmarks_new']:.2f}"
+                 if c.get("from_scene") else "")
               + ("" if c["ranked"] else " (not ranked: unfinished or trained with other settings)"))
     print(f"chosen: {chosen}" if chosen or not tied else f"no cell ahead: {', '.join(tied)} tie on every measure")
     return 1 if failed else 0

@@ -93,6 +93,39 @@ def test_a_finished_cell_is_not_trained_again_and_a_failed_one_is_named(tmp_path
         t.main(["--spec", "S", "--method", "sic", "--runs", str(tmp_path)])
 
 
+def test_where_nothing_else_moves_the_cells_are_ranked_by_how_far_they_get_from_the_scene(tmp_path, monkeypatch):
+    t = _tuning()
+    for lr in (3e-4, 1e-3, 3e-3):
+        _run(tmp_path, t.cell_name(lr, 0.4), [0.0, 0.0], [0.0, 0.0])  # no evaluation or training episode succeeded
+    scene = {"lr0.0003_ups0.4": (0.0, 0.6), "lr0.001_ups0.4": (0.5, 0.2), "lr0.003_ups0.4": (0.0, 0.9)}
+    asked = []
+    monkeypatch.setattr(t, "from_scene", lambda spec, run, seed, n: asked.append((run.name, n)) or dict(
+        zip(("goal_held", "landmarks_new"), scene[run.name]), goal_formulas=2))
+    code, r = _grid(t, tmp_path, ["3e-4", "1e-3", "3e-3"], ["0.4"], steps=40000)
+    assert code == 0 and r["chosen"] == "lr0.001_ups0.4"  # a goal formula held at the end before more landmarks
+    assert sorted(asked) == [(n, 20) for n in sorted(scene)]
+    scene["lr0.001_ups0.4"] = (0.0, 0.2)
+    assert _grid(t, tmp_path, ["3e-4", "1e-3", "3e-3"], ["0.4"], steps=40000)[1]["chosen"] == "lr0.003_ups0.4"
+    _run(tmp_path, t.cell_name(3e-4, 0.8), [0.0, 0.0], [0.01, 0.01])  # a training episode succeeded: ahead of all
+    scene["lr0.0003_ups0.8"] = (0.0, 0.0)
+    assert _grid(t, tmp_path, ["3e-4", "3e-3"], ["0.4", "0.8"], steps=40000)[1]["chosen"] == "lr0.0003_ups0.8"
+
+
+def test_the_scene_measure_runs_a_cells_policy_on_the_whole_task(tmp_path):
+    from sicdsl.language.checker import check_spec
+    from sicdsl.learning.baselines import train_baseline
+
+    t = _tuning()
+    spec = ROOT / "specs" / "blocks.sic"
+    tiny = ["hidden_sizes=(16,16)", "batch_size=32", "n_envs=1", "eval_every=0", "eval_episodes=1", "checkpoint_seconds=0"]
+    assert t.from_scene(str(spec), tmp_path / "lr", 0, 2) is None  # no policy yet
+    train_baseline(check_spec(spec), str(spec), "lr", 50, 0, tmp_path / "lr" / "seed0", tiny, resume=False, progress=False)
+    r = t.from_scene(str(spec), tmp_path / "lr", 0, 2)
+    assert r["episodes"] == 2 and r["goal_formulas"] == 2 and r["landmarks_total"] == 11  # blocks.sic's InTowerOfTwo
+    assert 0 <= r["goal_held"] <= 2 and 0 <= r["landmarks_new"] <= 11 and r["success"] in (0.0, 0.5, 1.0)
+    assert t.from_scene(str(spec), tmp_path / "lr", 0, 0) is None
+
+
 def test_waypoints_runs_the_policy_from_every_stages_start_and_waypoint(tmp_path):
     from sicdsl.language.checker import check_spec
     from sicdsl.learning.baselines import train_baseline

@@ -173,9 +173,10 @@ def test_each_stage_can_run_the_time_its_span_of_the_plan_gives(checked, tmp_pat
     from sicdsl.learning.ddpg_her import Trainer
 
     stages = curriculum_stages(checked, TASK)  # six 50-step operators: Reach, LiftUp, StackOn a, then b
-    assert [s.episode_steps for s in stages] == [150, 150, None]  # the whole task: its own 300
+    assert [s.span_steps for s in stages] == [150, 150, None]  # the whole task: its own 300
+    assert [s.episode_steps for s in stages] == [None] * 3  # every stage runs the task's episode unless asked
     plan = baseline_plan(checked, "cb")
-    assert [s.episode_steps for s in plan.for_config(DDPGHERConfig()).stages] == [None] * 3  # the default: 'task'
+    assert plan.for_config(DDPGHERConfig()) is plan  # the default: 'task'
     overrides = [o for o in TINY if not o.startswith("episode_length")] + ["stage_episodes=plan", "curriculum_window=1"]
     cfg = trainer_config(plan, overrides, 0)
     cur = StageCurriculum(3, advance=0.0, window=1, check_every=40)
@@ -196,6 +197,10 @@ def test_each_stage_can_run_the_time_its_span_of_the_plan_gives(checked, tmp_pat
         assert tr.buffer.length[:tr.buffer.n_stored].tolist() == [150, 150, 300] and tr.env_steps == 600
     with pytest.raises(BaselineError, match="stage_episodes=plan sets the episode length of a curriculum"):
         trainer_config(baseline_plan(checked, "lr"), ["stage_episodes=plan"], 0)
+    with pytest.raises(BaselineError, match="episode_length=20 makes every episode that long"):
+        trainer_config(plan, ["stage_episodes=plan", "episode_length=20"], 0)
+    with pytest.raises(MonolithicError, match="asks for episodes of 400 steps"):
+        make_monolithic_env(checked, TASK, slot_layout(checked), "binary", stages=[Stage("long", None, (0,), episode_steps=400)])
     with pytest.raises(SkillSetError, match="stage_episodes=plan"):
         start_curriculum(DDPGHERConfig(stage_episodes="plan"))
     with pytest.raises(ValueError, match="stage_episodes must be"):

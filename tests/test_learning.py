@@ -178,45 +178,81 @@ def test_the_episodes_lengths_are_kept_in_the_buffers_state():
 
 
 class StagedReach(PointReachEnv):
-    """Point reach whose next episode's length a shared schedule sets, as a curriculum's stages do."""
+    """Point reach whose next episode's length a schedule shared by its envs sets, as a curriculum's stages do."""
 
-    schedule = {"length": T}
+    def __init__(self, schedule: dict, **kw):
+        super().__init__(**kw)
+        self.schedule = schedule
 
     @property
     def next_episode_length(self) -> int:
         return self.schedule["length"]
 
 
-def test_a_trainer_plays_the_length_its_envs_declare_and_resumes_exactly(tmp_path):
-    def run(out, split: bool):
-        StagedReach.schedule["length"] = 10
-        tr = make_trainer(out, env_fn=lambda: StagedReach(episode_length=T), checkpoint_seconds=0)
-        tr.train(200)  # ten rollout batches of 2 x 10 steps
-        assert (tr.env_steps, tr.episodes) == (200, 20)
-        if split:
-            tr.close()
-            tr = make_trainer(out, resume=True, env_fn=lambda: StagedReach(episode_length=T), checkpoint_seconds=0)
-            assert tr.buffer.length[:tr.buffer.n_stored].tolist() == [10] * 20  # the lengths came back
-        StagedReach.schedule["length"] = T
-        tr.train(400)
-        assert (tr.env_steps, tr.episodes) == (400, 28)
-        assert tr.buffer.length[:tr.buffer.n_stored].tolist() == [10] * 20 + [T] * 8
-        tr.close()
-        return tr
+@pytest.mark.parametrize("buffer_size", [1_000_000, 8 * T])  # the second: 8 places, short episodes replace long
+def test_a_trainer_plays_the_length_its_envs_declare_and_resumes_exactly(tmp_path, buffer_size):
+    phases = [(T, 200), (10, 240), (10, 300), (T, 400)]  # (episode length, train to env steps)
 
-    split, whole = run(tmp_path / "split", True), run(tmp_path / "whole", False)
+    def run(out, split: bool):
+        schedule = {"length": T}
+        new = lambda resume=False: make_trainer(out, resume=resume, env_fn=lambda: StagedReach(schedule, episode_length=T),  # noqa: E731
+                                                checkpoint_seconds=0, buffer_size=buffer_size)
+        tr, held = new(), []
+        for length, steps in phases:
+            schedule["length"] = length
+            tr.train(steps)
+            held.append(tr.buffer.length[:tr.buffer.n_stored].tolist())
+            if split:  # the lengths come back from the checkpoint's segments
+                tr.close()
+                tr = new(resume=True)
+                assert tr.buffer.length[:tr.buffer.n_stored].tolist() == held[-1]
+        tr.close()
+        return tr, held
+
+    split, held = run(tmp_path / "split", True)
+    whole, whole_held = run(tmp_path / "whole", False)
+    assert held == whole_held and (split.env_steps, split.episodes) == (400, 8 + 4 + 6 + 4)
+    if buffer_size < 1_000_000:
+        assert held[1] == [10] * 4 + [T] * 4 and held[3] == [10] * 2 + [T] * 4 + [10] * 2  # a ring of 8 places
+    else:
+        assert held[3] == [T] * 8 + [10] * 10 + [T] * 4
     _state_equal(split.actor.state_dict(), whole.actor.state_dict())
     _state_equal(split.critic_targ.state_dict(), whole.critic_targ.state_dict())
-    StagedReach.schedule["length"] = T + 1
-    long = make_trainer(tmp_path / "long", env_fn=lambda: StagedReach(episode_length=T))
+
+
+def test_a_trainer_refuses_a_declared_length_past_its_buffers_and_keeps_a_configured_one(tmp_path):
+    schedule = {"length": T + 1}
+    long = make_trainer(tmp_path / "long", env_fn=lambda: StagedReach(schedule, episode_length=T))
     with pytest.raises(ValueError, match="at most the 25 steps"):
         long.train(100)
     long.close()
-    StagedReach.schedule["length"] = 10
-    fixed = make_trainer(tmp_path / "fixed", env_fn=lambda: StagedReach(episode_length=T), episode_length=T)
+    schedule["length"] = 10
+    fixed = make_trainer(tmp_path / "fixed", env_fn=lambda: StagedReach(schedule, episode_length=T), episode_length=T)
     fixed.train(50)  # a configured episode length is every episode's
     assert fixed.env_steps == 50 and fixed.buffer.length[:2].tolist() == [T, T]
     fixed.close()
+
+
+def test_a_replay_index_of_the_fixed_length_format_loads_as_full_episodes(tmp_path):
+    from sicdsl.learning import checkpoint as ck
+
+    tr = make_trainer(tmp_path / "old", checkpoint_seconds=0)
+    tr.train(100)
+    tr.close()
+    run = tmp_path / "old"
+    index = max(run.glob("replay_*.npz"))
+    arrays = dict(np.load(index))
+    arrays["index_format"] = np.array(ck.REPLAY_INDEX_FORMAT_FIXED_LENGTH)
+    np.savez(index, **arrays)
+    for seg in (run / ck.SEGMENT_DIR).glob("*.npz"):  # a run from before: no lengths in its segments
+        np.savez(seg, **{k: v for k, v in np.load(seg).items() if k != "length"})
+    again = make_trainer(run, resume=True)
+    assert again.buffer.length[:again.buffer.n_stored].tolist() == [T] * 4
+    again.close()
+    arrays["index_format"] = np.array(ck.REPLAY_INDEX_FORMAT)  # the new format's segments must hold them
+    np.savez(index, **arrays)
+    with pytest.raises(CheckpointError, match="corrupt|unreadable|cannot be read"):
+        make_trainer(run, resume=True)
 
 
 def test_no_relabelling_strategy_keeps_goals():

@@ -252,14 +252,20 @@ class Stage:
     """One stage of a curriculum: where its episodes start (`start`: a state along the training plan, realised
     with L⁻¹; None: the task's own initial scene), which of the task's goal formulas it asks for (`goal`: their
     indices in `task.goal`), and the plan's states inside it (`waypoints`, realised like `start`), from which a
-    `waypoint_fraction` of the training episodes start instead. `episode_steps` is the stage's own episode
-    length where it has one (None: the task's)."""
+    `waypoint_fraction` of the training episodes start instead. `span_steps` is the time the plan gives the
+    skills of its span (None: the task's); `episode_steps` the stage's own episode length where it runs one
+    (None: the task's; `with_own_episodes` sets it to `span_steps`)."""
 
     name: str
     start: SkillStart | None
     goal: tuple[int, ...]
     waypoints: tuple[SkillStart, ...] = ()
+    span_steps: int | None = None
     episode_steps: int | None = None
+
+    def with_own_episodes(self) -> "Stage":
+        """This stage running episodes of its span's time rather than the task's."""
+        return dataclasses.replace(self, episode_steps=self.span_steps)
 
     def describe(self) -> dict:
         out = {"name": self.name, "start_step": None if self.start is None else self.start.step,

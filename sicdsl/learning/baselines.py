@@ -134,8 +134,8 @@ class BaselinePlan:
     landmarks: list
     stages: list
     """CB's stages; LR's and BP's one stage, the whole task (both with the plan's states inside as waypoints).
-    Each CB stage carries the episode length its span of the plan gives (`for_config` keeps it only where the
-    config asks for `stage_episodes=plan`)."""
+    Each CB stage carries the time its span of the plan gives (`span_steps`); it runs episodes that long only in
+    the plan `for_config` gives a config with `stage_episodes=plan`."""
     episode_length: int
     operator_steps: int
     """The planned operators' mean episode length: a skill's episode, the unit of the trainer's cycle."""
@@ -143,9 +143,9 @@ class BaselinePlan:
     def for_config(self, cfg: DDPGHERConfig) -> "BaselinePlan":
         """The plan a run of trainer config `cfg` trains by: its stages run the task's episode unless `cfg` asks
         for each stage's own (`stage_episodes=plan`)."""
-        if cfg.stage_episodes == "plan":
+        if cfg.stage_episodes != "plan":
             return self
-        return dataclasses.replace(self, stages=[dataclasses.replace(st, episode_steps=None) for st in self.stages])
+        return dataclasses.replace(self, stages=[st.with_own_episodes() for st in self.stages])
 
     def metadata(self, checked: CheckedSpec) -> dict:
         """What the run records, a resume compares (operator, signature, dims) and a loaded policy is checked by."""
@@ -206,6 +206,9 @@ def trainer_config(plan: BaselinePlan, overrides: list[str], seed: int) -> DDPGH
     if cfg.stage_episodes != "task" and plan.method != "cb":
         raise BaselineError(f"stage_episodes={cfg.stage_episodes} sets the episode length of a curriculum's stages "
                             f"(--method cb); {NAMES[plan.method]} trains on one stage, the task")
+    if cfg.stage_episodes != "task" and cfg.episode_length:
+        raise BaselineError(f"episode_length={cfg.episode_length} makes every episode that long; stage_episodes="
+                            f"{cfg.stage_episodes} gives each stage its own: set one of them")
     if plan.layout.object_input is not None and len(cfg.hidden_sizes) < 2:
         raise BaselineError(f"hidden_sizes={tuple(cfg.hidden_sizes)}: networks shared across objects (--slots objects) "
                             "need two or more hidden layers (an embedding per object, then one that reads it beside all of them)")

@@ -59,7 +59,9 @@ __all__ = [
 
 CHECKPOINT_FORMAT = "sicdsl.ddpg_her.checkpoint/1"
 POLICY_FORMAT = "sicdsl.ddpg_her.policy/1"
-REPLAY_INDEX_FORMAT = "sicdsl.ddpg_her.replay-index/1"
+REPLAY_INDEX_FORMAT = "sicdsl.ddpg_her.replay-index/2"
+#: The index of runs from before episodes could differ in length: its segments hold no lengths (all T steps).
+REPLAY_INDEX_FORMAT_FIXED_LENGTH = "sicdsl.ddpg_her.replay-index/1"
 
 CHECKPOINT_NAME = "checkpoint.pt"
 POLICY_NAME = "policy.pt"
@@ -75,7 +77,7 @@ FIXED_CONFIG_KEYS = ("hidden_sizes", "buffer_size", "n_critics")
 #: The value of a field in checkpoints written before the field existed, fixed or changeable: a resume compares
 #: it like a saved one (a fixed field refuses another value; a changeable one names the change).
 #: `target_cycle_steps` 0: baselines' once per rollout batch.
-CONFIG_PREDATES = {"n_critics": 1, "target_cycle_steps": 0}
+CONFIG_PREDATES = {"n_critics": 1, "target_cycle_steps": 0, "stage_episodes": "task"}
 
 
 class CheckpointError(SicError, RuntimeError):
@@ -264,6 +266,8 @@ class _ReplayIndex:
         self.path, self.directory, self.segments = path, path.parent / SEGMENT_DIR, list(segments)
         self.n_added, self.n_stored, self.ptr, self.capacity = int(n_added), int(n_stored), int(ptr), int(capacity)
         self.env_steps, self.dims = int(env_steps), tuple(int(d) for d in dims)
+        self.lengths_kept = True
+        """Whether the segments hold each episode's length (an index of the older format: every episode T steps)."""
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {"index_format": np.array(REPLAY_INDEX_FORMAT),
@@ -277,7 +281,8 @@ class _ReplayIndex:
     @classmethod
     def from_arrays(cls, path: pathlib.Path, arrays: Mapping[str, np.ndarray]) -> "_ReplayIndex":
         try:
-            if str(arrays["index_format"]) != REPLAY_INDEX_FORMAT:
+            fmt = str(arrays["index_format"])
+            if fmt not in (REPLAY_INDEX_FORMAT, REPLAY_INDEX_FORMAT_FIXED_LENGTH):
                 raise ValueError
             segments = [(str(f), int(s), int(c)) for f, s, c in
                         zip(arrays["segment_files"], arrays["segment_first"], arrays["segment_count"], strict=True)]
@@ -285,6 +290,7 @@ class _ReplayIndex:
                         arrays["capacity"], arrays["env_steps"], tuple(arrays["dims"]))
             if len(index.dims) != 4 or index.capacity < 1:
                 raise ValueError
+            index.lengths_kept = fmt == REPLAY_INDEX_FORMAT
         except (KeyError, ValueError, TypeError):
             raise _unreadable(path, "checkpoint file") from None
         return index
@@ -322,9 +328,9 @@ class _ReplayIndex:
                 if src is None or src.shape != (count,) + shape:
                     raise _unreadable(seg_path, "checkpoint file")
                 out[key][slots] = src[lo - first:hi - first]
-            length = seg.get("length")  # segments of runs from before episodes differed in length: all T
-            if length is not None:
-                if length.shape != (count,):
+            if self.lengths_kept:  # else segments of a run from before episodes differed in length: all T
+                length = seg.get("length")
+                if length is None or length.shape != (count,) or ((length < 1) | (length > T)).any():
                     raise _unreadable(seg_path, "checkpoint file")
                 out["length"][slots] = length[lo - first:hi - first]
             covered = max(covered, hi)

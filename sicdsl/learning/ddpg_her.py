@@ -9,9 +9,9 @@ gradient updates, an L2 penalty on actor actions, target-Q clipping to
 random actions).
 
 Schedule: ``n_envs`` environments (a plain in-process list, stepped in lock-step)
-each play one episode of exactly ``episode_length`` steps; the episodes are stored,
-the normalisers updated, and then ``updates_per_step * n_envs * episode_length``
-gradient updates run (fractions carry over), followed by one target-network update
+each play one episode of exactly ``episode_length`` steps (or of the length they declare,
+below); the episodes are stored, the normalisers updated, and then
+``updates_per_step * n_envs * steps`` gradient updates run (fractions carry over), followed by one target-network update
 (``target_update="cycle"``, as baselines) or one after every gradient update
 (``target_update="update"``).  With the defaults (2 envs x 50 steps, 0.4) that is
 baselines' cycle of 2 rollouts and 40 batches; ``target_cycle_steps`` keeps that cycle for
@@ -118,7 +118,9 @@ class DDPGHERConfig:
     episode_length: int | None = None
     """Steps per episode T; None reads env.spec.max_episode_steps or env.unwrapped.episode_length."""
     buffer_size: int = 1_000_000
-    """Replay capacity in transitions (stored as buffer_size // T whole episodes, FIFO)."""
+    """Replay capacity in transitions (stored as buffer_size // T whole episodes, FIFO). Episodes shorter than T
+    (a staged baseline's, `stage_episodes=plan`) still take one of those places each, so that a buffer of
+    shorter episodes holds fewer transitions: the capacity counts episodes of T steps."""
     batch_size: int = 256
     """Transitions per gradient update."""
     hidden_sizes: tuple[int, ...] = (128, 128, 128)
@@ -477,7 +479,8 @@ def relabel_batch(o, ag, g, a, idx: HerIndices) -> ReplaySamples:
 class HerReplayBuffer:
     """Whole episodes in arrays ``o[N, T+1, od]``, ``ag[N, T+1, gd]``, ``g[N, T, gd]``, ``a[N, T, ad]`` (FIFO),
     and each one's length in ``length[N]``: T, or fewer steps for an episode shorter than the longest (the rest of
-    its rows zeros, never sampled). The capacity counts episodes of T steps.
+    its rows zeros, never sampled). The capacity counts episodes of T steps. Where the held episodes differ in
+    length, ``her_indices`` draws by their lengths (T only bounds them).
 
     ``reward_fn(achieved_goal, desired_goal) -> rewards`` (vectorised) recomputes rewards for
     relabelled goals at sample time.  Episode number ``k`` (counting every episode ever stored,
@@ -1166,7 +1169,7 @@ class Trainer:
 
         ``total_env_steps`` is absolute: a resumed run continues up to it, and one already there does nothing
         (it says so in ``notices``; the summary it returns has ``nothing_to_do=True``).  Steps come in whole
-        rollout batches (``n_envs * T``), so the count may overshoot by less than one batch.  Checkpoints by
+        rollout batches (``n_envs`` episodes), so the count may overshoot by less than one batch.  Checkpoints by
         ``checkpoint_every`` and ``checkpoint_seconds``, and on SIGINT/SIGTERM (then the signal acts:
         KeyboardInterrupt, or termination).  Ends with an evaluation (unless one was just made), a checkpoint,
         policy.pt, learning_curve.png and summary.json.

@@ -15,10 +15,10 @@ compilers/dmc/monolithic.py compiles the MDP and takes these as arguments (the c
   plan's states strictly inside its span, each where a planned operator starts (stage 1: after the first
   action, before the first group is placed; stage 2: after its start; stage 3: all but the initial and the
   final state), realised like skill starts, from which
-  `start_curriculum=plan` starts part of the training episodes, and its own episode length, the time the plan
-  gives the skills of its span (stage 1: the operators before the first group is placed; stage 2: those from its
-  start to the end; stage 3, the task: its own), which a CB run with `stage_episodes=plan` gives its episodes
-  (blocks without Reach: 100, 150, 250 steps). `task_stage` is the one stage of LR and BP.
+  `start_curriculum=plan` starts part of the training episodes, and the time the plan gives the skills of its
+  span (`span_steps`; stage 1: the operators before the first group is placed; stage 2: those from its start to
+  the end; stage 3, the task: its own), which a CB run with `stage_episodes=plan` gives its episodes
+  (blocks_goalframe_no_reach_retreat.sic: 100, 150, 250 steps; blocks.sic: 150, 150, 300). `task_stage` is the one stage of LR and BP.
 - `monolithic_episode_steps`: a task's episode length for a monolithic policy, the time its plan gives the
   skills chained open loop: the sum of each planned operator's episode length (blocks.sic: 6 x 50 = 300 steps
   for InTowerOfTwo, 450 for InTowerOfThree and InPyramid, 600 for InTwoTower; without Reach 200, 300, 300, 400).
@@ -121,9 +121,9 @@ def curriculum_stages(checked: CheckedSpec, task_name: str) -> list[Stage]:
     before_last = steps[-2]
     per_op = plan_episode_steps(checked, task_name)
     return [Stage("first goal", None, first, _waypoints(checked, task_name, plan, 1, steps[0]),
-                  sum(per_op[:steps[0]])),
+                  span_steps=sum(per_op[:steps[0]])),
             Stage("last goal", _start_at(checked, task_name, before_last, plan[before_last]), whole.goal,
-                  _waypoints(checked, task_name, plan, before_last + 1, n), sum(per_op[before_last:])),
+                  _waypoints(checked, task_name, plan, before_last + 1, n), span_steps=sum(per_op[before_last:])),
             whole]
 
 

@@ -249,6 +249,14 @@ def test_a_replay_index_of_the_fixed_length_format_loads_as_full_episodes(tmp_pa
     again = make_trainer(run, resume=True)
     assert again.buffer.length[:again.buffer.n_stored].tolist() == [T] * 4
     again.close()
+    for seg in (run / ck.SEGMENT_DIR).glob("*.npz"):  # segments of the old format that hold lengths: read
+        n = len(np.load(seg)["a"])
+        np.savez(seg, **dict(np.load(seg)), length=np.full(n, 10))
+    again = make_trainer(run, resume=True)
+    assert again.buffer.length[:again.buffer.n_stored].tolist() == [10] * 4
+    again.close()
+    for seg in (run / ck.SEGMENT_DIR).glob("*.npz"):
+        np.savez(seg, **{k: v for k, v in np.load(seg).items() if k != "length"})
     arrays["index_format"] = np.array(ck.REPLAY_INDEX_FORMAT)  # the new format's segments must hold them
     np.savez(index, **arrays)
     with pytest.raises(CheckpointError, match="corrupt|unreadable|cannot be read"):

@@ -267,7 +267,8 @@ class _ReplayIndex:
         self.n_added, self.n_stored, self.ptr, self.capacity = int(n_added), int(n_stored), int(ptr), int(capacity)
         self.env_steps, self.dims = int(env_steps), tuple(int(d) for d in dims)
         self.lengths_kept = True
-        """Whether the segments hold each episode's length (an index of the older format: every episode T steps)."""
+        """Whether every segment must hold its episodes' lengths (an index of the older format: each T steps unless
+        its segments hold them)."""
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {"index_format": np.array(REPLAY_INDEX_FORMAT),
@@ -328,8 +329,8 @@ class _ReplayIndex:
                 if src is None or src.shape != (count,) + shape:
                     raise _unreadable(seg_path, "checkpoint file")
                 out[key][slots] = src[lo - first:hi - first]
-            if self.lengths_kept:  # else segments of a run from before episodes differed in length: all T
-                length = seg.get("length")
+            length = seg.get("length")  # required by the index's format; else (an older run) all T unless given
+            if length is not None or self.lengths_kept:
                 if length is None or length.shape != (count,) or ((length < 1) | (length > T)).any():
                     raise _unreadable(seg_path, "checkpoint file")
                 out["length"][slots] = length[lo - first:hi - first]

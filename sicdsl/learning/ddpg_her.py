@@ -320,6 +320,14 @@ class Normalizer:
         return norm
 
 
+def slot_count(width: int, head: int, slot: int, tail: int, what: str) -> int:
+    """k where `width` = head + k x slot + tail, k >= 1; ValueError naming `what` where no k gives it."""
+    k, rest = divmod(width - head - tail, slot)
+    if rest or k < 1:
+        raise ValueError(f"{what} of {width} numbers is not {head} + k x {slot}" + (f" + {tail}" if tail else ""))
+    return k
+
+
 class SlotNormalizer:
     """A ``Normalizer`` for an input made of object slots: ``[head | n x slot | tail]`` (the gripper's numbers,
     one block per object, then numbers about none of them). The statistics of a slot's features are shared by
@@ -346,10 +354,7 @@ class SlotNormalizer:
 
     def slots_of(self, width: int) -> int:
         """The number of slots of an input `width` numbers wide (ValueError where no number of slots gives it)."""
-        k, rest = divmod(width - self.head - self.tail, self.slot)
-        if rest or k < 1:
-            raise ValueError(f"an input of {width} numbers is not {self.head} + k x {self.slot} + {self.tail}")
-        return k
+        return slot_count(width, self.head, self.slot, self.tail, "an input")
 
     @property
     def count(self) -> int:
@@ -647,10 +652,8 @@ class ObjectInput:
         return dataclasses.asdict(self)
 
     def n_slots(self, obs_dim: int) -> int:
-        k, rest = divmod(obs_dim - self.obs_head, self.obs_slot)
-        if rest or k < 1:
-            raise ValueError(f"an observation of {obs_dim} numbers is not {self.obs_head} + k x {self.obs_slot}")
-        return k
+        """The number of objects of an observation `obs_dim` numbers wide."""
+        return slot_count(obs_dim, self.obs_head, self.obs_slot, 0, "an observation")
 
     def normalizers(self, obs_dim: int, eps: float, clip: float, clip_obs: float) -> tuple[SlotNormalizer, SlotNormalizer]:
         """Observation and goal normalisers of an input with ``n_slots(obs_dim)`` slots."""

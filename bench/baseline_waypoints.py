@@ -5,8 +5,9 @@
 
 A baseline that never solves its training task in evaluation may still solve the last part of it: this runs the
 deterministic policy of `--policy` (a run folder of `sicdsl train --method lr|cb|bp`) for the task's monolithic
-episode on every stage of its method's plan (CB: its three; LR and BP: the whole task), once from the stage's own
-start and once from each waypoint as it is (not moved by random steps), `--episodes` episodes each (reset seeds
+episode on every stage of its method's plan (CB: its three; LR and BP: the whole task; the task's episode on
+every stage, also for a CB policy trained with `stage_episodes=plan`, so that policies compare on one clock),
+once from the stage's own start and once from each waypoint as it is (not moved by random steps), `--episodes` episodes each (reset seeds
 0 .. episodes-1, the bodies in shuffled slots as in training), and counts an episode a success when the stage's
 goal holds under L at its last step (the training's success; `sicdsl eval` also opens the gripper and lets the
 scene settle first). A waypoint that L⁻¹ cannot realise gives its episode the stage's start, as in training:

@@ -28,6 +28,7 @@ lists them. Writes JSON to --out.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import subprocess
 import sys
@@ -81,7 +82,11 @@ def summarise(run: Path, seed: int, lr: float, ratio: float) -> dict:
     return out
 
 
-_CHECKED: dict[str, object] = {}
+@functools.cache
+def _checked(spec: str):
+    from sicdsl.language.checker import check_spec
+
+    return check_spec(spec)
 
 
 def from_scene(spec: str, run: Path, seed: int, episodes: int) -> dict | None:
@@ -93,11 +98,10 @@ def from_scene(spec: str, run: Path, seed: int, episodes: int) -> dict | None:
     from baseline_waypoints import success_from
 
     from compilers.dmc.monolithic import Stage
-    from sicdsl.language.checker import check_spec
     from sicdsl.learning.baselines import baseline_plan, load_baseline
     from sicdsl.runtime.monolithic import plan_landmarks
 
-    checked = _CHECKED.get(spec) or _CHECKED.setdefault(spec, check_spec(spec))
+    checked = _checked(spec)
     b = load_baseline(d, checked)
     plan = baseline_plan(checked, b.method, b.task, b.layout.rule)
     whole = plan.stages[-1]  # every method's last stage is the task itself

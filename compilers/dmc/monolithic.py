@@ -267,6 +267,10 @@ class Stage:
         """This stage running episodes of its span's time rather than the task's."""
         return dataclasses.replace(self, episode_steps=self.span_steps)
 
+    def episode_length(self, task_steps: int) -> int:
+        """How many steps this stage's episodes run in a task whose episode is `task_steps` long."""
+        return task_steps if self.episode_steps is None else self.episode_steps
+
     def describe(self) -> dict:
         out = {"name": self.name, "start_step": None if self.start is None else self.start.step,
                "start_literals": [] if self.start is None else [literal_str(lit) for lit in self.start.literals],
@@ -389,18 +393,15 @@ class MonolithicTask(EvalTask):
             return self.stages[-1]
         return self.stages[min(self.curriculum.level, len(self.stages) - 1)]
 
-    def _steps_of(self, stage: Stage) -> int:
-        return self.episode_steps if stage.episode_steps is None else stage.episode_steps
-
     @property
     def next_episode_steps(self) -> int:
         """The length of the next episode: its stage's (`current_stage`)."""
-        return self._steps_of(self.current_stage())
+        return self.current_stage().episode_length(self.episode_steps)
 
     @property
     def current_episode_steps(self) -> int:
         """The length of the episode that the last reset began: its stage's."""
-        return self._steps_of(self.stage)
+        return self.stage.episode_length(self.episode_steps)
 
     def initialize_episode(self, physics=None) -> None:
         """Draw the stage's start, or one of its waypoints (`waypoint_fraction`; these draws are taken only where

@@ -396,7 +396,7 @@ def _train_baselines(spec: Path, method: str, task: str | None, steps: int | Non
         claim_run_dir(run, resume, overwrite, has_checkpoint=(run / "checkpoint.pt").exists())
     seen = {"largest": "", "training": f", {plan.layout.n_slots} fixed object slots (--slots training)",
             "objects": ", one slot per body, networks shared across objects (--slots objects)"}[slots]
-    lengths = [plan.episode_length if st.episode_steps is None else st.episode_steps for st in staged.stages]
+    lengths = [st.episode_length(plan.episode_length) for st in staged.stages]
     episodes = f"episodes of {plan.episode_length} steps" if len(set(lengths)) == 1 else \
         f"episodes of {' / '.join(map(str, lengths))} steps in its {len(lengths)} stages (stage_episodes=plan)"
     print(f"{NAMES[method]} on {plan.task}: {episodes}, {steps} env steps per seed{seen}")

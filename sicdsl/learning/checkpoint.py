@@ -262,11 +262,11 @@ class _ReplayIndex:
     """
 
     def __init__(self, path: pathlib.Path, segments: list[tuple[str, int, int]], n_added: int, n_stored: int,
-                 ptr: int, capacity: int, env_steps: int, dims: tuple[int, int, int, int]):
+                 ptr: int, capacity: int, env_steps: int, dims: tuple[int, int, int, int], lengths_kept: bool = True):
         self.path, self.directory, self.segments = path, path.parent / SEGMENT_DIR, list(segments)
         self.n_added, self.n_stored, self.ptr, self.capacity = int(n_added), int(n_stored), int(ptr), int(capacity)
         self.env_steps, self.dims = int(env_steps), tuple(int(d) for d in dims)
-        self.lengths_kept = True
+        self.lengths_kept = lengths_kept
         """Whether every segment must hold its episodes' lengths (an index of the older format: each T steps unless
         its segments hold them)."""
 
@@ -288,10 +288,9 @@ class _ReplayIndex:
             segments = [(str(f), int(s), int(c)) for f, s, c in
                         zip(arrays["segment_files"], arrays["segment_first"], arrays["segment_count"], strict=True)]
             index = cls(path, segments, arrays["n_added"], arrays["n_stored"], arrays["ptr"],
-                        arrays["capacity"], arrays["env_steps"], tuple(arrays["dims"]))
+                        arrays["capacity"], arrays["env_steps"], tuple(arrays["dims"]), fmt == REPLAY_INDEX_FORMAT)
             if len(index.dims) != 4 or index.capacity < 1:
                 raise ValueError
-            index.lengths_kept = fmt == REPLAY_INDEX_FORMAT
         except (KeyError, ValueError, TypeError):
             raise _unreadable(path, "checkpoint file") from None
         return index
